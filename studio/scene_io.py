@@ -1,0 +1,421 @@
+"""Scene I/O: read and write the scene folder format of DESIGN.md.
+
+A scene folder holds ``scene.json`` and ``depth.png`` (uint16, metres = value * depth_scale_m,
+0 = no measurement), and optionally ``color.png``, ``background_depth.png``, ``instances.png`` and
+``quality_gt.png``. Arrays in memory are in SI units: depth in metres (float32, 0 = missing).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from .errors import StudioError
+
+__all__ = [
+    "Intrinsics",
+    "Scene",
+    "load_scene",
+    "save_scene",
+    "is_scene_dir",
+    "find_scenes",
+    "SCENE_FORMAT",
+    "SCENE_VERSION",
+]
+
+SCENE_FORMAT = "studio-scene"
+SCENE_VERSION = 1
+#: Largest image side accepted (pixels); larger files are refused rather than exhausting memory.
+MAX_SIDE_PX = 8192
+#: Largest file accepted for any image in a scene folder (bytes).
+MAX_FILE_BYTES = 256 * 1024 * 1024
+_DEPTH_SCALE_RANGE_M = (1e-6, 1e-2)  # 1 um .. 1 cm per unit: covers every sensor convention
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """Pinhole camera intrinsics in pixels (OpenCV convention: x right, y down, z forward)."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+
+    @property
+    def K(self) -> np.ndarray:
+        """The 3x3 camera matrix, float64."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    def scaled(self, sx: float, sy: float | None = None) -> "Intrinsics":
+        """Intrinsics of the image resized by (sx, sy) (pixel-centre convention)."""
+        sy = sx if sy is None else sy
+        return Intrinsics(
+            fx=self.fx * sx,
+            fy=self.fy * sy,
+            cx=(self.cx + 0.5) * sx - 0.5,
+            cy=(self.cy + 0.5) * sy - 0.5,
+        )
+
+    def to_dict(self) -> dict[str, float]:
+        """The ``intrinsics`` object of scene.json."""
+        return {"fx": self.fx, "fy": self.fy, "cx": self.cx, "cy": self.cy}
+
+
+@dataclass
+class Scene:
+    """One RGB-D scene in memory. Shapes: depth (H, W); color (H, W, 3) RGB uint8."""
+
+    depth_m: np.ndarray
+    intrinsics: Intrinsics
+    color: np.ndarray | None = None
+    background_depth_m: np.ndarray | None = None
+    instances: np.ndarray | None = None
+    quality_gt: np.ndarray | None = None
+    meta: dict[str, Any] = field(default_factory=dict)
+    path: Path | None = None
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Image size (H, W) in pixels."""
+        return (int(self.depth_m.shape[0]), int(self.depth_m.shape[1]))
+
+    @property
+    def name(self) -> str:
+        """Folder name, or the ``name`` key of the metadata, or "scene"."""
+        if self.path is not None:
+            return self.path.name
+        return str(self.meta.get("name", "scene"))
+
+    @property
+    def gray(self) -> np.ndarray | None:
+        """Grayscale image (H, W) float32 in [0, 1], or None for depth-only scenes."""
+        if self.color is None:
+            return None
+        return cv2.cvtColor(self.color, cv2.COLOR_RGB2GRAY).astype(np.float32) / 255.0
+
+    def valid_mask(self) -> np.ndarray:
+        """Pixels with a measured, finite, positive depth (H, W) bool."""
+        d = self.depth_m
+        return np.isfinite(d) & (d > 0)
+
+    def resized(self, width: int, height: int) -> "Scene":
+        """The scene resampled to (width, height): nearest for depth/ids, area for colour."""
+        h, w = self.shape
+        if (w, h) == (width, height):
+            return self
+        nearest = cv2.INTER_NEAREST
+
+        def rs(a: np.ndarray | None, interp: int) -> np.ndarray | None:
+            return None if a is None else cv2.resize(a, (width, height), interpolation=interp)
+
+        return replace(
+            self,
+            depth_m=rs(self.depth_m, nearest),
+            color=rs(self.color, cv2.INTER_AREA),
+            background_depth_m=rs(self.background_depth_m, nearest),
+            instances=rs(self.instances, nearest),
+            quality_gt=rs(self.quality_gt, nearest),
+            intrinsics=self.intrinsics.scaled(width / w, height / h),
+        )
+
+
+# ----------------------------------------------------------------------------------------------
+# reading
+
+
+def is_scene_dir(path: str | os.PathLike[str]) -> bool:
+    """True if ``path`` is a folder holding a scene.json."""
+    return (Path(path) / "scene.json").is_file()
+
+
+def find_scenes(paths: list[str | os.PathLike[str]] | str | os.PathLike[str]) -> list[Path]:
+    """Scene folders named by ``paths``: each a scene folder or a folder of them (sorted)."""
+    if isinstance(paths, (str, os.PathLike)):
+        paths = [paths]
+    found: list[Path] = []
+    for p in map(Path, paths):
+        if is_scene_dir(p):
+            found.append(p)
+        elif p.is_dir():
+            found.extend(sorted(q for q in p.iterdir() if is_scene_dir(q)))
+        else:
+            raise StudioError("not a scene folder or a folder of scenes", file=p)
+    return found
+
+
+def _read_json(path: Path) -> dict[str, Any]:
+    """Parse scene.json, turning every failure into a StudioError that names the file."""
+    if not path.is_file():
+        raise StudioError("missing required file", file=path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise StudioError(f"cannot read file: {exc.strerror}", file=path) from exc
+    if len(raw) > 1024 * 1024:
+        raise StudioError("file too large for a scene description", file=path,
+                          expected="<= 1 MiB", actual=f"{len(raw)} bytes")
+    try:
+        data = json.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise StudioError("not UTF-8 text", file=path) from exc
+    except json.JSONDecodeError as exc:
+        raise StudioError(f"invalid JSON at line {exc.lineno} column {exc.colno}: {exc.msg}",
+                          file=path) from exc
+    if not isinstance(data, dict):
+        raise StudioError("top level must be a JSON object", file=path,
+                          actual=type(data).__name__)
+    return data
+
+
+def _finite_number(data: dict[str, Any], key: str, path: Path, prefix: str = "") -> float:
+    """Fetch ``data[key]`` as a finite float or raise naming the field."""
+    name = f"{prefix}{key}"
+    if key not in data:
+        raise StudioError("missing required key", file=path, field=name)
+    value = data[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise StudioError("must be a number", file=path, field=name, actual=value)
+    if not math.isfinite(value):
+        raise StudioError("must be finite", file=path, field=name, actual=value)
+    return float(value)
+
+
+def _parse_meta(data: dict[str, Any], path: Path) -> tuple[Intrinsics, float]:
+    """Validate scene.json's required keys; return (intrinsics, depth_scale_m)."""
+    fmt = data.get("format")
+    if fmt is None:
+        raise StudioError("missing required key", file=path, field="format",
+                          expected=SCENE_FORMAT)
+    if fmt != SCENE_FORMAT:
+        raise StudioError("unknown format", file=path, field="format",
+                          expected=SCENE_FORMAT, actual=fmt)
+    version = data.get("version")
+    if version is None:
+        raise StudioError("missing required key", file=path, field="version",
+                          expected=SCENE_VERSION)
+    if version != SCENE_VERSION:
+        raise StudioError("unsupported version", file=path, field="version",
+                          expected=SCENE_VERSION, actual=version)
+    intr = data.get("intrinsics")
+    if intr is None:
+        raise StudioError("missing required key", file=path, field="intrinsics")
+    if not isinstance(intr, dict):
+        raise StudioError("must be an object with fx, fy, cx, cy", file=path,
+                          field="intrinsics", actual=intr)
+    fx, fy, cx, cy = (_finite_number(intr, k, path, "intrinsics.") for k in ("fx", "fy", "cx", "cy"))
+    for key, value in (("fx", fx), ("fy", fy)):
+        if not 1.0 <= value <= 1e5:
+            raise StudioError("focal length out of range", file=path, field=f"intrinsics.{key}",
+                              expected="1..100000 pixels", actual=value)
+    scale = _finite_number(data, "depth_scale_m", path)
+    lo, hi = _DEPTH_SCALE_RANGE_M
+    if not lo <= scale <= hi:
+        raise StudioError("unknown depth units", file=path, field="depth_scale_m",
+                          expected=f"metres per unit in [{lo:g}, {hi:g}] (e.g. 0.001 for mm, 0.0001)",
+                          actual=scale)
+    return Intrinsics(fx, fy, cx, cy), scale
+
+
+def _decode_png(path: Path, *, flags: int) -> np.ndarray:
+    """Decode an image file strictly: missing, empty, corrupt or truncated files raise."""
+    try:
+        size = path.stat().st_size
+    except OSError as exc:
+        raise StudioError(f"cannot read file: {exc.strerror}", file=path) from exc
+    if size == 0:
+        raise StudioError("file is empty", file=path)
+    if size > MAX_FILE_BYTES:
+        raise StudioError("file too large", file=path, expected=f"<= {MAX_FILE_BYTES} bytes",
+                          actual=f"{size} bytes")
+    raw = np.fromfile(str(path), dtype=np.uint8)
+    if raw[:8].tobytes() != b"\x89PNG\r\n\x1a\n":
+        raise StudioError("not a PNG file", file=path)
+    # A PNG ends with an IEND chunk; a truncated file lacks it (OpenCV may decode it partially).
+    if b"IEND" not in raw[-32:].tobytes():
+        raise StudioError("truncated PNG (no IEND chunk)", file=path)
+    width = int.from_bytes(raw[16:20].tobytes(), "big")
+    height = int.from_bytes(raw[20:24].tobytes(), "big")
+    if width > MAX_SIDE_PX or height > MAX_SIDE_PX or width == 0 or height == 0:
+        raise StudioError("image size out of range", file=path,
+                          expected=f"1..{MAX_SIDE_PX} pixels a side", actual=f"{width}x{height}")
+    img = cv2.imdecode(raw, flags)
+    if img is None:
+        raise StudioError("corrupt PNG: cannot be decoded", file=path)
+    return img
+
+
+def _read_depth_png(path: Path, scale: float, shape: tuple[int, int] | None) -> np.ndarray:
+    """Read a uint16 depth PNG and convert to metres (float32, 0 = missing)."""
+    img = _decode_png(path, flags=cv2.IMREAD_UNCHANGED)
+    if img.ndim != 2:
+        raise StudioError("depth must be a single-channel image", file=path,
+                          expected="1 channel", actual=f"{img.shape[2]} channels")
+    if img.dtype != np.uint16:
+        raise StudioError("depth must be 16-bit", file=path, expected="uint16", actual=str(img.dtype))
+    if shape is not None and img.shape != shape:
+        raise StudioError("size differs from depth.png", file=path,
+                          expected=f"{shape[1]}x{shape[0]}", actual=f"{img.shape[1]}x{img.shape[0]}")
+    return img.astype(np.float32) * np.float32(scale)
+
+
+def _read_color_png(path: Path, shape: tuple[int, int]) -> np.ndarray:
+    """Read colour (RGB, gray, RGBA, 8 or 16 bit) as RGB uint8 of the depth's size."""
+    img = _decode_png(path, flags=cv2.IMREAD_UNCHANGED)
+    if img.dtype == np.uint16:
+        img = (img >> 8).astype(np.uint8)
+    elif img.dtype != np.uint8:
+        raise StudioError("colour must be 8- or 16-bit", file=path, actual=str(img.dtype))
+    if img.ndim == 2:
+        img = cv2.cvtColor(img, cv2.COLOR_GRAY2RGB)
+    elif img.shape[2] == 4:
+        img = cv2.cvtColor(img, cv2.COLOR_BGRA2RGB)
+    elif img.shape[2] == 3:
+        img = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+    else:
+        raise StudioError("colour must have 1, 3 or 4 channels", file=path,
+                          actual=f"{img.shape[2]} channels")
+    if img.shape[:2] != shape:
+        raise StudioError("colour is not pixel-aligned with depth: sizes differ", file=path,
+                          expected=f"{shape[1]}x{shape[0]} (depth.png)",
+                          actual=f"{img.shape[1]}x{img.shape[0]}")
+    return np.ascontiguousarray(img)
+
+
+def _read_label_png(path: Path, shape: tuple[int, int]) -> np.ndarray:
+    """Read a single-channel 8/16-bit label image of the depth's size."""
+    img = _decode_png(path, flags=cv2.IMREAD_UNCHANGED)
+    if img.ndim != 2 or img.dtype not in (np.uint8, np.uint16):
+        raise StudioError("must be a single-channel 8- or 16-bit image", file=path,
+                          actual=f"{img.dtype}, shape {img.shape}")
+    if img.shape != shape:
+        raise StudioError("size differs from depth.png", file=path,
+                          expected=f"{shape[1]}x{shape[0]}", actual=f"{img.shape[1]}x{img.shape[0]}")
+    return img
+
+
+def _read_quality_png(path: Path, shape: tuple[int, int]) -> np.ndarray:
+    """Read ground-truth quality (uint16 0..65535 or uint8 0..255) as float32 in [0, 1]."""
+    img = _read_label_png(path, shape)
+    full = 65535.0 if img.dtype == np.uint16 else 255.0
+    return img.astype(np.float32) / np.float32(full)
+
+
+def load_scene(path: str | os.PathLike[str]) -> Scene:
+    """Load a scene folder; raise StudioError naming the file and the problem on bad input."""
+    root = Path(path)
+    if not root.is_dir():
+        raise StudioError("scene folder not found", file=root)
+    meta_path = root / "scene.json"
+    meta = _read_json(meta_path)
+    intrinsics, scale = _parse_meta(meta, meta_path)
+    depth_path = root / "depth.png"
+    if not depth_path.is_file():
+        raise StudioError("missing required file", file=depth_path)
+    depth = _read_depth_png(depth_path, scale, None)
+    h, w = depth.shape
+    if not np.any(depth > 0):
+        raise StudioError("depth has no valid measurement (all pixels are 0)", file=depth_path)
+    if not (-w <= intrinsics.cx <= 2 * w and -h <= intrinsics.cy <= 2 * h):
+        raise StudioError("principal point far outside the image", file=meta_path,
+                          field="intrinsics.cx/cy", expected=f"within the {w}x{h} image",
+                          actual=(intrinsics.cx, intrinsics.cy))
+    scene = Scene(depth_m=depth, intrinsics=intrinsics, meta=meta, path=root)
+    optional = {
+        "color.png": lambda p: _read_color_png(p, (h, w)),
+        "background_depth.png": lambda p: _read_depth_png(p, scale, (h, w)),
+        "instances.png": lambda p: _read_label_png(p, (h, w)).astype(np.int32),
+        "quality_gt.png": lambda p: _read_quality_png(p, (h, w)),
+    }
+    attrs = {
+        "color.png": "color",
+        "background_depth.png": "background_depth_m",
+        "instances.png": "instances",
+        "quality_gt.png": "quality_gt",
+    }
+    for fname, reader in optional.items():
+        p = root / fname
+        if p.exists():
+            setattr(scene, attrs[fname], reader(p))
+    return scene
+
+
+# ----------------------------------------------------------------------------------------------
+# writing
+
+
+def _atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically (temp file in the same folder, then rename)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _encode_png(img: np.ndarray, path: Path) -> bytes:
+    """Encode an array as PNG bytes."""
+    ok, buf = cv2.imencode(".png", img)
+    if not ok:
+        raise StudioError("cannot encode image", file=path)
+    return buf.tobytes()
+
+
+def _depth_to_u16(depth_m: np.ndarray, scale: float, path: Path) -> np.ndarray:
+    """Metres -> uint16 units of ``scale``; NaN/inf/negative become 0 (no measurement)."""
+    d = np.where(np.isfinite(depth_m) & (depth_m > 0), depth_m, 0.0)
+    units = np.rint(d / scale)
+    if units.max(initial=0) > 65535:
+        raise StudioError("depth exceeds the uint16 range at this depth_scale_m", file=path,
+                          expected=f"<= {65535 * scale:.3f} m", actual=f"{float(d.max()):.3f} m")
+    return units.astype(np.uint16)
+
+
+def save_scene(scene: Scene, path: str | os.PathLike[str], *, depth_scale_m: float = 1e-4) -> Path:
+    """Write ``scene`` as a scene folder at ``path`` (files written atomically); return the path."""
+    root = Path(path)
+    root.mkdir(parents=True, exist_ok=True)
+    meta = dict(scene.meta)
+    meta.update(
+        {
+            "format": SCENE_FORMAT,
+            "version": SCENE_VERSION,
+            "intrinsics": scene.intrinsics.to_dict(),
+            "depth_scale_m": depth_scale_m,
+        }
+    )
+    for key in ("camera", "description", "source", "license"):
+        meta.setdefault(key, "")
+    files: dict[str, np.ndarray] = {
+        "depth.png": _depth_to_u16(scene.depth_m, depth_scale_m, root / "depth.png")
+    }
+    if scene.color is not None:
+        files["color.png"] = cv2.cvtColor(np.ascontiguousarray(scene.color), cv2.COLOR_RGB2BGR)
+    if scene.background_depth_m is not None:
+        files["background_depth.png"] = _depth_to_u16(
+            scene.background_depth_m, depth_scale_m, root / "background_depth.png"
+        )
+    if scene.instances is not None:
+        if scene.instances.max(initial=0) > 65535 or scene.instances.min(initial=0) < 0:
+            raise StudioError("instance ids must be in 0..65535", file=root / "instances.png")
+        files["instances.png"] = scene.instances.astype(np.uint16)
+    if scene.quality_gt is not None:
+        q = np.clip(np.nan_to_num(scene.quality_gt, nan=0.0), 0.0, 1.0)
+        files["quality_gt.png"] = np.rint(q * 65535.0).astype(np.uint16)
+    for fname, img in files.items():
+        _atomic_write_bytes(root / fname, _encode_png(img, root / fname))
+    _atomic_write_bytes(root / "scene.json", (json.dumps(meta, indent=2) + "\n").encode())
+    return root
