@@ -1,0 +1,86 @@
+"""``studio detect``: grasps for one scene folder, as JSON, with an optional overlay image."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``detect`` subcommand."""
+    p = sub.add_parser(
+        "detect",
+        help="detect grasps in a scene folder",
+        description="Run the whole pipeline on one scene folder (DESIGN.md format) and write the "
+        "grasp list as JSON (sorted by score), optionally an overlay image of the matched "
+        "footprints.",
+    )
+    p.add_argument("scene", help="scene folder (scene.json + depth.png [+ color.png ...])")
+    p.add_argument("--footprints", metavar="PATH", default=None,
+                   help="footprint folder or file (default: the shipped library in footprints/)")
+    p.add_argument("--top", type=int, default=20, help="number of grasps to return (default 20)")
+    p.add_argument("--out", metavar="FILE", default=None,
+                   help="write the grasp JSON here (default: print it to stdout)")
+    p.add_argument("--overlay", metavar="PNG", default=None,
+                   help="write an overlay image of the grasps' footprints here")
+    p.add_argument("--quality", choices=["auto", "network", "analytic"], default="auto",
+                   help="grasp-quality source: network if a checkpoint exists (auto), or force one")
+    p.add_argument("--checkpoint", metavar="PT", default=None,
+                   help="quality network checkpoint (default: the shipped one)")
+    p.add_argument("--px-per-mm", type=float, default=None,
+                   help="footprint scale override in pixels per mm (default: fx / median depth)")
+    p.add_argument("--rotation-step", type=float, default=5.0,
+                   help="yaw resolution of the footprint search in degrees (default 5)")
+    p.add_argument("--edge-sigma", type=float, default=0.15,
+                   help="F_Std at which the edge-wrapping penalty halves a score; 0 = off")
+    p.add_argument("--preference", type=float, default=0.1,
+                   help="footprint preference exponent: larger footprints win ties (default 0.1)")
+    p.add_argument("--per-cup", action="store_true",
+                   help="score a footprint by its worst cup (every cup must be on good surface)")
+    p.add_argument("--max-side", type=int, default=None,
+                   help="resample the scene so that its longer side is at most this many pixels")
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Execute ``studio detect``."""
+    import cv2
+
+    from ..footprints import load_library
+    from ..overlay import base_image, draw_grasps
+    from ..pipeline import DetectParams, detect
+    from ..scene_io import load_scene
+
+    scene = load_scene(args.scene)
+    grippers = load_library(args.footprints)
+    params = DetectParams(
+        quality=args.quality, checkpoint=args.checkpoint, px_per_mm=args.px_per_mm,
+        rotation_step_deg=args.rotation_step, edge_sigma=args.edge_sigma,
+        footprint_preference=args.preference, per_cup=args.per_cup, max_side_px=args.max_side,
+    ).replace(top_k=args.top)
+    det = detect(scene, grippers, params)
+    text = json.dumps(det.to_json(), indent=2)
+    if args.out:
+        det.write_json(args.out)
+    else:
+        print(text)
+    if args.overlay:
+        prep = det.prepared
+        img = draw_grasps(base_image(prep.scene.color, prep.prep.depth_m), det.grasps,
+                          {f.label: f for f in det.match.footprints}, det.match.params.px_per_mm)
+        Path(args.overlay).parent.mkdir(parents=True, exist_ok=True)
+        if not cv2.imwrite(str(args.overlay), cv2.cvtColor(img, cv2.COLOR_RGB2BGR)):
+            from ..errors import StudioError
+
+            raise StudioError("cannot write overlay image", file=args.overlay)
+    if not args.quiet:
+        for m in det.messages:
+            print(m, file=sys.stderr)
+        t = det.timings_ms
+        print(f"{scene.name}: {len(det.grasps)} grasps in {t['total']:.0f} ms "
+              f"(matching {t['matching']:.0f} ms, {det.match.backend}), "
+              f"{det.match.params.px_per_mm:.2f} px/mm", file=sys.stderr)
+    return 0

@@ -1,0 +1,216 @@
+"""The whole pipeline as one call: scene -> pre-processing -> geometry -> Q -> matching -> grasps.
+
+:func:`prepare` runs the scene-dependent stages once (the dashboard reuses its result for every
+footprint edit); :func:`match_and_pose` runs the footprint-dependent ones; :func:`detect` both.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from .errors import StudioError
+from .footprints import Footprint, Gripper, load_library
+from .geometry import Geometry, GeometryParams, compute_geometry
+from .matching import MatchParams, MatchResult, match_footprints
+from .poses import Grasp, PoseParams, grasps_from_matches
+from .preprocessing import Preprocessed, PreprocessParams, preprocess_depth
+from .quality import QualityInputs, get_quality_source
+from .scene_io import Scene, load_scene
+
+__all__ = ["DetectParams", "Prepared", "Detection", "prepare", "match_and_pose", "detect",
+           "footprints_of"]
+
+
+@dataclass(frozen=True)
+class DetectParams:
+    """Every parameter of :func:`detect`; nested stages keep their own dataclasses."""
+
+    quality: str = "auto"
+    """Quality source: auto (network if a checkpoint exists), network or analytic."""
+    checkpoint: str | None = None
+    """Network checkpoint path (default: the shipped one)."""
+    px_per_mm: float | None = None
+    """Footprint scale override (pixels per mm); default fx / median measured depth."""
+    rotation_step_deg: float = 5.0
+    """Yaw resolution of the footprint search (degrees)."""
+    edge_sigma: float = 0.15
+    """F_Std at which the edge-wrapping penalty halves a score; 0 disables the penalty."""
+    footprint_preference: float = 0.1
+    """Exponent of the (area / largest area) weight that favours larger footprints."""
+    per_cup: bool = False
+    """Score a footprint by its worst cup instead of its mean."""
+    max_side_px: int | None = None
+    """Resample the scene so that its longer side is at most this (pixels); None = as captured."""
+    preprocess: PreprocessParams = PreprocessParams()
+    geometry: GeometryParams = GeometryParams()
+    poses: PoseParams = PoseParams()
+
+    def replace(self, **overrides: Any) -> "DetectParams":
+        """A copy with fields replaced; names of nested fields (``top_k``...) are found too."""
+        top = {f.name for f in dataclasses.fields(self)}
+        direct = {k: v for k, v in overrides.items() if k in top}
+        nested: dict[str, dict[str, Any]] = {}
+        for k, v in overrides.items():
+            if k in top:
+                continue
+            for sub in ("preprocess", "geometry", "poses"):
+                if k in {f.name for f in dataclasses.fields(getattr(self, sub))}:
+                    nested.setdefault(sub, {})[k] = v
+                    break
+            else:
+                raise StudioError("unknown detection parameter", field=k)
+        for sub, kw in nested.items():
+            direct[sub] = dataclasses.replace(getattr(self, sub), **kw)
+        return dataclasses.replace(self, **direct)
+
+
+@dataclass
+class Prepared:
+    """Scene-dependent results: pre-processed depth, geometry and the quality map Q."""
+
+    scene: Scene
+    prep: Preprocessed
+    geometry: Geometry
+    quality: np.ndarray
+    """Q (H, W) float32 in [0, 1]."""
+    quality_source: str
+    messages: list[str] = field(default_factory=list)
+    timings_ms: dict[str, float] = field(default_factory=dict)
+    resize_factor: float = 1.0
+    """Working size / captured size (1 unless ``max_side_px`` resampled the scene)."""
+
+    @property
+    def px_per_mm(self) -> float:
+        """Automatic footprint scale fx / working depth (pixels per mm)."""
+        return self.geometry.px_per_mm
+
+
+@dataclass
+class Detection:
+    """The output of :func:`detect`: grasps plus every intermediate map."""
+
+    grasps: list[Grasp]
+    prepared: Prepared
+    match: MatchResult
+    params: DetectParams
+    timings_ms: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def messages(self) -> list[str]:
+        """Notes on what the pipeline chose (quality source, fallbacks)."""
+        return self.prepared.messages
+
+    def to_json(self) -> list[dict[str, Any]]:
+        """The grasp list of DESIGN.md (sorted by score)."""
+        return [g.to_dict() for g in self.grasps]
+
+    def write_json(self, path: str | os.PathLike[str]) -> Path:
+        """Write the grasp list to ``path`` atomically."""
+        from .scene_io import _atomic_write_bytes
+
+        p = Path(path)
+        _atomic_write_bytes(p, (json.dumps(self.to_json(), indent=2) + "\n").encode())
+        return p
+
+
+def _fit_size(scene: Scene, max_side_px: int | None) -> Scene:
+    """The scene resampled so that its longer side is at most ``max_side_px``."""
+    if max_side_px is None:
+        return scene
+    h, w = scene.shape
+    f = max_side_px / max(h, w)
+    if f >= 1:
+        return scene
+    return scene.resized(max(1, round(w * f)), max(1, round(h * f)))
+
+
+def prepare(scene: Scene, params: DetectParams = DetectParams(), quality_source=None) -> Prepared:
+    """Pre-process depth, compute geometry and Q for a scene (footprint independent)."""
+    t0 = time.perf_counter()
+    captured_w = scene.shape[1]
+    scene = _fit_size(scene, params.max_side_px)
+    prep = preprocess_depth(scene.depth_m, params.preprocess)
+    t1 = time.perf_counter()
+    geometry = compute_geometry(prep.depth_m, scene.intrinsics, prep.working_depth_m,
+                                params.geometry)
+    t2 = time.perf_counter()
+    messages = []
+    if quality_source is None:
+        quality_source, msg = get_quality_source(params.quality, params.checkpoint)
+        messages.append(msg)
+    q = np.asarray(quality_source.predict(QualityInputs(scene, prep, geometry)), np.float32)
+    if q.shape != scene.shape:
+        raise StudioError("quality source returned a map of the wrong size", field="quality",
+                          expected=scene.shape, actual=q.shape)
+    t3 = time.perf_counter()
+    return Prepared(scene, prep, geometry, np.clip(np.nan_to_num(q), 0, 1), quality_source.name,
+                    messages, {"preprocess": (t1 - t0) * 1e3, "geometry": (t2 - t1) * 1e3,
+                               "quality": (t3 - t2) * 1e3}, scene.shape[1] / captured_w)
+
+
+def footprints_of(grippers: Sequence[Gripper | Footprint]) -> list[Footprint]:
+    """Every footprint (gripper x activation group) of a list of grippers or footprints."""
+    out: list[Footprint] = []
+    for g in grippers:
+        out.extend(g.footprints() if isinstance(g, Gripper) else [g])
+    if not out:
+        raise StudioError("no grippers given", field="grippers")
+    return out
+
+
+def match_params(prepared: Prepared, params: DetectParams) -> MatchParams:
+    """Matching parameters for a prepared scene (automatic scale unless overridden)."""
+    if params.px_per_mm is None:
+        scale = prepared.px_per_mm
+    else:  # the override is given at the captured resolution
+        scale = params.px_per_mm * prepared.resize_factor
+    return MatchParams(px_per_mm=float(scale), rotation_step_deg=params.rotation_step_deg,
+                       edge_sigma=params.edge_sigma,
+                       footprint_preference=params.footprint_preference, per_cup=params.per_cup)
+
+
+def match_and_pose(
+    prepared: Prepared, grippers: Sequence[Gripper | Footprint], params: DetectParams = DetectParams()
+) -> Detection:
+    """Footprint matching and pixel-to-pose on a prepared scene."""
+    t0 = time.perf_counter()
+    mp = match_params(prepared, params)
+    match = match_footprints(prepared.quality, prepared.geometry.normals, footprints_of(grippers), mp)
+    t1 = time.perf_counter()
+    grasps = grasps_from_matches(match, prepared.quality, prepared.geometry.points_m,
+                                 prepared.geometry.normals, prepared.prep.measured, params.poses)
+    t2 = time.perf_counter()
+    timings = dict(prepared.timings_ms)
+    timings.update({"matching": (t1 - t0) * 1e3, "poses": (t2 - t1) * 1e3})
+    return Detection(grasps, prepared, match, params, timings)
+
+
+def detect(
+    scene: Scene | str | os.PathLike[str],
+    grippers: Sequence[Gripper | Footprint] | str | os.PathLike[str] | None = None,
+    params: DetectParams | None = None,
+    **overrides: Any,
+) -> Detection:
+    """Grasps for a scene (object or folder) with grippers (list, folder/file, or the library).
+
+    Keyword overrides name any :class:`DetectParams` field or nested field, e.g.
+    ``detect(path, top_k=5, quality="analytic", per_cup=True)``.
+    """
+    p = (params or DetectParams()).replace(**overrides) if overrides else (params or DetectParams())
+    sc = scene if isinstance(scene, Scene) else load_scene(scene)
+    if grippers is None or isinstance(grippers, (str, os.PathLike)):
+        grippers = load_library(grippers)
+    t0 = time.perf_counter()
+    det = match_and_pose(prepare(sc, p), grippers, p)
+    det.timings_ms["total"] = (time.perf_counter() - t0) * 1e3
+    return det
+
+

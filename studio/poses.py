@@ -1,0 +1,262 @@
+"""Pixel to pose (paper Sec. V-B): cluster the graspable areas, pick one pixel per cluster near
+its centre with the highest O_Q, and build 6-DoF tool poses; sorted by score, top k.
+
+Camera frame = OpenCV (x right, y down, z forward), metres. Tool frame: z = approach direction
+(-normal, into the surface), x = the footprint's x axis after yaw, y = z cross x.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any, Sequence
+
+import cv2
+import numpy as np
+
+from .errors import StudioError
+from .footprints import Footprint, cup_offset_px
+from .matching import MatchResult
+
+__all__ = [
+    "PoseParams",
+    "Grasp",
+    "depth_steps",
+    "cluster_graspable",
+    "select_grasp_pixels",
+    "tool_rotation",
+    "rotation_to_quaternion",
+    "quaternion_to_rotation",
+    "grasps_from_matches",
+]
+
+
+@dataclass(frozen=True)
+class PoseParams:
+    """Parameters of clustering and grasp selection."""
+
+    top_k: int = 20
+    """Number of grasps returned (best first)."""
+    cluster_quality: float = 0.5
+    """Pixels with Q at or above this form the graspable areas that are clustered (0..1)."""
+    min_cluster_area_mm2: float = 150.0
+    """Graspable areas smaller than this are ignored (mm^2 at the working depth)."""
+    centre_fraction: float = 0.35
+    """Candidates lie within this fraction of the cluster's equivalent radius of its centre."""
+    min_score: float = 0.05
+    """Grasps with O_Q below this are dropped (0..1)."""
+    split_mm: float = 1.5
+    """Radius of the opening that cuts thin bridges between clusters (mm)."""
+    depth_step_mm: float = 4.0
+    """Depth steps above this split clusters: cuts between stacked or touching objects (mm)."""
+
+    def validate(self) -> None:
+        """Raise StudioError on out-of-range values."""
+        if not 1 <= int(self.top_k) <= 1000:
+            raise StudioError("out of range", field="top_k", expected="1..1000", actual=self.top_k)
+        for name in ("cluster_quality", "centre_fraction", "min_score"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and 0 <= v <= 1):
+                raise StudioError("out of range", field=name, expected="0..1", actual=v)
+
+
+@dataclass
+class Grasp:
+    """One grasp (DESIGN.md 'Grasp output'): pose in the camera frame plus what to activate."""
+
+    position: list[float]
+    """Tool origin P(u, v) in the camera frame (metres)."""
+    quaternion: list[float]
+    """Tool orientation (x, y, z, w) in the camera frame."""
+    pixel: list[int]
+    """(u, v) of the grasp in the image."""
+    gripper: str
+    activation_group: str
+    cups: list[str]
+    """Ids of the active cups."""
+    yaw_deg: float
+    score: float
+    """O_Q at the pixel."""
+    quality: float
+    """Q at the pixel."""
+    cluster: int = -1
+    """Graspable-area label the grasp was chosen from."""
+    cup_pixels: list[list[int]] = field(default_factory=list)
+    """(u, v) of each active cup centre, in the order of ``cups``."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready mapping."""
+        return asdict(self)
+
+    @property
+    def rotation(self) -> np.ndarray:
+        """3x3 rotation of the tool frame in the camera frame."""
+        return quaternion_to_rotation(np.asarray(self.quaternion))
+
+
+def depth_steps(depth_m: np.ndarray, px_per_mm: float, step_mm: float) -> np.ndarray:
+    """Pixels at a depth discontinuity (bool, H x W).
+
+    A step is a second difference |z[i-1] - 2 z[i] + z[i+1]| above ``step_mm`` along rows or
+    columns of the lightly smoothed depth: zero on planes however steep, about the step height
+    at an edge between stacked or touching objects.
+    """
+    z = cv2.GaussianBlur(depth_m.astype(np.float32) * 1000.0, (0, 0), 1.0)
+    edge = np.zeros(z.shape, bool)
+    edge[:, 1:-1] = np.abs(z[:, 2:] - 2 * z[:, 1:-1] + z[:, :-2]) > step_mm
+    edge[1:-1, :] |= np.abs(z[2:, :] - 2 * z[1:-1, :] + z[:-2, :]) > step_mm
+    return edge
+
+
+def cluster_graspable(
+    quality: np.ndarray, px_per_mm: float, params: PoseParams, depth_m: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Label graspable areas: (labels (H, W) int32, stats (n, 5), distance to area border px).
+
+    Graspable = Q >= cluster_quality, cut at depth discontinuities when ``depth_m`` is given.
+    """
+    mask = quality >= params.cluster_quality
+    if depth_m is not None:
+        mask &= ~depth_steps(depth_m, px_per_mm, params.depth_step_mm)
+    mask = mask.astype(np.uint8)
+    r = int(round(params.split_mm * px_per_mm))
+    if r >= 1:
+        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+        mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, k)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    min_area = params.min_cluster_area_mm2 * px_per_mm * px_per_mm
+    small = stats[:, cv2.CC_STAT_AREA] < min_area
+    small[0] = True
+    labels = np.where(small[labels], 0, labels).astype(np.int32)
+    dist = cv2.distanceTransform(mask, cv2.DIST_L2, 3)
+    return labels, stats, dist
+
+
+def select_grasp_pixels(
+    labels: np.ndarray, stats: np.ndarray, dist: np.ndarray, o_q: np.ndarray,
+    measured: np.ndarray, params: PoseParams,
+) -> list[tuple[int, int, int]]:
+    """Per cluster, the measured pixel near its centre with the highest O_Q: [(v, u, label)].
+
+    The centre is the cluster pixel farthest from the cluster's border; candidates lie within
+    ``centre_fraction`` of the equivalent radius sqrt(area / pi) of it (at least 2 px).
+    """
+    picks = []
+    for k in range(1, stats.shape[0]):
+        x0, y0, w, h, area = (int(s) for s in stats[k])
+        if area == 0:
+            continue
+        sl = (slice(y0, y0 + h), slice(x0, x0 + w))
+        inside = labels[sl] == k
+        if not inside.any():
+            continue
+        d = np.where(inside, dist[sl], -1.0)
+        cy, cx = np.unravel_index(int(np.argmax(d)), d.shape)
+        rad = max(2.0, params.centre_fraction * math.sqrt(inside.sum() / math.pi))
+        yy, xx = np.mgrid[0:h, 0:w]
+        near = inside & ((yy - cy) ** 2 + (xx - cx) ** 2 <= rad * rad)
+        cand = near & measured[sl]
+        if not cand.any():
+            cand = inside & measured[sl]
+            if not cand.any():
+                continue
+        score = np.where(cand, o_q[sl], -1.0)
+        v, u = np.unravel_index(int(np.argmax(score)), score.shape)
+        picks.append((int(v + y0), int(u + x0), k))
+    return picks
+
+
+def tool_rotation(normal: np.ndarray, yaw_deg: float) -> np.ndarray:
+    """Tool rotation [x y z] in the camera frame: z = -normal, x = image yaw direction on the plane."""
+    z = -np.asarray(normal, np.float64)
+    nz = np.linalg.norm(z)
+    z = z / nz if nz > 1e-9 else np.array([0.0, 0.0, 1.0])
+    if z[2] < 0:  # approach must point away from the camera
+        z = -z
+    yaw = math.radians(yaw_deg)
+    d = np.array([math.cos(yaw), math.sin(yaw), 0.0])
+    x = d - (d @ z) * z
+    if np.linalg.norm(x) < 1e-6:  # surface seen edge-on along the yaw direction
+        d = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
+        x = np.cross(d, z)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    return np.stack([x, y, z], axis=1)
+
+
+def rotation_to_quaternion(R: np.ndarray) -> np.ndarray:
+    """Unit quaternion (x, y, z, w) of a 3x3 rotation matrix (w >= 0)."""
+    m = np.asarray(R, np.float64)
+    tr = m[0, 0] + m[1, 1] + m[2, 2]
+    if tr > 0:
+        s = math.sqrt(tr + 1.0) * 2
+        q = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s]
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        s = math.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) * 2
+        q = [0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s]
+    elif m[1, 1] > m[2, 2]:
+        s = math.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2]) * 2
+        q = [(m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s]
+    else:
+        s = math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2
+        q = [(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s]
+    qa = np.array(q)
+    qa /= np.linalg.norm(qa)
+    return -qa if qa[3] < 0 else qa
+
+
+def quaternion_to_rotation(q: np.ndarray) -> np.ndarray:
+    """3x3 rotation of a quaternion (x, y, z, w)."""
+    x, y, z, w = np.asarray(q, np.float64) / np.linalg.norm(q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def grasps_from_matches(
+    match: MatchResult,
+    quality: np.ndarray,
+    points_m: np.ndarray,
+    normals: np.ndarray,
+    measured: np.ndarray,
+    params: PoseParams,
+) -> list[Grasp]:
+    """Clustered, posed grasps sorted by score (best first), at most ``top_k``."""
+    params.validate()
+    px_per_mm = match.params.px_per_mm
+    labels, stats, dist = cluster_graspable(quality, px_per_mm, params, points_m[..., 2])
+    picks = select_grasp_pixels(labels, stats, dist, match.o_q, measured, params)
+    grasps = []
+    for v, u, k in picks:
+        score = float(match.o_q[v, u])
+        if score < params.min_score:
+            continue
+        fp: Footprint = match.footprints[int(match.o_type[v, u])]
+        yaw = match.yaw_deg_at(v, u)
+        R = tool_rotation(normals[v, u], yaw)
+        cup_px = []
+        for c in fp.cups:
+            dy, dx = cup_offset_px(c, px_per_mm, math.radians(yaw))
+            cup_px.append([u + dx, v + dy])
+        grasps.append(Grasp(
+            position=[float(x) for x in points_m[v, u]],
+            quaternion=[float(x) for x in rotation_to_quaternion(R)],
+            pixel=[u, v],
+            gripper=fp.gripper.name,
+            activation_group=fp.group,
+            cups=[c.id for c in fp.cups],
+            yaw_deg=float(yaw),
+            score=score,
+            quality=float(quality[v, u]),
+            cluster=int(k),
+            cup_pixels=cup_px,
+        ))
+    grasps.sort(key=lambda g: -g.score)
+    return grasps[: int(params.top_k)]
+
+
+def grasps_to_json(grasps: Sequence[Grasp]) -> list[dict[str, Any]]:
+    """The grasp list as written by ``studio detect`` (sorted by score)."""
+    return [g.to_dict() for g in grasps]

@@ -1,0 +1,149 @@
+"""Pre-processing of raw depth (paper Sec. IV-A): range check, hole filling, outlier removal.
+
+All depths are metres, float32, shape (H, W); 0, NaN and inf mean "no measurement".
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .errors import StudioError
+
+__all__ = [
+    "PreprocessParams",
+    "Preprocessed",
+    "valid_depth_mask",
+    "fill_holes",
+    "find_outliers",
+    "large_hole_mask",
+    "preprocess_depth",
+]
+
+
+@dataclass(frozen=True)
+class PreprocessParams:
+    """Parameters of depth pre-processing."""
+
+    min_depth_m: float = 0.05
+    """Depths nearer than this are sensor artefacts (metres)."""
+    max_depth_m: float = 10.0
+    """Depths farther than this are spikes (metres)."""
+    max_depth_over_median: float = 3.0
+    """Depths above this multiple of the median valid depth are spikes (unitless)."""
+    outlier_window_px: int = 5
+    """Side of the median window used to find outlier pixels (3 or 5 pixels)."""
+    outlier_abs_m: float = 0.015
+    """A pixel farther than this from its neighbourhood median is an outlier (metres) ..."""
+    outlier_rel: float = 0.02
+    """... or farther than this fraction of its depth, whichever is larger (unitless)."""
+    large_hole_px: int = 3
+    """Holes that survive an opening with a disc of this radius are 'large' (pixels): their
+    filled depth is an interpolation, not a measurement, and gets no grasp quality."""
+
+
+@dataclass(frozen=True)
+class Preprocessed:
+    """Result of :func:`preprocess_depth`. Shapes (H, W)."""
+
+    depth_m: np.ndarray
+    """Filled, outlier-free depth (metres, float32, > 0 everywhere)."""
+    measured: np.ndarray
+    """Pixels whose depth is a sensor measurement that passed the outlier test (bool)."""
+    outliers: np.ndarray
+    """Pixels that had a depth value but were removed as spikes or outliers (bool)."""
+    large_holes: np.ndarray
+    """Unmeasured pixels inside large holes (bool): no grasp quality there."""
+
+    @property
+    def working_depth_m(self) -> float:
+        """Median measured depth (metres): sets the footprint scale px/mm = fx / z."""
+        return float(np.median(self.depth_m[self.measured]))
+
+
+def valid_depth_mask(depth_m: np.ndarray, params: PreprocessParams = PreprocessParams()) -> np.ndarray:
+    """Pixels with a finite depth inside the plausible range (H, W) bool."""
+    d = np.asarray(depth_m)
+    finite = np.isfinite(d) & (d > 0)
+    valid = finite & (d >= params.min_depth_m) & (d <= params.max_depth_m)
+    if valid.any():
+        median = float(np.median(d[valid]))
+        valid &= d <= params.max_depth_over_median * median
+    return valid
+
+
+def fill_holes(depth_m: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """Fill invalid pixels by pull-push interpolation over an image pyramid (metres, float32).
+
+    Valid pixels keep their value exactly; each hole takes the weighted mean of the valid depth
+    at the finest pyramid level where its neighbourhood holds any, bilinearly upsampled.
+    """
+    if depth_m.shape != valid.shape:
+        raise StudioError("depth and mask shapes differ", expected=depth_m.shape, actual=valid.shape)
+    if not valid.any():
+        raise StudioError("depth has no valid measurement to fill holes from")
+    w0 = valid.astype(np.float32)
+    d0 = np.where(valid, depth_m, 0).astype(np.float32)
+    sums, weights = [d0], [w0]
+    while min(sums[-1].shape) > 1 and (weights[-1] <= 0).any():
+        h, w = sums[-1].shape
+        size = (max(1, (w + 1) // 2), max(1, (h + 1) // 2))
+        # INTER_AREA halves by averaging; multiply by 4 to keep sums (factor cancels in d/w).
+        sums.append(cv2.resize(sums[-1], size, interpolation=cv2.INTER_AREA))
+        weights.append(cv2.resize(weights[-1], size, interpolation=cv2.INTER_AREA))
+    value = np.where(weights[-1] > 0, sums[-1] / np.maximum(weights[-1], 1e-12), 0).astype(np.float32)
+    if not (weights[-1] > 0).all():  # pyramid top still has holes: use the global mean there
+        value[weights[-1] <= 0] = float(d0[valid].mean())
+    for s, w in zip(reversed(sums[:-1]), reversed(weights[:-1])):
+        up = cv2.resize(value, (s.shape[1], s.shape[0]), interpolation=cv2.INTER_LINEAR)
+        value = np.where(w > 0, s / np.maximum(w, 1e-12), up).astype(np.float32)
+    return np.where(valid, depth_m, value).astype(np.float32)
+
+
+def find_outliers(
+    depth_m: np.ndarray, filled_m: np.ndarray, valid: np.ndarray, params: PreprocessParams
+) -> np.ndarray:
+    """Valid pixels far from the median of their (hole-filled) neighbourhood (H, W) bool."""
+    k = int(params.outlier_window_px)
+    if k not in (3, 5):
+        raise StudioError("median window must be 3 or 5 pixels", field="outlier_window_px",
+                          expected="3 or 5", actual=k)
+    med = cv2.medianBlur(filled_m.astype(np.float32), k)
+    tol = np.maximum(params.outlier_abs_m, params.outlier_rel * med)
+    return valid & (np.abs(depth_m - med) > tol)
+
+
+def large_hole_mask(measured: np.ndarray, radius_px: int) -> np.ndarray:
+    """Unmeasured pixels that belong to holes wider than a disc of ``radius_px`` (H, W) bool."""
+    holes = (~measured).astype(np.uint8)
+    if radius_px <= 0:
+        return holes.astype(bool)
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius_px + 1, 2 * radius_px + 1))
+    return cv2.morphologyEx(holes, cv2.MORPH_OPEN, k).astype(bool)
+
+
+def preprocess_depth(depth_m: np.ndarray, params: PreprocessParams = PreprocessParams()) -> Preprocessed:
+    """Range check, fill holes, remove outliers, refill: the depth every later stage uses."""
+    d = np.asarray(depth_m, dtype=np.float32)
+    if d.ndim != 2:
+        raise StudioError("depth must be a 2-D array (H, W)", actual=f"shape {d.shape}")
+    in_range = valid_depth_mask(d, params)
+    if not in_range.any():
+        raise StudioError("depth has no valid measurement in range",
+                          expected=f"{params.min_depth_m}..{params.max_depth_m} m")
+    d = np.where(in_range, d, 0).astype(np.float32)
+    first = fill_holes(d, in_range)
+    outliers = find_outliers(d, first, in_range, params)
+    measured = in_range & ~outliers
+    if not measured.any():
+        raise StudioError("every depth pixel was rejected as an outlier")
+    filled = fill_holes(np.where(measured, d, 0).astype(np.float32), measured)
+    had_value = np.isfinite(depth_m) & (np.asarray(depth_m) > 0)
+    return Preprocessed(
+        depth_m=filled,
+        measured=measured,
+        outliers=had_value & ~measured,
+        large_holes=large_hole_mask(measured, params.large_hole_px),
+    )

@@ -1,0 +1,189 @@
+"""Analytic grasp quality: Q = (1 - S_Std) on the foreground, 0 on the bin and in large holes.
+
+The foreground comes from depth background subtraction against ``background_depth.png`` when the
+scene has one, otherwise from removing the dominant bin floor plane and the bin walls.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ..preprocessing import fill_holes, large_hole_mask, valid_depth_mask
+from .base import QualityInputs
+
+__all__ = [
+    "ForegroundParams",
+    "AnalyticQuality",
+    "foreground_from_background",
+    "foreground_from_planes",
+    "foreground_mask",
+]
+
+
+@dataclass(frozen=True)
+class ForegroundParams:
+    """How objects are told apart from the bin."""
+
+    background_threshold_m: float = 0.015
+    """A pixel is foreground if it is this much nearer than the empty bin (metres)."""
+    background_margin_px: int = 5
+    """The empty-bin depth is min-filtered over this radius (pixels) against small shifts."""
+    plane_distance_m: float = 0.008
+    """RANSAC inlier distance for the floor and wall planes (metres)."""
+    min_plane_fraction: float = 0.04
+    """Planes with fewer inliers than this fraction of measured points are not bin parts."""
+    wall_angle_deg: float = 50.0
+    """A plane tilted more than this from the floor is a wall candidate (degrees)."""
+    max_floor_fraction: float = 0.7
+    """If the 'floor' holds more than this fraction of points it is a layer of objects."""
+    erode_px: int = 2
+    """Erosion of the foreground (pixels): keeps cups off the rims of the mask."""
+    min_blob_px: int = 30
+    """Foreground blobs smaller than this are dropped (pixels)."""
+
+
+def foreground_from_background(
+    depth_m: np.ndarray, background_m: np.ndarray, threshold_m: float, margin_px: int
+) -> np.ndarray:
+    """Pixels nearer than the empty bin by more than ``threshold_m`` (bool, H x W).
+
+    The empty-bin depth is hole-filled, then min-filtered over a disc of ``margin_px``: a small
+    shift between the two recordings (handles, rims) then never looks like an object. Where the
+    empty bin has a large hole there is nothing to compare with: no foreground.
+    """
+    bg_valid = valid_depth_mask(background_m)
+    if not bg_valid.any():
+        return np.zeros(depth_m.shape, bool)
+    bg = fill_holes(np.where(bg_valid, background_m, 0).astype(np.float32), bg_valid)
+    if margin_px > 0:
+        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin_px + 1, 2 * margin_px + 1))
+        bg = cv2.erode(bg, k, borderType=cv2.BORDER_REPLICATE)
+    return ((bg - depth_m) > threshold_m) & ~large_hole_mask(bg_valid, 3)
+
+
+def _fit_planes(points: np.ndarray, params: ForegroundParams, rng_seed: int = 0):
+    """Up to four dominant planes of an (N, 3) cloud by sequential RANSAC: (n, d, inlier idx)."""
+    import open3d as o3d
+
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points.astype(np.float64)))
+    remaining = np.arange(len(points))
+    planes = []
+    o3d.utility.random.seed(rng_seed)
+    for _ in range(4):
+        if len(remaining) < 100:
+            break
+        sub = pcd.select_by_index(remaining)
+        model, inl = sub.segment_plane(params.plane_distance_m, 3, 200)
+        inl = np.asarray(inl)
+        if len(inl) < params.min_plane_fraction * len(points):
+            break
+        n = np.asarray(model[:3], np.float64)
+        norm = np.linalg.norm(n)
+        n, d = n / norm, model[3] / norm
+        if d < 0:  # orient the normal towards the camera: n . p + d = 0 with d > 0
+            n, d = -n, -d
+        planes.append((n, d, remaining[inl]))
+        remaining = np.delete(remaining, inl)
+    return planes
+
+
+def _plane_pixels(points_m: np.ndarray, normals: np.ndarray, n: np.ndarray, d: float,
+                  tol_m: float, max_angle_deg: float = 25.0) -> np.ndarray:
+    """Pixels on a plane (n . p + d = 0): within ``tol_m`` and with a normal within the angle."""
+    dist = np.abs(points_m @ n + d)
+    agree = np.abs(normals @ n) > np.cos(np.radians(max_angle_deg))
+    return (dist < tol_m) & agree
+
+
+def _border_components(mask: np.ndarray, min_px: int) -> np.ndarray:
+    """Connected parts of ``mask`` that touch the image border and have at least ``min_px``."""
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    h, w = mask.shape
+    x0, y0 = stats[:, cv2.CC_STAT_LEFT], stats[:, cv2.CC_STAT_TOP]
+    x1, y1 = x0 + stats[:, cv2.CC_STAT_WIDTH], y0 + stats[:, cv2.CC_STAT_HEIGHT]
+    m = max(2, int(0.02 * min(h, w)))
+    touches = (x0 <= m) | (y0 <= m) | (x1 >= w - m) | (y1 >= h - m)
+    keep = touches & (stats[:, cv2.CC_STAT_AREA] >= min_px)
+    keep[0] = False
+    return keep[labels]
+
+
+def foreground_from_planes(
+    points_m: np.ndarray, normals: np.ndarray, trusted: np.ndarray, params: ForegroundParams
+) -> np.ndarray:
+    """Foreground without an empty-bin image: everything but the bin floor and the bin walls.
+
+    Planes come from sequential RANSAC. The floor is the largest plane with almost no points
+    behind it (unless it covers more than ``max_floor_fraction`` of the view: then it is a packed
+    layer of objects); walls are planes tilted by more than ``wall_angle_deg`` from the floor
+    whose pixels form a large region touching the image border. A pixel belongs to a plane if
+    it is near it and its normal agrees, so objects merely coplanar elsewhere are kept.
+    ``trusted`` marks pixels whose (hole-filled) depth is usable: outside large holes.
+    """
+    h, w = trusted.shape
+    idx = np.flatnonzero(trusted)
+    rng = np.random.default_rng(0)
+    sample = idx if len(idx) <= 40000 else rng.choice(idx, 40000, replace=False)
+    pts = points_m.reshape(-1, 3)[sample]
+    planes = _fit_planes(pts, params)
+    fg = trusted.copy()
+    floor = next(((n, d, inl) for n, d, inl in planes
+                  if ((pts @ n + d) < -3 * params.plane_distance_m).mean() < 0.02), None)
+    if floor is None:
+        return fg
+    n_f, d_f, inl_f = floor
+    tol = 2 * params.plane_distance_m
+    on_floor = _plane_pixels(points_m, normals, n_f, d_f, tol)
+    if (on_floor & trusted).sum() > params.max_floor_fraction * trusted.sum():
+        return fg  # a packed layer of objects, not an empty floor
+    fg &= ~on_floor & ((points_m @ n_f + d_f) > -tol)
+    cos_wall = np.cos(np.radians(params.wall_angle_deg))
+    min_px = int(params.min_plane_fraction * trusted.sum())
+    for n, d, _ in planes:
+        if n is n_f or abs(float(n @ n_f)) > cos_wall:
+            continue
+        fg &= ~_border_components(_plane_pixels(points_m, normals, n, d, tol) & trusted, min_px)
+    return fg
+
+
+def _clean_mask(mask: np.ndarray, erode_px: int, min_blob_px: int) -> np.ndarray:
+    """Erode a mask and drop blobs smaller than ``min_blob_px`` pixels."""
+    m = mask.astype(np.uint8)
+    if erode_px > 0:
+        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * erode_px + 1, 2 * erode_px + 1))
+        m = cv2.erode(m, k)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=4)
+    keep = stats[:, cv2.CC_STAT_AREA] >= min_blob_px
+    keep[0] = False
+    return keep[labels]
+
+
+def foreground_mask(inputs: QualityInputs, params: ForegroundParams = ForegroundParams()) -> tuple[np.ndarray, str]:
+    """Object pixels (H, W) bool and the method used ("background" or "planes")."""
+    scene, prep = inputs.scene, inputs.prep
+    if scene.background_depth_m is not None:
+        raw = foreground_from_background(prep.depth_m, scene.background_depth_m,
+                                         params.background_threshold_m, params.background_margin_px)
+        method = "background"
+    else:
+        raw = foreground_from_planes(inputs.geometry.points_m, inputs.geometry.normals,
+                                     ~prep.large_holes, params)
+        method = "planes"
+    return _clean_mask(raw, params.erode_px, params.min_blob_px), method
+
+
+@dataclass
+class AnalyticQuality:
+    """Q = (1 - S_Std) * foreground, 0 in large holes (no learning)."""
+
+    params: ForegroundParams = ForegroundParams()
+    name: str = "analytic"
+
+    def predict(self, inputs: QualityInputs) -> np.ndarray:
+        """Q (H, W) float32 in [0, 1]."""
+        fg, _ = foreground_mask(inputs, self.params)
+        q = (1.0 - inputs.geometry.s_std) * fg * ~inputs.prep.large_holes
+        return q.astype(np.float32)

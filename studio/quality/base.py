@@ -1,0 +1,76 @@
+"""The quality-source interface and the registry that picks analytic or network Q."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from ..errors import StudioError
+from ..geometry import Geometry
+from ..preprocessing import Preprocessed
+from ..scene_io import Scene
+
+__all__ = ["QualityInputs", "QualitySource", "get_quality_source", "available_sources"]
+
+
+@dataclass(frozen=True)
+class QualityInputs:
+    """Everything a quality source may use, computed once per scene. Shapes (H, W[, 3])."""
+
+    scene: Scene
+    prep: Preprocessed
+    geometry: Geometry
+
+    @property
+    def gray(self) -> np.ndarray | None:
+        """Grayscale image in [0, 1], or None for depth-only scenes."""
+        return self.scene.gray
+
+
+@runtime_checkable
+class QualitySource(Protocol):
+    """Anything that maps a scene's inputs to a pixel-wise grasp quality Q in [0, 1]."""
+
+    name: str
+
+    def predict(self, inputs: QualityInputs) -> np.ndarray:
+        """Q (H, W) float32 in [0, 1]."""
+        ...
+
+
+def available_sources() -> tuple[str, ...]:
+    """Names accepted by :func:`get_quality_source`."""
+    return ("auto", "network", "analytic")
+
+
+def get_quality_source(
+    name: str = "auto", checkpoint: str | Path | None = None
+) -> tuple[QualitySource, str]:
+    """The quality source called ``name`` and a one-line message on what was chosen and why.
+
+    "auto" uses the network when its checkpoint exists (the shipped one unless ``checkpoint``
+    names another) and falls back to the analytic Q otherwise; "network" raises if it cannot
+    load; "analytic" always works.
+    """
+    from .analytic import AnalyticQuality
+
+    if name not in available_sources():
+        raise StudioError("unknown quality source", field="quality",
+                          expected=" | ".join(available_sources()), actual=name)
+    if name == "analytic":
+        return AnalyticQuality(), "quality: analytic (1 - S_Std on the foreground)"
+    try:
+        from .network import NetworkQuality, default_checkpoint
+    except ImportError as exc:  # network module not installed in this build
+        if name == "network":
+            raise StudioError(f"the quality network is unavailable: {exc}", field="quality") from exc
+        return AnalyticQuality(), "quality: analytic (network module unavailable)"
+    path = Path(checkpoint) if checkpoint is not None else default_checkpoint()
+    if path is None or not path.is_file():
+        if name == "network":
+            raise StudioError("no network checkpoint found", file=path, field="quality")
+        return AnalyticQuality(), f"quality: analytic (no network checkpoint at {path})"
+    return NetworkQuality.load(path), f"quality: network ({path.name})"
