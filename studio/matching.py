@@ -182,6 +182,16 @@ def _reach_px(channels: Sequence[Channel]) -> int:
     return max(max(abs(c.dy) + c.half[0], abs(c.dx) + c.half[1]) for ch in channels for c in ch.cups)
 
 
+def _check_reach(channels: Sequence[Channel], shape: tuple[int, int]) -> int:
+    """Footprint reach in pixels; refuse footprints larger than the image at this scale."""
+    reach = _reach_px(channels)
+    if 2 * reach + 1 > 2 * max(shape):
+        raise StudioError("footprint larger than the image at this scale (check px_per_mm)",
+                          field="px_per_mm", expected=f"footprint <= {2 * max(shape)} px across",
+                          actual=f"{2 * reach + 1} px")
+    return reach
+
+
 def _check_inputs(quality: np.ndarray, normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Validate shapes and values: Q (H, W) in [0, 1], N (H, W, 3) finite."""
     q = np.asarray(quality, dtype=np.float32)
@@ -307,7 +317,7 @@ def match_footprints(
     q, n = _check_inputs(quality, normals)
     channels = plan_channels(footprints, params)
     h, w = q.shape
-    pad = _reach_px(channels) + 1
+    pad = _check_reach(channels, (h, w)) + 1
     x = np.zeros((4, h + 2 * pad, w + 2 * pad), np.float32)
     x[0, pad : pad + h, pad : pad + w] = q
     x[1:, pad : pad + h, pad : pad + w] = np.moveaxis(n, -1, 0)
@@ -385,7 +395,7 @@ def match_reference(
     q, n = _check_inputs(quality, normals)
     channels = plan_channels(footprints, params)
     h, w = q.shape
-    reach = _reach_px(channels)
+    reach = _check_reach(channels, (h, w))
     size = (_fast_len(h + 2 * reach + 1), _fast_len(w + 2 * reach + 1))
     planes = torch.from_numpy(np.concatenate([q[None], np.moveaxis(n, -1, 0)]).astype(np.float64))
     qplane = planes[:1]

@@ -94,18 +94,28 @@ class Grasp:
         return quaternion_to_rotation(np.asarray(self.quaternion))
 
 
-def depth_steps(depth_m: np.ndarray, px_per_mm: float, step_mm: float) -> np.ndarray:
-    """Pixels at a depth discontinuity (bool, H x W).
+_STEP_K = 3
+_STEP_GAIN = 0.824  # response of the k=3 second difference of a sigma=1 blurred unit step
 
-    A step is a second difference |z[i-1] - 2 z[i] + z[i+1]| above ``step_mm`` along rows or
-    columns of the lightly smoothed depth: zero on planes however steep, about the step height
-    at an edge between stacked or touching objects.
+
+def depth_steps(depth_m: np.ndarray, px_per_mm: float, step_mm: float) -> np.ndarray:
+    """Pixels at a depth discontinuity higher than ``step_mm`` (bool, H x W).
+
+    The measure is the second difference z[i-3] - 2 z[i] + z[i+3] along rows and columns of the
+    depth blurred with sigma = 1 px, divided by its response to a unit step: about the step
+    height at an edge between stacked or touching objects, zero on planes however steep.
+    ``px_per_mm`` is accepted for a future scale-aware window.
     """
+    k = _STEP_K
     z = cv2.GaussianBlur(depth_m.astype(np.float32) * 1000.0, (0, 0), 1.0)
+    thr = step_mm * _STEP_GAIN
     edge = np.zeros(z.shape, bool)
-    edge[:, 1:-1] = np.abs(z[:, 2:] - 2 * z[:, 1:-1] + z[:, :-2]) > step_mm
-    edge[1:-1, :] |= np.abs(z[2:, :] - 2 * z[1:-1, :] + z[:-2, :]) > step_mm
-    return edge
+    if z.shape[1] > 2 * k:
+        edge[:, k:-k] = np.abs(z[:, 2 * k:] - 2 * z[:, k:-k] + z[:, : -2 * k]) > thr
+    if z.shape[0] > 2 * k:
+        edge[k:-k, :] |= np.abs(z[2 * k:, :] - 2 * z[k:-k, :] + z[: -2 * k, :]) > thr
+    # the response peaks 1-2 px either side of the step: close the band across it
+    return cv2.dilate(edge.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
 
 
 def cluster_graspable(
@@ -138,8 +148,10 @@ def select_grasp_pixels(
 ) -> list[tuple[int, int, int]]:
     """Per cluster, the measured pixel near its centre with the highest O_Q: [(v, u, label)].
 
-    The centre is the cluster pixel farthest from the cluster's border; candidates lie within
-    ``centre_fraction`` of the equivalent radius sqrt(area / pi) of it (at least 2 px).
+    The centre is the middle of the cluster's deepest part (pixels at >= 90 % of the largest
+    distance to the cluster border: its centre point, or the middle of its ridge); candidates lie within
+    ``centre_fraction`` of the equivalent radius sqrt(area / pi) of it (at least 2 px); ties in
+    O_Q go to the candidate nearest the centre.
     """
     picks = []
     for k in range(1, stats.shape[0]):
@@ -151,9 +163,12 @@ def select_grasp_pixels(
         if not inside.any():
             continue
         d = np.where(inside, dist[sl], -1.0)
-        cy, cx = np.unravel_index(int(np.argmax(d)), d.shape)
-        rad = max(2.0, params.centre_fraction * math.sqrt(inside.sum() / math.pi))
         yy, xx = np.mgrid[0:h, 0:w]
+        ridge = d >= 0.9 * d.max()  # the deepest part of the area (a point, or a ridge)
+        my, mx = yy[ridge].mean(), xx[ridge].mean()
+        k_near = np.argmin(np.where(ridge, (yy - my) ** 2 + (xx - mx) ** 2, np.inf))
+        cy, cx = np.unravel_index(int(k_near), d.shape)
+        rad = max(2.0, params.centre_fraction * math.sqrt(inside.sum() / math.pi))
         near = inside & ((yy - cy) ** 2 + (xx - cx) ** 2 <= rad * rad)
         cand = near & measured[sl]
         if not cand.any():
@@ -161,7 +176,10 @@ def select_grasp_pixels(
             if not cand.any():
                 continue
         score = np.where(cand, o_q[sl], -1.0)
-        v, u = np.unravel_index(int(np.argmax(score)), score.shape)
+        # the best score; among (near) equal ones, the pixel nearest the centre
+        best = (score >= score.max() - 1e-6) & cand
+        d2 = np.where(best, (yy - cy) ** 2 + (xx - cx) ** 2, np.iinfo(np.int64).max)
+        v, u = np.unravel_index(int(np.argmin(d2)), d2.shape)
         picks.append((int(v + y0), int(u + x0), k))
     return picks
 

@@ -1,0 +1,152 @@
+"""Benchmarks that print figures: matching (fast path vs reference, same inputs, same run).
+
+The fast path runs in a fresh child process so that its peak resident memory is its own (the
+float64 FFT reference needs far more and runs in the parent afterwards).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import platform
+import resource
+import statistics
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["synthetic_inputs", "bench_matching", "machine_info"]
+
+
+def machine_info() -> dict[str, Any]:
+    """CPU model, core count and library versions, for the README tables."""
+    import torch
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "torch_threads": torch.get_num_threads(),
+            "torch": torch.__version__, "python": platform.python_version()}
+
+
+def synthetic_inputs(width: int, height: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """A bin-like Q (H, W) in [0, 1] and unit normals (H, W, 3) from a smooth random surface.
+
+    Smooth random height field (blobs of ~40 px) with creases, so that scores, penalties and
+    argmaxes vary over the image as in a real scene; deterministic for a seed.
+    """
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    h, w = height, width
+    z = cv2.GaussianBlur(rng.normal(size=(h, w)).astype(np.float32), (0, 0), 12) * 400.0
+    blocks = cv2.resize(rng.random((max(1, h // 80), max(1, w // 80))).astype(np.float32),
+                        (w, h), interpolation=cv2.INTER_NEAREST)
+    z = z + blocks * 20.0  # steps between blocks: creases and edges
+    gy, gx = np.gradient(z)
+    n = np.stack([gx, gy, -np.ones_like(z)], axis=-1)
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    spread = cv2.blur(n, (7, 7))
+    q = np.clip(np.linalg.norm(spread, axis=-1) ** 8, 0, 1)
+    q *= cv2.resize((rng.random((h // 40 + 1, w // 40 + 1)) > 0.25).astype(np.float32), (w, h),
+                    interpolation=cv2.INTER_NEAREST)
+    return q.astype(np.float32), n.astype(np.float32)
+
+
+def _footprints(path: str | None):
+    """The benchmark footprints: the linear 3-cup gripper's four activation groups."""
+    from .footprints import default_library_dir, load_gripper
+
+    g = load_gripper(path or default_library_dir() / "linear-3cup.yaml")
+    return g.footprints()
+
+
+def _fast_child(conn, width: int, height: int, px_per_mm: float, step: float, repeats: int,
+                out_path: str, footprint_file: str | None) -> None:
+    """Child process: time the fast path, save its maps, report times and peak RSS."""
+    from .matching import MatchParams, match_footprints
+
+    base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    q, n = synthetic_inputs(width, height)
+    fps = _footprints(footprint_file)
+    p = MatchParams(px_per_mm=px_per_mm, rotation_step_deg=step)
+    t0 = time.perf_counter()
+    res = match_footprints(q, n, fps, p)  # warm-up: compiles the fused kernels
+    warm = (time.perf_counter() - t0) * 1e3
+    times, parts = [], []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        res = match_footprints(q, n, fps, p)
+        times.append((time.perf_counter() - t0) * 1e3)
+        parts.append(res.timings_ms)
+    np.savez(out_path, o_q=res.o_q, o_type=res.o_type, o_rot=res.o_rot)
+    conn.send({
+        "times_ms": times, "warmup_ms": warm, "backend": res.backend,
+        "channels": len(res.channels),
+        "distinct_channels": sum(c.duplicate_of is None for c in res.channels),
+        "parts_ms": {k: statistics.median(p_[k] for p_ in parts) for k in parts[0]},
+        "baseline_rss_mb": base,
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+    })
+    conn.close()
+
+
+def bench_matching(
+    width: int = 1280, height: int = 800, px_per_mm: float = 2.0, rotation_step_deg: float = 5.0,
+    repeats: int = 7, reference: bool = True, footprint_file: str | None = None,
+    log=print,
+) -> dict[str, Any]:
+    """Time the fast path (median of ``repeats``) and the reference on the same inputs."""
+    ctx = mp.get_context("spawn")
+    with tempfile.TemporaryDirectory() as tmp:
+        out = os.path.join(tmp, "fast.npz")
+        parent, child = ctx.Pipe(duplex=False)
+        log(f"fast path: {width}x{height}, {px_per_mm} px/mm, {rotation_step_deg} deg steps, "
+            f"{repeats} runs (child process)")
+        proc = ctx.Process(target=_fast_child, args=(child, width, height, px_per_mm,
+                                                     rotation_step_deg, repeats, out,
+                                                     footprint_file))
+        proc.start()
+        child.close()
+        fast = parent.recv()
+        proc.join()
+        fast_maps = dict(np.load(out))
+    result: dict[str, Any] = {
+        "width": width, "height": height, "px_per_mm": px_per_mm,
+        "footprints": len(_footprints(footprint_file)), "rotation_step_deg": rotation_step_deg,
+        "channels": fast["channels"], "distinct_channels": fast["distinct_channels"],
+        "backend": fast["backend"],
+        "fast_ms": statistics.median(fast["times_ms"]), "fast_min_ms": min(fast["times_ms"]),
+        "fast_parts_ms": fast["parts_ms"], "warmup_ms": fast["warmup_ms"],
+        "peak_rss_mb": fast["peak_rss_mb"], "baseline_rss_mb": fast["baseline_rss_mb"],
+        "paper_gpu_ms": 372.0,
+    }
+    log(f"fast path: median {result['fast_ms']:.0f} ms (min {result['fast_min_ms']:.0f}), "
+        f"warm-up {fast['warmup_ms']:.0f} ms, peak RSS {fast['peak_rss_mb']:.0f} MB")
+    if reference:
+        from .matching import MatchParams, match_reference
+
+        log("reference (full kernels, float64 FFT): one run ...")
+        q, n = synthetic_inputs(width, height)
+        p = MatchParams(px_per_mm=px_per_mm, rotation_step_deg=rotation_step_deg)
+        t0 = time.perf_counter()
+        ref = match_reference(q, n, _footprints(footprint_file), p)
+        result["reference_ms"] = (time.perf_counter() - t0) * 1e3
+        diff = np.abs(fast_maps["o_q"].astype(np.float64) - ref.o_q.astype(np.float64))
+        same = (fast_maps["o_type"] == ref.o_type) & (fast_maps["o_rot"] == ref.o_rot)
+        result["max_abs_diff"] = float(diff.max())
+        result["argmax_agreement"] = float(same.mean())
+        result["speedup"] = result["reference_ms"] / result["fast_ms"]
+        log(f"reference: {result['reference_ms']:.0f} ms; max |O_Q fast - O_Q ref| = "
+            f"{result['max_abs_diff']:.2e}; same (type, yaw) at {100 * result['argmax_agreement']:.3f}%"
+            f" of pixels; speed-up x{result['speedup']:.0f}")
+    result["machine"] = machine_info()
+    return result

@@ -1,0 +1,92 @@
+"""``studio bench``: benchmarks that print figures (matching, inference, dashboard)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``bench`` subcommand and its three benchmarks."""
+    p = sub.add_parser(
+        "bench",
+        help="run a benchmark and print its figures",
+        description="Benchmarks measured in one run against a baseline on the same inputs. "
+        "With --json the last line printed is a JSON object of the figures.",
+    )
+    bsub = p.add_subparsers(dest="bench", metavar="BENCH")
+    bsub.required = True
+
+    m = bsub.add_parser("matching", help="fast footprint matching vs the FFT reference",
+                        description="Time the fast matching path (median of --repeats runs in a "
+                        "fresh process, after a warm-up that compiles its kernels) and the "
+                        "float64 FFT reference on the same synthetic Q and normals: the linear "
+                        "3-cup gripper's 4 activation groups x (180 / step) yaws. Reports "
+                        "fast_ms, reference_ms, max_abs_diff (of O_Q) and peak_rss_mb (fast path).")
+    m.add_argument("--width", type=int, default=1280, help="image width in pixels (default 1280)")
+    m.add_argument("--height", type=int, default=800, help="image height in pixels (default 800)")
+    m.add_argument("--px-per-mm", type=float, default=2.0,
+                   help="footprint scale, pixels per mm (default 2.0, as in the paper's cell)")
+    m.add_argument("--rotation-step", type=float, default=5.0, help="yaw step in degrees (default 5)")
+    m.add_argument("--repeats", type=int, default=7, help="timed runs of the fast path (default 7)")
+    m.add_argument("--no-reference", action="store_true",
+                   help="skip the (slow) reference run: timing and memory only")
+    m.add_argument("--footprint", default=None, help="gripper YAML to use instead of linear-3cup")
+    m.add_argument("--json", action="store_true", help="print the figures as JSON on the last line")
+    m.set_defaults(func=run_matching)
+
+    i = bsub.add_parser("inference", help="quality network inference time",
+                        description="Median inference time of the quality network at 640x480 and "
+                        "1280x800 on this machine.")
+    i.add_argument("--repeats", type=int, default=5, help="timed runs per size (default 5)")
+    i.add_argument("--json", action="store_true", help="print the figures as JSON on the last line")
+    i.set_defaults(func=run_inference)
+
+    d = bsub.add_parser("dashboard", help="dashboard edit-to-update latency",
+                        description="Median time from a GUI edit (a cup radius, set through the "
+                        "real viser GUI handle) to the finished scene update, over many edits, "
+                        "at the dashboard's working resolution, with the default gripper library.")
+    d.add_argument("scenes", nargs="*", help="scene folders (default: the sample scenes)")
+    d.add_argument("--edits", type=int, default=50, help="number of edits (default 50)")
+    d.add_argument("--max-side", type=int, default=None,
+                   help="working resolution, longer side in pixels (default: the dashboard's)")
+    d.add_argument("--json", action="store_true", help="print the figures as JSON on the last line")
+    d.set_defaults(func=run_dashboard)
+
+
+def _emit(result: dict, as_json: bool) -> int:
+    """Print the result: a readable summary, plus the JSON object last when asked."""
+    if as_json:
+        print(json.dumps(result))
+    return 0
+
+
+def run_matching(args: argparse.Namespace) -> int:
+    """Execute ``studio bench matching``."""
+    from ..benchmarks import bench_matching
+
+    res = bench_matching(args.width, args.height, args.px_per_mm, args.rotation_step,
+                         args.repeats, not args.no_reference, args.footprint)
+    return _emit(res, args.json)
+
+
+def run_inference(args: argparse.Namespace) -> int:
+    """Execute ``studio bench inference``."""
+    from ..errors import StudioError
+
+    try:
+        from ..quality.network import bench_inference
+    except ImportError as exc:
+        raise StudioError(f"the quality network is unavailable in this build: {exc}") from exc
+    return _emit(bench_inference(repeats=args.repeats), args.json)
+
+
+def run_dashboard(args: argparse.Namespace) -> int:
+    """Execute ``studio bench dashboard``."""
+    from ..errors import StudioError
+
+    try:
+        from ..app.bench import bench_dashboard
+    except ImportError as exc:
+        raise StudioError(f"the dashboard is unavailable in this build: {exc}") from exc
+    return _emit(bench_dashboard(args.scenes or None, args.edits, args.max_side), args.json)

@@ -1,0 +1,85 @@
+"""Geometry: back-projection, normals (orientation, tilted planes), S_Std."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from studio.geometry import (
+    GeometryParams, compute_geometry, depth_to_points, estimate_normals, normal_spread,
+    normal_std, px_per_mm_at,
+)
+from studio.scene_io import Intrinsics
+
+K = Intrinsics(200.0, 200.0, 39.5, 29.5)
+
+
+def plane_depth(n_cam, d0=1.0, h=60, w=80, intr=K):
+    """Depth of the plane n . p = n . (0, 0, d0) seen by the camera (exact ray intersection)."""
+    u = (np.arange(w) - intr.cx) / intr.fx
+    v = (np.arange(h) - intr.cy) / intr.fy
+    rays = np.stack(np.broadcast_arrays(u[None, :], v[:, None], np.ones((h, w))), -1)
+    n = np.asarray(n_cam, float) / np.linalg.norm(n_cam)
+    return (n[2] * d0 / (rays @ n)).astype(np.float32)
+
+
+def test_depth_to_points_hand_worked():
+    d = np.full((2, 3), 2.0, np.float32)
+    p = depth_to_points(d, Intrinsics(100, 50, 1, 0))
+    np.testing.assert_allclose(p[1, 2], [(2 - 1) * 2 / 100, (1 - 0) * 2 / 50, 2.0])
+    np.testing.assert_allclose(p[0, 1], [0.0, 0.0, 2.0])
+
+
+def test_px_per_mm():
+    assert px_per_mm_at(Intrinsics(1750, 1750, 0, 0), 1.2) == pytest.approx(1750 / 1200)
+
+
+@pytest.mark.parametrize("tilt_deg", [0, 20, 45])
+def test_normals_of_tilted_plane_point_to_camera(tilt_deg):
+    t = math.radians(tilt_deg)
+    n_true = np.array([math.sin(t), 0.0, -math.cos(t)])  # towards the camera
+    d = plane_depth(n_true)
+    n = estimate_normals(d, K, smooth_px=1.0, step_px=2)
+    inner = n[10:-10, 10:-10].reshape(-1, 3)
+    np.testing.assert_allclose(inner, np.broadcast_to(n_true, inner.shape), atol=2e-3)
+    np.testing.assert_allclose(np.linalg.norm(n, axis=-1), 1.0, atol=1e-5)
+    pts = depth_to_points(d, K)
+    assert (np.sum(n * pts, -1) < 0).all()
+
+
+def test_spread_is_zero_on_plane_and_known_at_a_crease():
+    h, w = 40, 40
+    n = np.zeros((h, w, 3), np.float32)
+    n[..., 2] = -1
+    assert normal_spread(n, 5).max() < 1e-3
+    a = np.array([math.sin(math.pi / 4), 0, -math.cos(math.pi / 4)], np.float32)
+    b = np.array([-math.sin(math.pi / 4), 0, -math.cos(math.pi / 4)], np.float32)
+    n[:, :20] = a
+    n[:, 20:] = b  # 90 degrees between the faces
+    s = normal_spread(n, 4)
+    # a 4x4 window centred on the crease holds half of each: |mean| = cos 45 => spread = sqrt(1/2)
+    assert s[20, 20] == pytest.approx(math.sqrt(0.5), abs=1e-5)
+    assert s[20, 5] < 1e-3
+    sstd = normal_std(n, 4, saturation=0.35)
+    assert sstd[20, 20] == 1.0 and sstd[20, 5] == pytest.approx(0.0, abs=3e-3)
+    assert 0 <= sstd.min() and sstd.max() <= 1
+
+
+def test_compute_geometry_scales_with_depth():
+    d = plane_depth([0, 0, -1], d0=1.0)
+    g = compute_geometry(d, K, 1.0, GeometryParams())
+    assert g.px_per_mm == pytest.approx(0.2)
+    assert g.s_std.max() < 0.05
+    assert g.points_m.shape == (60, 80, 3) and g.normals.shape == (60, 80, 3)
+
+
+def test_box_edges_have_high_s_std():
+    from tests.conftest import box_scene
+
+    sc = box_scene()
+    g = compute_geometry(sc.depth_m, sc.intrinsics, 0.95)
+    assert g.s_std[50, 95] < 0.1        # box top centre (rows 40:60, cols 80:110): planar
+    assert g.s_std[40, 95] > 0.9        # top edge of the box: a 10 cm step
+    assert g.s_std[50, 80] > 0.9        # left edge

@@ -1,0 +1,207 @@
+"""Footprint matching: the fast path equals the reference; hand-worked scores, yaws, penalties."""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from studio.errors import StudioError
+from studio.footprints import footprint_kernel, gripper_from_image, load_gripper, load_library, parse_gripper
+from studio.matching import (
+    MatchParams, evaluate_channel_at, footprint_weights, match_footprints, match_reference,
+    plan_channels, rotations_deg,
+)
+from tests.conftest import REPO
+
+
+def random_inputs(h=48, w=64, seed=0):
+    rng = np.random.default_rng(seed)
+    q = rng.random((h, w)).astype(np.float32)
+    n = rng.normal(size=(h, w, 3))
+    n[..., 2] -= 2.0
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    return q, n.astype(np.float32)
+
+
+def all_footprints(tmp_path=None):
+    fps = [f for g in load_library(REPO / "footprints") for f in g.footprints()]
+    fps += load_gripper(REPO / "footprints" / "extra" / "foam-pad.yaml").footprints()
+    return fps
+
+
+def assert_equal(fast, ref, q, n):
+    """O_Q equal to 1e-5; where the argmax differs, the fast path's channel is optimal too."""
+    assert np.abs(fast.o_q - ref.o_q).max() <= 1e-5
+    differ = np.argwhere((fast.o_type != ref.o_type) | (fast.o_rot != ref.o_rot))
+    for v, u in differ[:200]:
+        ch = fast.channel_at(v, u)
+        got = evaluate_channel_at(q, n, fast.footprints[ch.footprint], fast.params, ch.yaw_deg,
+                                  int(v), int(u), ch.weight)["score"]
+        assert got == pytest.approx(float(ref.o_q[v, u]), abs=1e-5), (v, u)
+
+
+@pytest.mark.parametrize("per_cup", [False, True])
+@pytest.mark.parametrize("edge_sigma", [0.15, 0.0])
+def test_fast_path_equals_reference_for_every_footprint(per_cup, edge_sigma):
+    q, n = random_inputs()
+    fps = all_footprints()
+    p = MatchParams(px_per_mm=0.35, rotation_step_deg=15, per_cup=per_cup, edge_sigma=edge_sigma)
+    assert_equal(match_footprints(q, n, fps, p), match_reference(q, n, fps, p), q, n)
+
+
+@pytest.mark.parametrize("name", ["linear-3cup", "quad-4cup", "single-cup"])
+def test_fast_path_equals_reference_per_gripper_5deg(name):
+    """Every rotation at the default 5 degree resolution and every activation group."""
+    q, n = random_inputs(40, 52, seed=3)
+    fps = load_gripper(REPO / "footprints" / f"{name}.yaml").footprints()
+    p = MatchParams(px_per_mm=0.3, rotation_step_deg=5)
+    fast, ref = match_footprints(q, n, fps, p), match_reference(q, n, fps, p)
+    assert_equal(fast, ref, q, n)
+    assert len(fast.channels) == len(fps) * len(rotations_deg(fps[0].gripper.symmetry_deg, 5))
+
+
+def test_fast_path_equals_reference_for_an_image_footprint(tmp_path):
+    img = np.zeros((40, 60), np.uint8)
+    cv2.ellipse(img, (20, 20), (12, 6), 30, 0, 360, 255, -1)
+    cv2.rectangle(img, (40, 10), (50, 30), 255, -1)
+    cv2.imwrite(str(tmp_path / "fp.png"), img)
+    fps = gripper_from_image(tmp_path / "fp.png", mm_per_px=1.0, symmetry_deg=180).footprints()
+    q, n = random_inputs(36, 44, seed=5)
+    p = MatchParams(px_per_mm=0.5, rotation_step_deg=20)
+    assert_equal(match_footprints(q, n, fps, p), match_reference(q, n, fps, p), q, n)
+
+
+def test_reference_fft_equals_direct_convolution():
+    """The reference's FFT correlation equals torch conv2d with the full kernel (float64)."""
+    q, n = random_inputs(30, 34, seed=7)
+    fp = load_gripper(REPO / "footprints" / "linear-3cup.yaml").footprints()[0]
+    p = MatchParams(px_per_mm=0.3, rotation_step_deg=180, footprint_preference=0.0)
+    ref = match_reference(q, n, [fp], p)
+    k, (oy, ox), _ = footprint_kernel(fp.cups, 0.3, 0.0)
+    x = torch.from_numpy(np.concatenate([q[None], np.moveaxis(n, -1, 0)]).astype(np.float64))[:, None]
+    kt = torch.from_numpy(k.astype(np.float64))[None, None] / k.sum()
+    pad = (ox, k.shape[1] - 1 - ox, oy, k.shape[0] - 1 - oy)
+    y = torch.nn.functional.conv2d(torch.nn.functional.pad(x, pad), kt)[:, 0].numpy()
+    var = np.clip(1 - (y[1:] ** 2).sum(0), 0, None)
+    direct = y[0] / (1 + var / 0.15**2)
+    np.testing.assert_allclose(ref.o_q, direct, atol=1e-6)
+
+
+def test_uniform_plane_scores_the_largest_footprint():
+    h, w = 80, 120
+    q = np.ones((h, w), np.float32)
+    n = np.zeros((h, w, 3), np.float32)
+    n[..., 2] = -1
+    fps = load_gripper(REPO / "footprints" / "linear-3cup.yaml").footprints()
+    p = MatchParams(px_per_mm=0.4, rotation_step_deg=30, footprint_preference=0.1)
+    res = match_footprints(q, n, fps, p)
+    # centre: all footprints inside, A = 1, F_Std = 0, score = preference weight; 'all' wins
+    assert res.o_q[40, 60] == pytest.approx(1.0, abs=1e-6)
+    assert res.footprints[res.o_type[40, 60]].group == "all"
+    w = footprint_weights(fps, 0.1)
+    assert w[1] == pytest.approx((1 / 3) ** 0.1)  # centre cup: a third of the contact area
+    # near the left border the 3-cup footprint hangs out; the one-cup 'centre' wins at yaw 0..
+    assert res.o_q[40, 2] < 1.0
+
+
+def test_edge_wrapping_penalty_on_a_crease():
+    """Two cups on two faces at 90 degrees: F_Std = sqrt(1/2), score = A / (1 + 0.5 / s^2)."""
+    h, w = 60, 100
+    q = np.ones((h, w), np.float32)
+    n = np.zeros((h, w, 3), np.float32)
+    s = math.sqrt(0.5)
+    n[:, :50] = [s, 0, -s]
+    n[:, 50:] = [-s, 0, -s]
+    g = parse_gripper({"name": "pair", "symmetry_deg": 180,
+                       "cups": [{"id": "a", "x": -20, "y": 0, "radius": 8},
+                                {"id": "b", "x": 20, "y": 0, "radius": 8}]})
+    fp = g.footprints()[0]
+    p = MatchParams(px_per_mm=0.5, rotation_step_deg=90, edge_sigma=0.15, footprint_preference=0)
+    at = evaluate_channel_at(q, n, fp, p, 0.0, 30, 50)   # one cup per face
+    assert at["f_std"] == pytest.approx(s, abs=1e-6)
+    assert at["score"] == pytest.approx(1 / (1 + 0.5 / 0.15**2), abs=1e-6)
+    assert at["score_no_penalty"] == pytest.approx(1.0)
+    res = match_footprints(q, n, [fp], p)
+    # at the crease the footprint turns to 90 deg (both cups on the crease line: F_Std 0.707 too
+    # for the discs' halves) or stays; away from it, yaw 0 on one face scores 1
+    assert res.o_q[30, 20] == pytest.approx(1.0, abs=1e-6)
+    assert res.o_q[30, 50] < 0.1
+    off = match_footprints(q, n, [fp], MatchParams(px_per_mm=0.5, rotation_step_deg=90,
+                                                   edge_sigma=0.0, footprint_preference=0))
+    assert off.o_q[30, 50] == pytest.approx(1.0, abs=1e-6)  # without the penalty: wrapped
+
+
+def test_yaw_follows_an_elongated_strip():
+    h, w = 90, 90
+    n = np.zeros((h, w, 3), np.float32)
+    n[..., 2] = -1
+    fp = [f for f in load_gripper(REPO / "footprints" / "linear-3cup.yaml").footprints()
+          if f.group == "all"]
+    p = MatchParams(px_per_mm=0.5, rotation_step_deg=15)
+    for yaw_true in (0, 60, 90, 135):
+        q = np.zeros((h, w), np.float32)
+        L = 80
+        c, s = math.cos(math.radians(yaw_true)), math.sin(math.radians(yaw_true))
+        cv2.line(q, (int(45 - L * c), int(45 - L * s)), (int(45 + L * c), int(45 + L * s)), 1.0, 13)
+        res = match_footprints(q, n, fp, p)
+        assert res.yaw_deg_at(45, 45) == pytest.approx(yaw_true), yaw_true
+
+
+def test_per_cup_mode_rejects_a_leaking_cup():
+    h, w = 50, 90
+    n = np.zeros((h, w, 3), np.float32)
+    n[..., 2] = -1
+    q = np.ones((h, w), np.float32)
+    q[:, 60:] = 0.0  # the right cup of a pair centred at u=45 (+20 mm = 10 px .. ) leaks
+    g = parse_gripper({"name": "pair", "symmetry_deg": 360,
+                       "cups": [{"id": "a", "x": -30, "y": 0, "radius": 8},
+                                {"id": "b", "x": 30, "y": 0, "radius": 8}]})
+    fp = g.footprints()
+    p_mean = MatchParams(px_per_mm=0.5, rotation_step_deg=360)
+    p_min = MatchParams(px_per_mm=0.5, rotation_step_deg=360, per_cup=True)
+    at_mean = evaluate_channel_at(q, n, fp[0], p_mean, 0.0, 25, 50)
+    at_min = evaluate_channel_at(q, n, fp[0], p_min, 0.0, 25, 50)
+    assert at_mean["score"] == pytest.approx(0.5, abs=1e-6)   # one of two cups fully off
+    assert at_min["score"] == pytest.approx(0.0, abs=1e-6)
+    assert match_footprints(q, n, fp, p_min).o_q[25, 50] == pytest.approx(0.0, abs=1e-6)
+    assert match_footprints(q, n, fp, p_mean).o_q[25, 50] == pytest.approx(0.5, abs=1e-6)
+
+
+def test_rotation_invariant_footprint_is_evaluated_once():
+    fp = load_gripper(REPO / "footprints" / "single-cup.yaml").footprints()
+    chans = plan_channels(fp, MatchParams(px_per_mm=1.0, rotation_step_deg=5))
+    assert len(chans) == 72
+    assert sum(c.duplicate_of is None for c in chans) == 1
+
+
+def test_bad_inputs():
+    q, n = random_inputs(10, 12)
+    fp = load_gripper(REPO / "footprints" / "single-cup.yaml").footprints()
+    p = MatchParams(px_per_mm=0.5)
+    bad = q.copy()
+    bad[0, 0] = np.nan
+    with pytest.raises(StudioError, match="NaN"):
+        match_footprints(bad, n, fp, p)
+    with pytest.raises(StudioError, match="normals"):
+        match_footprints(q, n[..., :2], fp, p)
+    with pytest.raises(StudioError, match="px_per_mm"):
+        match_footprints(q, n, fp, MatchParams(px_per_mm=0.0))
+    with pytest.raises(StudioError, match="rotation_step_deg"):
+        match_footprints(q, n, fp, MatchParams(px_per_mm=1, rotation_step_deg=0))
+    with pytest.raises(StudioError, match="larger than the image"):
+        match_footprints(q, n, fp, MatchParams(px_per_mm=99))
+
+
+def test_eager_backend_gives_the_same_maps(monkeypatch):
+    q, n = random_inputs(32, 40, seed=11)
+    fps = load_gripper(REPO / "footprints" / "quad-4cup.yaml").footprints()
+    p = MatchParams(px_per_mm=0.3, rotation_step_deg=30)
+    compiled = match_footprints(q, n, fps, p)
+    monkeypatch.setenv("STUDIO_MATCH_BACKEND", "eager")
+    eager = match_footprints(q, n, fps, p)
+    assert eager.backend == "eager"
+    assert np.abs(compiled.o_q - eager.o_q).max() < 1e-6

@@ -1,0 +1,116 @@
+"""The whole pipeline on real camera scenes, through the Python API and the `studio detect` CLI."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+
+import studio
+from studio.errors import StudioError
+from studio.pipeline import DetectParams, detect
+from studio.poses import quaternion_to_rotation
+from tests.conftest import REPO, box_scene
+
+
+def check_grasps(grasps: list[dict], shape: tuple[int, int]) -> None:
+    """DESIGN.md's grasp contract: <= 20, sorted, unit quaternions, z away from the camera."""
+    assert len(grasps) <= 20
+    scores = [g["score"] for g in grasps]
+    assert scores == sorted(scores, reverse=True)
+    for g in grasps:
+        q = np.asarray(g["quaternion"])
+        assert np.linalg.norm(q) == pytest.approx(1.0, abs=1e-6)
+        R = quaternion_to_rotation(q)
+        assert R[2, 2] > 0, "tool z (approach) must point away from the camera"
+        u, v = g["pixel"]
+        assert 0 <= u < shape[1] and 0 <= v < shape[0]
+        assert g["position"][2] > 0
+        assert set(g) >= {"position", "quaternion", "pixel", "gripper", "activation_group", "cups",
+                          "yaw_deg", "score", "quality"}
+
+
+def test_detect_every_real_scene(real_scenes):
+    for d in real_scenes:
+        det = detect(d, quality="analytic")
+        check_grasps(det.to_json(), det.prepared.scene.shape)
+        depth = det.prepared.scene.depth_m
+        for g in det.grasps:  # only pixels with measured depth become grasps
+            u, v = g.pixel
+            assert depth[v, u] > 0, d.name
+            np.testing.assert_allclose(g.position[2], depth[v, u], rtol=1e-5)
+
+
+@pytest.mark.parametrize("name", ["arc_test-image", "arc_input-0", "arc_input-1"])
+def test_arc_grasps_lie_on_objects_not_on_the_tote(real_scenes, name):
+    d = next(p for p in real_scenes if p.name == name)
+    det = detect(d, quality="analytic")
+    sc = det.prepared.scene
+    on_object = on_tote = 0
+    for g in det.grasps:
+        u, v = g.pixel
+        z, bg = sc.depth_m[v, u], sc.background_depth_m[v, u]
+        if z > 0 and bg > 0:
+            if abs(bg - z) > 0.01:
+                on_object += 1
+            else:
+                on_tote += 1
+    assert on_tote == 0, f"{on_tote} grasps on the tote rim or floor"
+    assert on_object >= 0.8 * len(det.grasps)
+
+
+def test_detect_cli_writes_json_and_overlay(tmp_path, real_scenes):
+    d = next(p for p in real_scenes if p.name == "arc_test-image")
+    out, ov = tmp_path / "g.json", tmp_path / "ov.png"
+    r = subprocess.run([sys.executable, "-m", "studio", "detect", str(d), "--out", str(out),
+                        "--overlay", str(ov), "--top", "5", "--quality", "analytic"],
+                       capture_output=True, text=True, cwd=REPO, timeout=300)
+    assert r.returncode == 0, r.stderr
+    grasps = json.loads(out.read_text())
+    assert 1 <= len(grasps) <= 5
+    check_grasps(grasps, (480, 640))
+    img = cv2.imread(str(ov))
+    assert img.shape == (480, 640, 3) and img.std() > 10
+    assert "grasps in" in r.stderr and "px/mm" in r.stderr
+
+
+def test_detect_cli_reports_bad_input_in_one_line(tmp_path):
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "scene.json").write_text("{not json")
+    r = subprocess.run([sys.executable, "-m", "studio", "detect", str(bad)], capture_output=True,
+                       text=True, cwd=REPO, timeout=120)
+    assert r.returncode == 2
+    assert "scene.json" in r.stderr and "invalid JSON" in r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_python_api_on_a_hand_built_scene():
+    det = studio.detect(box_scene(h=160, w=220, box=(40, 120, 50, 170), f=300.0),
+                        quality="analytic", top_k=3, rotation_step_deg=15)
+    assert 1 <= len(det.grasps) <= 3
+    g = det.grasps[0]
+    # one graspable area (the box top, rows 40:120, cols 50:170): the grasp is near its centre
+    assert abs(g.pixel[0] - 110) <= 8 and abs(g.pixel[1] - 80) <= 8
+    assert g.position[2] == pytest.approx(0.9, abs=1e-3)
+    # the box is 120 x 80 px at 300/900 px/mm = 360 x 240 mm: the big linear gripper fits
+    assert g.gripper in {"linear-3cup", "quad-4cup"} and len(g.cups) >= 3
+
+
+def test_unknown_parameter_is_refused():
+    with pytest.raises(StudioError, match="unknown detection parameter"):
+        DetectParams().replace(not_a_param=1)
+    p = DetectParams().replace(top_k=5, edge_sigma=0.2, smooth_mm=2.0)
+    assert p.poses.top_k == 5 and p.edge_sigma == 0.2 and p.geometry.smooth_mm == 2.0
+
+
+def test_max_side_resamples_and_keeps_scale(real_scenes):
+    d = next(p for p in real_scenes if p.name == "kpick_test")
+    full = studio.detect(d, quality="analytic", px_per_mm=1.8, rotation_step_deg=30)
+    half = studio.detect(d, quality="analytic", px_per_mm=1.8, rotation_step_deg=30, max_side_px=640)
+    assert half.prepared.scene.shape == (360, 640)
+    assert half.match.params.px_per_mm == pytest.approx(full.match.params.px_per_mm / 2)
