@@ -28,6 +28,7 @@ __all__ = [
     "rotation_to_quaternion",
     "quaternion_to_rotation",
     "grasps_from_matches",
+    "grasps_top_pixels",
 ]
 
 
@@ -246,33 +247,50 @@ def grasps_from_matches(
     px_per_mm = match.params.px_per_mm
     labels, stats, dist = cluster_graspable(quality, px_per_mm, params, points_m[..., 2])
     picks = select_grasp_pixels(labels, stats, dist, match.o_q, measured, params)
-    grasps = []
-    for v, u, k in picks:
-        score = float(match.o_q[v, u])
-        if score < params.min_score:
-            continue
-        fp: Footprint = match.footprints[int(match.o_type[v, u])]
-        yaw = match.yaw_deg_at(v, u)
-        R = tool_rotation(normals[v, u], yaw)
-        cup_px = []
-        for c in fp.cups:
-            dy, dx = cup_offset_px(c, px_per_mm, math.radians(yaw))
-            cup_px.append([u + dx, v + dy])
-        grasps.append(Grasp(
-            position=[float(x) for x in points_m[v, u]],
-            quaternion=[float(x) for x in rotation_to_quaternion(R)],
-            pixel=[u, v],
-            gripper=fp.gripper.name,
-            activation_group=fp.group,
-            cups=[c.id for c in fp.cups],
-            yaw_deg=float(yaw),
-            score=score,
-            quality=float(quality[v, u]),
-            cluster=int(k),
-            cup_pixels=cup_px,
-        ))
+    grasps = [_grasp_at(match, quality, points_m, normals, v, u, k) for v, u, k in picks
+              if float(match.o_q[v, u]) >= params.min_score]
     grasps.sort(key=lambda g: -g.score)
     return grasps[: int(params.top_k)]
+
+
+def _grasp_at(match: MatchResult, quality: np.ndarray, points_m: np.ndarray, normals: np.ndarray,
+              v: int, u: int, cluster: int) -> Grasp:
+    """The grasp of the best channel at pixel (v, u)."""
+    px_per_mm = match.params.px_per_mm
+    fp: Footprint = match.footprints[int(match.o_type[v, u])]
+    yaw = match.yaw_deg_at(v, u)
+    cup_px = []
+    for c in fp.cups:
+        dy, dx = cup_offset_px(c, px_per_mm, math.radians(yaw))
+        cup_px.append([u + dx, v + dy])
+    return Grasp(
+        position=[float(x) for x in points_m[v, u]],
+        quaternion=[float(x) for x in rotation_to_quaternion(tool_rotation(normals[v, u], yaw))],
+        pixel=[u, v],
+        gripper=fp.gripper.name,
+        activation_group=fp.group,
+        cups=[c.id for c in fp.cups],
+        yaw_deg=float(yaw),
+        score=float(match.o_q[v, u]),
+        quality=float(quality[v, u]),
+        cluster=int(cluster),
+        cup_pixels=cup_px,
+    )
+
+
+def grasps_top_pixels(
+    match: MatchResult, quality: np.ndarray, points_m: np.ndarray, normals: np.ndarray,
+    measured: np.ndarray, k: int,
+) -> list[Grasp]:
+    """The baseline without clustering: the k measured pixels with the highest O_Q."""
+    o = np.where(measured, match.o_q, -1.0).ravel()
+    k = int(min(k, int((o > 0).sum())))
+    if k <= 0:
+        return []
+    idx = np.argpartition(-o, k - 1)[:k]
+    idx = idx[np.argsort(-o[idx], kind="stable")]
+    w = match.o_q.shape[1]
+    return [_grasp_at(match, quality, points_m, normals, int(i // w), int(i % w), -1) for i in idx]
 
 
 def grasps_to_json(grasps: Sequence[Grasp]) -> list[dict[str, Any]]:

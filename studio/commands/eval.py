@@ -1,0 +1,82 @@
+"""``studio eval``: the paper's Table I metrics for several methods on scenes with ground truth."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``eval`` subcommand."""
+    from ..evaluation import METHODS
+
+    p = sub.add_parser(
+        "eval",
+        help="evaluate grasp methods on scenes with ground truth",
+        description="Run each method on every scene (folders with quality_gt.png and "
+        "instances.png, e.g. from `studio synth`) and report, per category, the paper's metrics "
+        "over the top-k grasps: Quality, Success, Objects, Multi, None; plus, for multi-cup "
+        "grasps, the feasibility and edge-wrapping rates. Methods: "
+        + "; ".join(f"{k} = {v}" for k, v in METHODS.items()) + ".",
+    )
+    p.add_argument("scenes", nargs="+", help="scene folders or folders of scene folders")
+    p.add_argument("--methods", default=",".join(METHODS),
+                   help=f"comma-separated methods (default: all: {','.join(METHODS)})")
+    p.add_argument("--quality", choices=["auto", "network", "analytic"], default="auto",
+                   help="quality source of 'ours' and the baselines built on it (default auto)")
+    p.add_argument("--checkpoint", default=None, help="quality network checkpoint")
+    p.add_argument("--footprints", default=None, help="gripper library (default footprints/)")
+    p.add_argument("--top", type=int, default=20, help="grasps per scene (default 20)")
+    p.add_argument("--max-side", type=int, default=None,
+                   help="resample scenes so that the longer side is at most this (pixels)")
+    p.add_argument("--out", default=None, help="write the Markdown report here")
+    p.add_argument("--chart", default=None, help="write a bar chart PNG here (default: beside --out)")
+    p.add_argument("--json", default=None, help="write per-scene metrics as JSON here")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Execute ``studio eval``."""
+    from tqdm import tqdm
+
+    from ..evaluation import aggregate, bar_chart, evaluate, markdown_report, results_to_json
+    from ..footprints import load_library
+    from ..pipeline import DetectParams
+    from ..quality import get_quality_source
+
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    params = DetectParams(quality=args.quality, checkpoint=args.checkpoint,
+                          max_side_px=args.max_side).replace(top_k=args.top)
+    _, msg = get_quality_source(args.quality, args.checkpoint)
+    bar = tqdm(total=0, unit="scene", file=sys.stderr)
+
+    def progress(i: int, n: int, name: str) -> None:
+        bar.total = n
+        bar.n = i
+        bar.set_postfix_str(name)
+        bar.refresh()
+
+    results = evaluate(args.scenes, methods, grippers=load_library(args.footprints), params=params,
+                       progress=progress)
+    bar.close()
+    table = aggregate(results)
+    n_scenes = len({(r.scene, r.category) for r in results})
+    report = markdown_report(table, title="Grasp evaluation", notes=[
+        f"{n_scenes} scenes, top {args.top} grasps per scene, {msg}.",
+        "Quality: mean GT quality of feasible grasps; Success: % feasible; Objects: % of "
+        "graspable objects (<= 20 per scene) with a feasible grasp; Multi: feasible grasps per "
+        "grasped object; None: % scenes without a feasible grasp.",
+    ])
+    print(report)
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(report)
+    chart = args.chart or (str(Path(args.out).with_suffix(".png")) if args.out else None)
+    if chart:
+        bar_chart(table, chart)
+        print(f"chart: {chart}", file=sys.stderr)
+    if args.json:
+        Path(args.json).write_text(json.dumps(results_to_json(results), indent=1))
+    return 0

@@ -1,0 +1,304 @@
+"""Evaluation (paper Sec. VI-A, Table I): the top-20 grasps of each method against pixel-wise
+ground truth quality and instance masks, per category (Simple / Typical / Complex).
+
+Per scene, with GT quality G (0..1) and instance ids I (0 = bin):
+
+* a grasp is *feasible* if G > 0 at every active cup centre and all cups lie on the same
+  object (one id, not 0); its GT quality is the mean of G over its cup centres;
+* Quality = mean GT quality of feasible grasps; Success = % feasible grasps;
+* Objects = % of the scene's graspable objects (G > 0 somewhere; at most 20 per scene) with a
+  feasible grasp; Multi = mean feasible grasps per grasped object; None = % scenes with no
+  feasible grasp;
+* for multi-cup grasps (>= 2 active cups): feasibility = % feasible, edge wrapping = % whose
+  cups lie on different objects or whose cup-to-cup segments cross non-graspable surface
+  (G = 0: an edge, a gap, another object).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import cv2
+import numpy as np
+
+from .errors import StudioError
+from .footprints import Gripper, load_library
+from .matching import MatchResult
+from .pipeline import DetectParams, Prepared, match_and_pose, prepare
+from .poses import Grasp, grasps_top_pixels
+from .quality import get_quality_source
+from .scene_io import Scene, find_scenes, load_scene
+
+__all__ = [
+    "METHODS",
+    "GraspOutcome",
+    "SceneResult",
+    "judge_grasp",
+    "scene_metrics",
+    "aggregate",
+    "evaluate",
+    "markdown_report",
+    "bar_chart",
+]
+
+#: Method name -> description (what runs).
+METHODS = {
+    "ours": "multi-cup footprints of the library, clustering, quality source as chosen",
+    "single-cup": "the same, restricted to the single-cup gripper",
+    "analytic": "multi-cup footprints with the analytic Q (1 - S_Std on the foreground)",
+    "top-k-pixels": "single cup, the k best O_Q pixels without clustering (Dex-Net / Zeng style)",
+    "ours-no-penalty": "ours without the F_Std edge-wrapping penalty (edge_sigma = 0)",
+}
+
+
+@dataclass(frozen=True)
+class GraspOutcome:
+    """One grasp judged against the ground truth."""
+
+    feasible: bool
+    gt_quality: float
+    object_id: int
+    n_cups: int
+    wrapped: bool
+
+
+@dataclass
+class SceneResult:
+    """All grasps of one method on one scene, judged."""
+
+    scene: str
+    category: str
+    method: str
+    outcomes: list[GraspOutcome]
+    graspable_objects: int
+    time_ms: float = 0.0
+
+
+def _segment_pixels(a: Sequence[int], b: Sequence[int]) -> np.ndarray:
+    """Integer pixels (u, v) on the segment from a to b, both ends included."""
+    n = int(max(abs(b[0] - a[0]), abs(b[1] - a[1]))) + 1
+    t = np.linspace(0.0, 1.0, n)
+    return np.rint(np.outer(1 - t, a) + np.outer(t, b)).astype(int)
+
+
+def judge_grasp(g: Grasp, gt: np.ndarray, instances: np.ndarray) -> GraspOutcome:
+    """Feasibility, GT quality, object id and edge wrapping of one grasp."""
+    h, w = gt.shape
+    cups = g.cup_pixels or [g.pixel]
+    inside = [0 <= u < w and 0 <= v < h for u, v in cups]
+    if not all(inside):
+        return GraspOutcome(False, 0.0, 0, len(cups), len(cups) > 1)
+    q = np.array([gt[v, u] for u, v in cups])
+    ids = {int(instances[v, u]) for u, v in cups}
+    feasible = bool((q > 0).all() and len(ids) == 1 and 0 not in ids)
+    oid = int(instances[g.pixel[1], g.pixel[0]])
+    wrapped = False
+    if len(cups) > 1:
+        wrapped = len(ids) > 1
+        for a, b in zip(cups[:-1], cups[1:]):
+            seg = _segment_pixels(a, b)
+            if (gt[seg[:, 1], seg[:, 0]] <= 0).any() or len(set(instances[seg[:, 1], seg[:, 0]])) > 1:
+                wrapped = True
+    return GraspOutcome(feasible, float(q.mean()) if feasible else 0.0, oid, len(cups), wrapped)
+
+
+def graspable_objects(gt: np.ndarray, instances: np.ndarray, cap: int = 20) -> int:
+    """Number of objects with some graspable surface (GT > 0), at most ``cap``."""
+    ids = np.unique(instances[(gt > 0) & (instances > 0)])
+    return int(min(cap, len(ids)))
+
+
+def scene_metrics(results: Sequence[SceneResult]) -> dict[str, float]:
+    """The paper's metrics over a set of scene results of one method."""
+    feas = [o for r in results for o in r.outcomes if o.feasible]
+    total = sum(len(r.outcomes) for r in results)
+    objects_hit = 0
+    objects_all = 0
+    multi = []
+    none = 0
+    for r in results:
+        per_obj: dict[int, int] = {}
+        for o in r.outcomes:
+            if o.feasible:
+                per_obj[o.object_id] = per_obj.get(o.object_id, 0) + 1
+        objects_hit += min(len(per_obj), r.graspable_objects)
+        objects_all += r.graspable_objects
+        multi.extend(per_obj.values())
+        none += not per_obj
+    mc = [o for r in results for o in r.outcomes if o.n_cups > 1]
+    return {
+        "quality": float(np.mean([o.gt_quality for o in feas])) if feas else 0.0,
+        "success": 100.0 * len(feas) / total if total else 0.0,
+        "objects": 100.0 * objects_hit / objects_all if objects_all else 0.0,
+        "multi": float(np.mean(multi)) if multi else 0.0,
+        "none": 100.0 * none / len(results) if results else 0.0,
+        "grasps": float(total),
+        "multi_cup_grasps": float(len(mc)),
+        "multi_cup_feasible": 100.0 * sum(o.feasible for o in mc) / len(mc) if mc else float("nan"),
+        "edge_wrapping": 100.0 * sum(o.wrapped for o in mc) / len(mc) if mc else float("nan"),
+        "scenes": float(len(results)),
+        "time_ms": float(np.mean([r.time_ms for r in results])) if results else 0.0,
+    }
+
+
+def aggregate(results: Sequence[SceneResult]) -> dict[str, dict[str, dict[str, float]]]:
+    """Metrics per category and method: {category: {method: metrics}}."""
+    out: dict[str, dict[str, dict[str, float]]] = {}
+    cats = sorted({r.category for r in results}, key=_category_order)
+    for c in cats:
+        out[c] = {}
+        for m in dict.fromkeys(r.method for r in results):
+            sel = [r for r in results if r.category == c and r.method == m]
+            if sel:
+                out[c][m] = scene_metrics(sel)
+    return out
+
+
+def _category_order(c: str) -> tuple[int, str]:
+    """Simple, Typical, Complex first, then others alphabetically."""
+    order = {"simple": 0, "typical": 1, "complex": 2}
+    return (order.get(c.lower(), 3), c)
+
+
+def _single_cup(grippers: Sequence[Gripper]) -> list[Gripper]:
+    """The library's single-cup grippers (one cup, one group)."""
+    single = [g for g in grippers if len(g.cups) == 1]
+    if not single:
+        raise StudioError("the gripper library has no single-cup gripper for the baselines")
+    return single[:1]
+
+
+def _run_method(method: str, prep: Prepared, prep_analytic: Prepared, grippers: list[Gripper],
+                params: DetectParams) -> list[Grasp]:
+    """The grasps of one method on a prepared scene."""
+    if method == "ours":
+        return match_and_pose(prep, grippers, params).grasps
+    if method == "single-cup":
+        return match_and_pose(prep, _single_cup(grippers), params).grasps
+    if method == "analytic":
+        return match_and_pose(prep_analytic, grippers, params).grasps
+    if method == "ours-no-penalty":
+        return match_and_pose(prep, grippers, params.replace(edge_sigma=0.0)).grasps
+    if method == "top-k-pixels":
+        det = match_and_pose(prep, _single_cup(grippers), params)
+        return grasps_top_pixels(det.match, prep.quality, prep.geometry.points_m,
+                                 prep.geometry.normals, prep.prep.measured, params.poses.top_k)
+    raise StudioError("unknown method", field="methods", expected=", ".join(METHODS), actual=method)
+
+
+def evaluate(
+    scenes: Sequence[str | Path],
+    methods: Sequence[str] = tuple(METHODS),
+    *,
+    grippers: Sequence[Gripper] | None = None,
+    params: DetectParams = DetectParams(),
+    progress: Callable[[int, int, str], None] | None = None,
+) -> list[SceneResult]:
+    """Run every method on every scene with ground truth; return the judged grasps."""
+    for m in methods:
+        if m not in METHODS:
+            raise StudioError("unknown method", field="methods", expected=", ".join(METHODS), actual=m)
+    dirs = find_scenes(list(scenes))
+    if not dirs:
+        raise StudioError("no scene folders found", file=scenes[0] if scenes else None)
+    grippers = list(grippers) if grippers is not None else load_library()
+    source, _ = get_quality_source(params.quality, params.checkpoint)
+    analytic, _ = get_quality_source("analytic")
+    results: list[SceneResult] = []
+    for i, d in enumerate(dirs):
+        sc = load_scene(d)
+        if sc.quality_gt is None or sc.instances is None:
+            raise StudioError("evaluation needs quality_gt.png and instances.png", file=d)
+        if progress:
+            progress(i, len(dirs), sc.name)
+        prep = prepare(sc, params, source)
+        prep_a = prep if source.name == "analytic" else prepare(sc, params, analytic)
+        gt, inst = prep.scene.quality_gt, prep.scene.instances
+        n_obj = graspable_objects(gt, inst)
+        cat = str(sc.meta.get("category", "uncategorised"))
+        for m in methods:
+            t0 = time.perf_counter()
+            grasps = _run_method(m, prep, prep_a, grippers, params)
+            dt = (time.perf_counter() - t0) * 1e3
+            results.append(SceneResult(sc.name, cat, m, [judge_grasp(g, gt, inst) for g in grasps],
+                                       n_obj, dt))
+    if progress:
+        progress(len(dirs), len(dirs), "done")
+    return results
+
+
+def markdown_report(table: dict[str, dict[str, dict[str, float]]], *, title: str = "",
+                    notes: Sequence[str] = ()) -> str:
+    """The metrics as Markdown tables: Table I per category, then the multi-cup figures."""
+    lines = [f"## {title}" if title else "", ""]
+    lines += list(notes) + ([""] if notes else [])
+    for cat, rows in table.items():
+        lines += [f"| **{cat.capitalize()}** | Quality | Success | Objects | Multi | None |",
+                  "|---|---:|---:|---:|---:|---:|"]
+        for m, r in rows.items():
+            lines.append(f"| {m} | {r['quality']:.3f} | {r['success']:.1f}% | {r['objects']:.1f}% |"
+                         f" {r['multi']:.2f} | {r['none']:.0f}% |")
+        lines.append("")
+    lines += ["| Category | method | multi-cup grasps | feasible | edge wrapping |",
+              "|---|---|---:|---:|---:|"]
+    for cat, rows in table.items():
+        for m, r in rows.items():
+            if r["multi_cup_grasps"] > 0:
+                lines.append(f"| {cat} | {m} | {r['multi_cup_grasps']:.0f} | "
+                             f"{r['multi_cup_feasible']:.1f}% | {r['edge_wrapping']:.1f}% |")
+    return "\n".join(lines).strip() + "\n"
+
+
+_COLORS = [(68, 119, 170), (238, 102, 119), (34, 136, 51), (204, 187, 68), (102, 204, 238),
+           (170, 51, 119)]
+
+
+def bar_chart(table: dict[str, dict[str, dict[str, float]]], path: str | Path,
+              metrics: Sequence[str] = ("success", "objects", "quality")) -> Path:
+    """A grouped bar chart PNG (one panel per metric, categories x methods), drawn with OpenCV."""
+    cats = list(table)
+    methods = list(dict.fromkeys(m for c in cats for m in table[c]))
+    pw, ph, top, left = 420, 300, 40, 50
+    img = np.full((ph + top + 60, left + pw * len(metrics) + 20, 3), 255, np.uint8)
+    for k, metric in enumerate(metrics):
+        x0 = left + k * pw
+        scale = 1.0 if metric == "quality" else 100.0
+        cv2.putText(img, metric.capitalize() + (" (0-1)" if scale == 1 else " (%)"), (x0 + 10, 25),
+                    cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1, cv2.LINE_AA)
+        cv2.line(img, (x0, top + ph), (x0 + pw - 30, top + ph), (0, 0, 0), 1)
+        group_w = (pw - 40) / max(1, len(cats))
+        bar_w = group_w / (len(methods) + 1)
+        for ci, c in enumerate(cats):
+            gx = x0 + 5 + ci * group_w
+            cv2.putText(img, c[:8], (int(gx + 4), top + ph + 18), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
+                        (0, 0, 0), 1, cv2.LINE_AA)
+            for mi, m in enumerate(methods):
+                v = table[c].get(m, {}).get(metric, 0.0)
+                v = 0.0 if not math.isfinite(v) else v
+                hgt = int(ph * min(1.0, v / scale))
+                bx = int(gx + mi * bar_w)
+                cv2.rectangle(img, (bx, top + ph - hgt), (int(bx + bar_w - 2), top + ph),
+                              _COLORS[mi % len(_COLORS)][::-1], -1)
+    for mi, m in enumerate(methods):
+        x = left + mi * 160
+        cv2.rectangle(img, (x, ph + top + 32), (x + 14, ph + top + 46), _COLORS[mi % len(_COLORS)][::-1], -1)
+        cv2.putText(img, m, (x + 20, ph + top + 45), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1,
+                    cv2.LINE_AA)
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(p), img):
+        raise StudioError("cannot write chart", file=p)
+    return p
+
+
+def results_to_json(results: Sequence[SceneResult]) -> list[dict[str, Any]]:
+    """Per-scene, per-method metrics (for the JSON output of ``studio eval``)."""
+    out = []
+    for r in results:
+        m = scene_metrics([r])
+        out.append({"scene": r.scene, "category": r.category, "method": r.method, **m})
+    return out
