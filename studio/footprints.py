@@ -225,6 +225,9 @@ def _parse_cup(d: Any, i: int, scale: float, src: Path | None) -> Cup:
     x = _num(d.get("x", 0.0), src, f"{fld}.x") * scale
     y = _num(d.get("y", 0.0), src, f"{fld}.y") * scale
     shape = d.get("shape", "circle")
+    if not isinstance(shape, str):
+        raise StudioError("unknown cup shape", file=src, field=f"{fld}.shape",
+                          expected="circle or rect", actual=shape)
     if shape == "circle":
         if "radius" not in d:
             raise StudioError("missing required key", file=src, field=f"{fld}.radius")
@@ -326,7 +329,7 @@ def parse_gripper(data: Any, source: str | os.PathLike[str] | None = None) -> Gr
         raise StudioError("name must be 1-64 characters of [a-z0-9-], starting alphanumeric",
                           file=src, field="name", actual=name)
     units = data.get("units", "mm")
-    if units not in UNITS_TO_MM:
+    if not isinstance(units, str) or units not in UNITS_TO_MM:
         raise StudioError("unknown units", file=src, field="units",
                           expected=f"one of {sorted(UNITS_TO_MM)}", actual=units)
     scale = UNITS_TO_MM[units]

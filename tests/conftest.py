@@ -10,9 +10,20 @@ import pytest
 
 from studio.scene_io import Intrinsics, Scene, save_scene
 
-REAL_SCENES = Path(os.environ.get("STUDIO_REAL_SCENES",
-                                  Path(__file__).resolve().parents[2] / "shared" / "real_scenes"))
 REPO = Path(__file__).resolve().parents[1]
+
+
+def _find_real_scenes() -> Path:
+    """$STUDIO_REAL_SCENES, else ../shared/real_scenes beside the checkout, else /work/shared."""
+    candidates = [os.environ.get("STUDIO_REAL_SCENES"), REPO.parent / "shared" / "real_scenes",
+                  "/work/shared/real_scenes"]
+    for c in candidates:
+        if c and Path(c).is_dir():
+            return Path(c)
+    return REPO.parent / "shared" / "real_scenes"
+
+
+REAL_SCENES = _find_real_scenes()
 
 
 def real_scene_dirs() -> list[Path]:
