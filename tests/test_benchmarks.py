@@ -1,0 +1,34 @@
+"""`studio bench matching` runs both paths on the same inputs and reports the figures."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+
+from studio.benchmarks import synthetic_inputs
+from tests.conftest import REPO
+
+
+def test_synthetic_inputs_are_valid_and_deterministic():
+    q, n = synthetic_inputs(320, 200, seed=1)
+    assert q.shape == (200, 320) and n.shape == (200, 320, 3)
+    assert 0 <= q.min() and q.max() <= 1 and q.std() > 0.05
+    assert 0.05 < (q == 0).mean() < 0.6  # background blocks and graspable blocks
+    np.testing.assert_allclose(np.linalg.norm(n, axis=-1), 1, atol=1e-5)
+    q2, _ = synthetic_inputs(320, 200, seed=1)
+    assert np.array_equal(q, q2)
+
+
+def test_bench_matching_json_last_line():
+    r = subprocess.run([sys.executable, "-m", "studio", "bench", "matching", "--width", "160",
+                        "--height", "100", "--px-per-mm", "0.5", "--repeats", "2", "--json"],
+                       capture_output=True, text=True, cwd=REPO, timeout=600)
+    assert r.returncode == 0, r.stderr
+    res = json.loads(r.stdout.strip().splitlines()[-1])
+    assert {"fast_ms", "reference_ms", "max_abs_diff", "peak_rss_mb"} <= set(res)
+    assert res["max_abs_diff"] <= 1e-4 and res["argmax_agreement"] > 0.99
+    assert res["channels"] == 4 * 36 and res["footprints"] == 4
+    assert res["fast_ms"] > 0 and res["peak_rss_mb"] > res["baseline_rss_mb"] > 0
