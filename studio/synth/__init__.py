@@ -1,0 +1,50 @@
+"""Synthetic RGB-D bin scenes with exact ground truth (the paper's data is proprietary).
+
+Stages, in data-flow order (one module each):
+
+- :mod:`.objects` / :mod:`.catalogue`: trimesh meshes of boxes, cylinders, blister packs, bags,
+  transparent objects, the bin and its floor; the object mix of each category;
+- :mod:`.layout`: heightmap drop of the objects into the bin (no floating, no interpenetration);
+- :mod:`.camera`: Zivid Two-like camera about 1.2 m above the bin;
+- :mod:`.render`: exact ray casting with open3d (depth, instance ids, normals, projector shadows);
+- :mod:`.shading` / :mod:`.textures`: colour image (textured Lambertian shading);
+- :mod:`.sensor`: structured-light depth sensor model (holes, flying pixels, noise, spikes);
+- :mod:`.ground_truth`: pixel-wise suction grasp quality from the exact geometry;
+- :mod:`.statistics`: sensor statistics of synthetic and real depth, side by side;
+- :mod:`.generate`: :func:`generate_scene`, :func:`generate_dataset`;
+- :mod:`.samples`: the bundled ``sample_scenes/``.
+
+Names are imported lazily so that importing the package does not load open3d.
+"""
+
+from __future__ import annotations
+
+from importlib import import_module
+from typing import Any
+
+_EXPORTS = {
+    "generate_scene": "studio.synth.generate",
+    "generate_dataset": "studio.synth.generate",
+    "synthesize": "studio.synth.generate",
+    "exact_quality": "studio.synth.generate",
+    "SynthResult": "studio.synth.generate",
+    "CATEGORY_NAMES": "studio.synth.generate",
+    "parse_size": "studio.synth.generate",
+    "SensorModel": "studio.synth.sensor",
+    "GraspQualityParams": "studio.synth.ground_truth",
+    "grasp_quality": "studio.synth.ground_truth",
+    "depth_statistics": "studio.synth.statistics",
+    "scene_statistics": "studio.synth.statistics",
+    "statistics_table": "studio.synth.statistics",
+    "zivid_two_intrinsics": "studio.synth.camera",
+    "write_samples": "studio.synth.samples",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    """Import public names on first use (PEP 562)."""
+    if name in _EXPORTS:
+        return getattr(import_module(_EXPORTS[name]), name)
+    raise AttributeError(f"module 'studio.synth' has no attribute {name!r}")
