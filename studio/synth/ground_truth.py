@@ -63,11 +63,11 @@ class QualityTerms:
     radius_px: np.ndarray  # float32 cup radius in pixels
 
 
-def disc_kernel(radius_px: int) -> np.ndarray:
-    """Normalised disc kernel (2r+1, 2r+1) float32: pixels whose centre is within ``radius_px``."""
-    r = int(radius_px)
+def disc_kernel(radius_px: float) -> np.ndarray:
+    """Normalised disc kernel float32: the pixels whose centre is within ``radius_px``."""
+    r = int(math.floor(radius_px))
     y, x = np.mgrid[-r:r + 1, -r:r + 1]
-    k = ((x * x + y * y) <= r * r).astype(np.float32)
+    k = ((x * x + y * y) <= radius_px * radius_px + 1e-9).astype(np.float32)
     return k / k.sum()
 
 
@@ -94,20 +94,26 @@ def _borders(ids: np.ndarray, depth_mm: np.ndarray, jump_mm: np.ndarray) -> np.n
     return out
 
 
+#: Disc radii are quantised to this step (pixels) so that one filter serves many pixels.
+RADIUS_STEP_PX = 0.5
+
+
 def _disc_normal_std(normals: np.ndarray, radius_px: np.ndarray, where: np.ndarray) -> np.ndarray:
-    """S = sqrt(1 - |disc mean of n|^2) at pixels ``where``, disc radius ceil(radius_px)."""
+    """S = sqrt(1 - |disc mean of n|^2) at pixels ``where`` (radius rounded to RADIUS_STEP_PX)."""
     out = np.full(where.shape, np.nan, np.float32)
     if not where.any():
         return out
-    rk = np.ceil(radius_px[where] - 1e-6).astype(int)
     H, W = where.shape
-    for r in np.unique(rk):
-        sel = where & (np.ceil(radius_px - 1e-6).astype(int) == r)
+    steps = np.rint(radius_px / RADIUS_STEP_PX).astype(np.int32)
+    for step in np.unique(steps[where]):
+        r = float(step) * RADIUS_STEP_PX
+        sel = where & (steps == step)
         ys, xs = np.nonzero(sel)
-        y0, y1 = max(ys.min() - r, 0), min(ys.max() + r + 1, H)
-        x0, x1 = max(xs.min() - r, 0), min(xs.max() + r + 1, W)
+        pad = int(math.ceil(r))
+        y0, y1 = max(ys.min() - pad, 0), min(ys.max() + pad + 1, H)
+        x0, x1 = max(xs.min() - pad, 0), min(xs.max() + pad + 1, W)
         crop = np.ascontiguousarray(normals[y0:y1, x0:x1])
-        mean = cv2.filter2D(crop, cv2.CV_32F, disc_kernel(int(r)), borderType=cv2.BORDER_REPLICATE)
+        mean = cv2.filter2D(crop, cv2.CV_32F, disc_kernel(r), borderType=cv2.BORDER_REPLICATE)
         s = np.sqrt(np.clip(1.0 - np.einsum("hwc,hwc->hw", mean, mean), 0.0, None))
         local = sel[y0:y1, x0:x1]
         out[y0:y1, x0:x1][local] = s[local]
@@ -141,7 +147,8 @@ def grasp_quality(depth_m: np.ndarray, normals_camera: np.ndarray, instances: np
     blocked[0, :] = blocked[-1, :] = True
     blocked[:, 0] = blocked[:, -1] = True
     free = cv2.distanceTransform((~blocked).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    sealable = candidate & (free > radius_px)
+    radius_q = np.rint(radius_px / RADIUS_STEP_PX) * RADIUS_STEP_PX  # the filtered disc
+    sealable = candidate & (free > np.maximum(radius_px, radius_q))
     normal_std = _disc_normal_std(np.ascontiguousarray(normals_camera, np.float32), radius_px, sealable)
     planarity = np.where(sealable, np.clip(1.0 - (normal_std / p.max_normal_std) ** 2, 0.0, 1.0), 0.0)
     # Horizontal distance to the centre of mass, relative to the object's extent.

@@ -1,0 +1,131 @@
+"""``studio synth``: generate synthetic bin scenes; ``studio synth-stats``: sensor statistics.
+
+Examples::
+
+    studio synth out/ --category typical --count 10 --seed 0 --size 1280x800
+    studio synth out/ --category all --count 2 --stats
+    studio synth sample_scenes --samples          # regenerate the bundled sample scenes
+    studio synth-stats sample_scenes ../shared/real_scenes
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+__all__ = ["register", "run", "run_stats"]
+
+_CATEGORIES = ("simple", "typical", "complex")
+#: Where the project's real scenes live (DESIGN.md), relative to the working directory.
+_DEFAULT_REAL = Path("..") / "shared" / "real_scenes"
+
+
+def _default_real() -> list[str]:
+    """Real scene folders to compare with: $STUDIO_REAL_SCENES, else ../shared/real_scenes."""
+    env = os.environ.get("STUDIO_REAL_SCENES")
+    if env:
+        return [env]
+    return [str(_DEFAULT_REAL)] if _DEFAULT_REAL.is_dir() else []
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``synth`` and ``synth-stats`` subcommands."""
+    p = subparsers.add_parser(
+        "synth",
+        help="generate synthetic RGB-D bin scenes with exact ground truth",
+        description=(
+            "Generate synthetic bin-picking scenes (Zivid Two-like camera about 1.2 m above a "
+            "600x400x200 mm bin) in the scene folder format: depth with a structured-light sensor "
+            "model, colour, background depth of the empty bin, instance ids and ground-truth "
+            "suction grasp quality from the exact geometry. Scenes are written as "
+            "OUT/<category>_0000, OUT/<category>_0001, ... and are deterministic given "
+            "(category, seed, size)."
+        ),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("out", metavar="OUT", help="output folder (created if missing)")
+    p.add_argument("--category", default="simple", choices=_CATEGORIES + ("all",),
+                   help="scene category as in the paper: simple = 2-6 boxes and cylinders; "
+                        "typical = a heap of 10-25 mixed objects; complex = many challenging "
+                        "objects (stacked texture-less boxes, blister packs, narrow cylinders, "
+                        "wrinkled bags, transparent objects); all = each category in turn")
+    p.add_argument("--count", type=int, default=1, help="number of scenes per category")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the first scene; scene i uses seed + i")
+    p.add_argument("--size", default="1944x1200", metavar="WxH",
+                   help="image size in pixels; the Zivid Two intrinsics (fx = fy = 1750 px at "
+                        "1944x1200, principal point at the centre) are scaled to it")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace scene folders that already exist (otherwise refuse)")
+    p.add_argument("--stats", action="store_true",
+                   help="afterwards print the sensor statistics (holes, noise, spikes) of the "
+                        "generated scenes next to those of the real scenes (see --real)")
+    p.add_argument("--real", action="append", metavar="DIR", default=None,
+                   help="real scene folder, or folder of them, to compare with under --stats "
+                        "(repeatable; default: $STUDIO_REAL_SCENES, else ../shared/real_scenes "
+                        "if it exists)")
+    p.add_argument("--samples", action="store_true",
+                   help="write the bundled sample scenes into OUT instead (2 per category at "
+                        "640x400, seeds 0 and 1; ignores --category/--count/--seed/--size)")
+    p.set_defaults(func=run)
+
+    s = subparsers.add_parser(
+        "synth-stats",
+        help="sensor statistics of scenes (synthetic or real), side by side",
+        description=(
+            "Print a Markdown table of depth sensor statistics per scene: median depth, hole "
+            "fraction, noise (median std of the residual of a local 7x7 plane fit, mm, and "
+            "divided by z^2), spike fraction, and the same for background_depth.png if present."
+        ),
+    )
+    s.add_argument("scenes", nargs="+", metavar="SCENE",
+                   help="scene folder or folder of scene folders")
+    s.add_argument("--real", action="append", metavar="DIR", default=None,
+                   help="further (real) scene folders to list after SCENE (repeatable)")
+    s.set_defaults(func=run_stats)
+
+
+def _print_table(groups: list[list[Path]]) -> None:
+    """Print the statistics table of scene folders, one group after another."""
+    from studio.synth.statistics import scene_statistics, statistics_table
+
+    rows = [scene_statistics(p) for paths in groups for p in paths]
+    print(statistics_table(rows), end="")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Generate the scenes (and optionally print their statistics)."""
+    from studio.errors import StudioError
+    from studio.scene_io import find_scenes
+    from studio.synth.generate import generate_dataset, parse_size
+    from studio.synth.samples import write_samples
+
+    out = Path(args.out)
+    if args.samples:
+        paths = write_samples(out, progress=True)
+    else:
+        size = parse_size(args.size)
+        if args.count < 1:
+            raise StudioError("must be at least 1", field="--count", actual=args.count)
+        if args.seed < 0:
+            raise StudioError("must be non-negative", field="--seed", actual=args.seed)
+        categories = _CATEGORIES if args.category == "all" else (args.category,)
+        paths = []
+        for category in categories:
+            paths += generate_dataset(out, category, args.count, args.seed, size,
+                                      overwrite=args.overwrite, progress=True)
+    print(f"wrote {len(paths)} scene(s) to {out}")
+    if args.stats:
+        real = args.real if args.real is not None else _default_real()
+        _print_table([paths] + [find_scenes(r) for r in real])
+    return 0
+
+
+def run_stats(args: argparse.Namespace) -> int:
+    """Print the statistics table of the given scenes."""
+    from studio.scene_io import find_scenes
+
+    groups = [find_scenes(p) for p in args.scenes] + [find_scenes(r) for r in (args.real or [])]
+    _print_table(groups)
+    return 0
