@@ -169,7 +169,8 @@ def synthesize(category: str, seed: int, size: tuple[int, int] = ZIVID_TWO_SIZE,
     rng = _rngs(category, seed)
     cat = CATEGORIES[category]
     specs = sample_objects(cat, rng["objects"])
-    spares = sample_objects(cat, rng["objects"])  # stand-ins for objects that find no place
+    # Heaps: stand-ins for objects that find no place (spread scenes sort by size, no spares).
+    spares = sample_objects(cat, rng["objects"]) if cat.style == "heap" else []
     placed = place_objects(specs + spares, bin_cfg, rng["layout"], cat.style, cat.tilt_probability,
                            layout, max_objects=len(specs))
     environment: list[Part] = scene_environment(rng["environment"], bin_cfg)

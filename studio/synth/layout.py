@@ -99,9 +99,12 @@ class ProfileCaster:
     def profile(self, R: np.ndarray, cell_m: float) -> Profile:
         """Conservative bottom/top profile of the object rotated by ``R`` about its COM.
 
-        Rays up and down through every cell corner; a cell's bottom/top is the min/max over its
-        four corners, and cells next to the silhouette that no corner hit take the min/max of
-        their 3x3 neighbourhood, so that the profile covers the whole solid.
+        Rays up and down through every cell corner give the surface there; vertices falling in
+        a cell add the mesh's own extremes (wrinkle crests, dome tops): the surface of a
+        piecewise-planar mesh peaks at its vertices or on the cell borders. Silhouette cells
+        (not all corners hit) and the ring of cells around the footprint take the min (bottom)
+        / max (top) of their 3x3 neighbourhood, so that the solid between the samples stays
+        inside the profile.
         """
         verts = self.vertices @ R.T
         lo, hi = verts[:, :2].min(0), verts[:, :2].max(0)
@@ -123,12 +126,18 @@ class ProfileCaster:
         big = np.float32(1e3)
         bottom_k = np.where(np.isfinite(t[:n]), zmin + t[:n], big).astype(np.float32).reshape(gx.shape)
         top_k = np.where(np.isfinite(t[n:]), zmax - t[n:], -big).astype(np.float32).reshape(gx.shape)
-        # Cell = 2x2 corners.
-        bottom = np.minimum.reduce([bottom_k[:-1, :-1], bottom_k[1:, :-1], bottom_k[:-1, 1:], bottom_k[1:, 1:]])
-        top = np.maximum.reduce([top_k[:-1, :-1], top_k[1:, :-1], top_k[:-1, 1:], top_k[1:, 1:]])
+        corners_b = [bottom_k[:-1, :-1], bottom_k[1:, :-1], bottom_k[:-1, 1:], bottom_k[1:, 1:]]
+        corners_t = [top_k[:-1, :-1], top_k[1:, :-1], top_k[:-1, 1:], top_k[1:, 1:]]
+        bottom, top = np.minimum.reduce(corners_b), np.maximum.reduce(corners_t)
+        ix = np.rint(verts[:, 0] / cell_m).astype(int) - n_lo[0]
+        iy = np.rint(verts[:, 1] / cell_m).astype(int) - n_lo[1]
+        np.minimum.at(bottom, (iy, ix), verts[:, 2].astype(np.float32))
+        np.maximum.at(top, (iy, ix), verts[:, 2].astype(np.float32))
         hit = bottom < big / 2
         kernel = np.ones((3, 3), np.uint8)
         ring = ~hit & cv2.dilate(hit.astype(np.uint8), kernel).astype(bool)
+        # The ring around the footprint takes its neighbours' extremes: the solid may reach
+        # into it between the samples.
         bottom = np.where(ring, cv2.erode(bottom, kernel, borderValue=float(big)), bottom)
         top = np.where(ring, cv2.dilate(top, kernel, borderValue=-float(big)), top)
         cover = hit | ring
@@ -258,8 +267,9 @@ def place_objects(specs: list[ObjectSpec], bin_cfg: BinConfig, rng: np.random.Ge
 
     Stops once ``max_objects`` are placed (the rest of ``specs`` are spares for those left out).
 
-    ``style`` is "spread" (uniform positions, lowest rest wins: objects lie on the floor apart)
-    or "heap" (positions around a random heap centre). Ids are 1, 2, ... in placement order.
+    ``style`` is "spread" (largest first, on free floor where possible, lowest rest wins:
+    objects lie on the floor apart) or "heap" (positions around a random heap centre, in the
+    given order). Ids are 1, 2, ... in placement order.
     """
     if style not in ("spread", "heap"):
         raise ValueError(f"unknown layout style {style!r}")
@@ -269,6 +279,8 @@ def place_objects(specs: list[ObjectSpec], bin_cfg: BinConfig, rng: np.random.Ge
     top_limit = bin_cfg.height_m + cfg.max_above_rim_mm * 1e-3
     heap_centre = np.array([rng.uniform(-0.12, 0.12), rng.uniform(-0.07, 0.07)])
     placed: list[PlacedObject] = []
+    if style == "spread":  # largest footprints first, while the floor is still free
+        specs = sorted(specs, key=lambda s: -_footprint_area(s))
     for i, spec in enumerate(specs):
         if max_objects is not None and len(placed) >= max_objects:
             break
@@ -323,6 +335,12 @@ def drop_at(specs: list[ObjectSpec], poses: list[tuple[float, float, float]], bi
     return placed
 
 
+def _footprint_area(spec: ObjectSpec) -> float:
+    """Area (m^2) of the object's axis-aligned xy bounding box, lying as it is."""
+    lo, hi = spec.combined_mesh().bounds
+    return float((hi[0] - lo[0]) * (hi[1] - lo[1]))
+
+
 def _position_samples(hm: Heightmap, prof: Profile, cfg: LayoutConfig, rng: np.random.Generator,
                       style: str, prev: PlacedObject | None,
                       heap_centre: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
@@ -341,9 +359,28 @@ def _position_samples(hm: Heightmap, prof: Profile, cfg: LayoutConfig, rng: np.r
         xy = heap_centre + rng.normal(0, cfg.heap_sigma_mm * 1e-3, (n, 2)) * [1.3, 0.8]
         ix = np.rint((xy[:, 0] - hm.x0) / cell).astype(int)
         iy = np.rint((xy[:, 1] - hm.y0) / cell).astype(int)
-    else:
-        ix, iy = rng.integers(lo_x, hi_x + 1, n), rng.integers(lo_y, hi_y + 1, n)
+    else:  # spread: free floor where the whole footprint fits, else anywhere
+        fy, fx = np.nonzero(_free_floor(hm, prof))
+        if len(fx):
+            k = rng.integers(0, len(fx), n)
+            ix, iy = fx[k], fy[k]
+        else:
+            ix, iy = rng.integers(lo_x, hi_x + 1, n), rng.integers(lo_y, hi_y + 1, n)
     return np.clip(ix, lo_x, hi_x), np.clip(iy, lo_y, hi_y)
+
+
+def _free_floor(hm: Heightmap, prof: Profile) -> np.ndarray:
+    """COM cells (ny, nx) bool where the footprint lies entirely on empty bin floor.
+
+    An erosion of the empty-floor mask by the footprint (anchored at the COM cell).
+    """
+    ox, oy = prof.offsets[:, 0], prof.offsets[:, 1]
+    kernel = np.zeros((oy.max() - oy.min() + 1, ox.max() - ox.min() + 1), np.uint8)
+    kernel[oy - oy.min(), ox - ox.min()] = 1
+    empty = (hm.height <= 1e-6).astype(np.uint8)
+    free = cv2.erode(empty, kernel, anchor=(int(-ox.min()), int(-oy.min())),
+                     borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    return free.astype(bool)
 
 
 def _settled(hm: Heightmap, mesh: ProfileCaster, R: np.ndarray, prof: Profile, ix: int, iy: int,
