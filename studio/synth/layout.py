@@ -85,6 +85,7 @@ class Profile:
     offsets: np.ndarray  # (K, 2) int cell offsets (dx, dy) from the COM's cell
     bottom: np.ndarray  # (K,) lowest z in the cell
     top: np.ndarray  # (K,) highest z in the cell
+    core: np.ndarray  # (K,) bool: the object itself is sampled in the cell (not the safety ring)
 
 
 class ProfileCaster:
@@ -142,7 +143,7 @@ class ProfileCaster:
         top = np.where(ring, cv2.dilate(top, kernel, borderValue=-float(big)), top)
         cover = hit | ring
         cx, cy = np.meshgrid(np.arange(n_lo[0], n_hi[0] + 1), np.arange(n_lo[1], n_hi[1] + 1))
-        return Profile(np.stack([cx[cover], cy[cover]], -1), bottom[cover], top[cover])
+        return Profile(np.stack([cx[cover], cy[cover]], -1), bottom[cover], top[cover], hit[cover])
 
 
 def object_profile(vertices_m: np.ndarray, triangles: np.ndarray, cell_m: float) -> Profile:
@@ -151,7 +152,8 @@ def object_profile(vertices_m: np.ndarray, triangles: np.ndarray, cell_m: float)
 
 
 class Heightmap:
-    """Height (m, bin frame) and owner id of the highest surface per floor cell."""
+    """Per floor cell: height (m, bin frame) of the highest surface, the id of the object that
+    reaches it (``owner``, safety ring included) and of the object really there (``core``)."""
 
     def __init__(self, bin_cfg: BinConfig, cell_m: float) -> None:
         hx, hy = bin_cfg.floor_half_extents_m
@@ -160,6 +162,7 @@ class Heightmap:
         self.x0, self.y0 = -self.nx * cell_m / 2 + cell_m / 2, -self.ny * cell_m / 2 + cell_m / 2
         self.height = np.zeros((self.ny, self.nx), np.float32)
         self.owner = np.zeros((self.ny, self.nx), np.int32)
+        self.core = np.zeros((self.ny, self.nx), np.int32)
 
     def cell_centre(self, ix: np.ndarray, iy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Bin-frame xy (m) of cell indices."""
@@ -372,11 +375,11 @@ def _position_samples(hm: Heightmap, prof: Profile, cfg: LayoutConfig, rng: np.r
 def _free_floor(hm: Heightmap, prof: Profile) -> np.ndarray:
     """COM cells (ny, nx) bool where the footprint lies entirely on empty bin floor.
 
-    An erosion of the empty-floor mask by the footprint (anchored at the COM cell).
+    An erosion of the empty-floor mask by the footprint's bounding rectangle (anchored at the
+    COM cell; a rectangle erodes fast and only errs on the safe side).
     """
     ox, oy = prof.offsets[:, 0], prof.offsets[:, 1]
-    kernel = np.zeros((oy.max() - oy.min() + 1, ox.max() - ox.min() + 1), np.uint8)
-    kernel[oy - oy.min(), ox - ox.min()] = 1
+    kernel = np.ones((oy.max() - oy.min() + 1, ox.max() - ox.min() + 1), np.uint8)
     empty = (hm.height <= 1e-6).astype(np.uint8)
     free = cv2.erode(empty, kernel, anchor=(int(-ox.min()), int(-oy.min())),
                      borderType=cv2.BORDER_CONSTANT, borderValue=0)
@@ -413,6 +416,8 @@ def _candidates(hm: Heightmap, mesh: ProfileCaster, cfg: LayoutConfig,
     cell = hm.cell_m
     valid: list[_Candidate] = []
     for R in _orientations(cfg, rng, base_yaw):
+        if len(valid) >= 2 * cfg.keep_per_orientation:
+            break  # enough choice already
         prof = mesh.profile(R, cell)
         cells = _position_samples(hm, prof, cfg, rng, style, prev, heap_centre)
         if cells is None:
@@ -442,15 +447,18 @@ def _commit(hm: Heightmap, spec: ObjectSpec, c: _Candidate, obj_id: int,
     cy = c.iy + c.profile.offsets[:, 1]
     below = hm.owner[cy, cx]
     supports = sorted({int(i) for i in below[c.contact]})
-    for j in np.unique(below[below > 0]):
+    core = c.profile.core
+    under = hm.core[cy[core], cx[core]]  # objects really lying below this one's own cells
+    for j in np.unique(under[under > 0]):
         other = placed[int(j) - 1]
-        other.covered_cells += int((below == j).sum())
+        other.covered_cells += int((under == j).sum())
         if obj_id not in other.covered_by:
             other.covered_by.append(obj_id)
     hm.height[cy, cx] = c.z + c.profile.top
     hm.owner[cy, cx] = obj_id
+    hm.core[cy[core], cx[core]] = obj_id
     T = np.eye(4)
     T[:3, :3] = c.R
     x, y = hm.cell_centre(c.ix, c.iy)
     T[:3, 3] = [x, y, c.z]
-    return PlacedObject(obj_id, spec, T, supports, footprint_cells=len(cx))
+    return PlacedObject(obj_id, spec, T, supports, footprint_cells=int(core.sum()))

@@ -19,8 +19,6 @@ from .objects import Material, Part
 __all__ = ["RenderPart", "SceneGeometry", "Hits", "Render", "scene_geometry", "render"]
 
 _INVALID = o3d.t.geometry.RaycastingScene.INVALID_ID
-#: Transparent layers a ray passes through before the opaque surface behind them.
-MAX_TRANSPARENT_LAYERS = 8
 
 
 @dataclass
@@ -128,8 +126,7 @@ class Render:
         return np.einsum("hwj,ij->hwi", hits.points_bin, T[:3, :3]) + T[:3, 3]
 
 
-def _hits_from(result: dict, rays: np.ndarray, lut: np.ndarray, geometry: SceneGeometry,
-               t_offset: np.ndarray | None = None) -> Hits:
+def _hits_from(result: dict, rays: np.ndarray, lut: np.ndarray, geometry: SceneGeometry) -> Hits:
     """Convert an open3d cast result (N rays) to Hits with smooth normals where asked for."""
     t = result["t_hit"].numpy().astype(np.float32)
     gid = result["geometry_ids"].numpy()
@@ -155,7 +152,7 @@ def _hits_from(result: dict, rays: np.ndarray, lut: np.ndarray, geometry: SceneG
     normals = normals / np.maximum(norm, 1e-12)
     flip = np.einsum("ij,ij->i", normals, direction) > 0
     normals[flip] *= -1
-    depth = np.where(valid, t if t_offset is None else t + t_offset, np.inf).astype(np.float32)
+    depth = np.where(valid, t, np.inf).astype(np.float32)
     return Hits(depth, part, points.astype(np.float32), normals)
 
 
@@ -179,23 +176,14 @@ def render(geometry: SceneGeometry, camera: Camera) -> Render:
     transparent_part = geometry.transparent_parts
     opaque = Hits(first.depth_m.copy(), first.part.copy(), first.points_bin.copy(), first.normals_bin.copy())
     through = first.hit & transparent_part[np.maximum(first.part, 0)]
+    opaque_scene, opaque_lut = geometry.raycasting_scene(opaque_only=True)
     idx = np.nonzero(through)[0]
-    for _ in range(MAX_TRANSPARENT_LAYERS):
-        if idx.size == 0:
-            break
-        # Continue the ray just past the transparent surface (t is in units of depth z).
-        t0 = opaque.depth_m[idx] + 1e-5
-        r = rays[idx].copy()
-        r[:, :3] = r[:, :3] + r[:, 3:] * t0[:, None]
-        nxt = _hits_from(_cast(scene, r), r, lut, geometry, t_offset=t0)
+    if idx.size:  # the first opaque surface behind: the same rays without transparent parts
         sel = np.zeros(len(first.part), bool)
         sel[idx] = True
-        _merge(opaque, nxt, sel)
-        still = nxt.hit & transparent_part[np.maximum(nxt.part, 0)]
-        idx = idx[still]
-    if idx.size:  # rays trapped in too many layers: no opaque surface
-        opaque.part[idx], opaque.depth_m[idx] = -1, np.inf
-    lit = _projector_visible(geometry, camera, opaque)
+        behind = _hits_from(_cast(opaque_scene, rays[idx]), rays[idx], opaque_lut, geometry)
+        _merge(opaque, behind, sel)
+    lit = _projector_visible(opaque_scene, camera, opaque)
     inst = np.where(first.hit, geometry.part_instances[np.maximum(first.part, 0)], 0)
     shape = (H, W)
     return Render(
@@ -208,15 +196,15 @@ def render(geometry: SceneGeometry, camera: Camera) -> Render:
     )
 
 
-def _projector_visible(geometry: SceneGeometry, camera: Camera, hits: Hits) -> np.ndarray:
+def _projector_visible(opaque_scene: o3d.t.geometry.RaycastingScene, camera: Camera,
+                       hits: Hits) -> np.ndarray:
     """True where the opaque surface point sees the projector (transparent parts cast no shadow)."""
-    scene, _ = geometry.raycasting_scene(opaque_only=True)
     proj = camera.projector_bin_m.astype(np.float32)
     ok = hits.hit
     p = hits.points_bin[ok] + hits.normals_bin[ok] * np.float32(2e-4)
     d = proj[None, :] - p
     rays = np.concatenate([p, d], axis=1).astype(np.float32)
-    occluded = scene.test_occlusions(o3d.core.Tensor(rays), tnear=0.0, tfar=1.0).numpy()
+    occluded = opaque_scene.test_occlusions(o3d.core.Tensor(rays), tnear=0.0, tfar=1.0).numpy()
     lit = np.zeros(len(ok), bool)
     lit[ok] = ~occluded.astype(bool)
     return lit
