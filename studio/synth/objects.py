@@ -23,6 +23,7 @@ __all__ = [
     "cylinder_mesh",
     "spherical_cap_mesh",
     "pillow_mesh",
+    "area_weighted_normals",
     "make_object",
     "bin_parts",
     "ground_part",
@@ -69,8 +70,10 @@ class Part:
 
     @property
     def vertex_normals(self) -> np.ndarray:
-        """Unit vertex normals (N, 3) in the object frame."""
-        return np.asarray(self.mesh.vertex_normals) if self.normals is None else self.normals
+        """Unit vertex normals (N, 3) in the object frame (area-weighted where not exact)."""
+        if self.normals is None:
+            self.normals = area_weighted_normals(np.asarray(self.mesh.vertices), np.asarray(self.mesh.faces))
+        return self.normals
 
     def transform(self, T: np.ndarray) -> None:
         """Move the part by the rigid 4x4 ``T`` (mesh, normals and texture frame follow)."""
@@ -132,6 +135,18 @@ class BinConfig:
 
 # ----------------------------------------------------------------------------------------------
 # mesh factories
+
+
+def area_weighted_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Unit vertex normals (N, 3): the area-weighted mean of the adjacent face normals."""
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    cross = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])  # 2 x area x normal
+    acc = np.zeros_like(v)
+    for k in range(3):
+        np.add.at(acc, f[:, k], cross)
+    norm = np.linalg.norm(acc, axis=1, keepdims=True)
+    return acc / np.maximum(norm, 1e-300)
 
 
 def box_mesh(length_m: float, width_m: float, height_m: float) -> trimesh.Trimesh:
