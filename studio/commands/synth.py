@@ -67,7 +67,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         "if it exists)")
     p.add_argument("--samples", action="store_true",
                    help="write the bundled sample scenes into OUT instead (2 per category at "
-                        "640x400, seeds 0 and 1; ignores --category/--count/--seed/--size)")
+                        "512x320, seeds 0 and 1; ignores --category/--count/--seed/--size)")
     p.set_defaults(func=run)
 
     s = subparsers.add_parser(
@@ -87,11 +87,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _print_table(groups: list[list[Path]]) -> None:
-    """Print the statistics table of scene folders, one group after another."""
-    from studio.synth.statistics import scene_statistics, statistics_table
+    """Print the statistics table of scene folders, one group after another, then the mean of
+    each synthetic category with more than one scene."""
+    from studio.synth.statistics import mean_statistics, scene_statistics, statistics_table
 
     rows = [scene_statistics(p) for paths in groups for p in paths]
-    print(statistics_table(rows), end="")
+    by_category: dict[str, list] = {}
+    for row in rows:
+        category = row.name.rsplit("_", 1)[0]
+        if row.camera.startswith("synthetic") and category in _CATEGORIES:
+            by_category.setdefault(category, []).append(row)
+    means = [mean_statistics(r, f"mean of {len(r)} {c}") for c, r in by_category.items() if len(r) > 1]
+    print(statistics_table(rows + means), end="")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -20,6 +20,7 @@ __all__ = [
     "local_plane_residual_mm",
     "scene_statistics",
     "statistics_table",
+    "mean_statistics",
 ]
 
 #: Side of the window (pixels) of the local plane fit.
@@ -165,6 +166,31 @@ def scene_statistics(path: str | os.PathLike[str]) -> DepthStatistics:
         name=Path(path).name,
         camera=str(scene.meta.get("camera", "")),
         background_depth_m=scene.background_depth_m,
+    )
+
+
+def mean_statistics(rows: list[DepthStatistics], name: str) -> DepthStatistics:
+    """The mean of several scenes' statistics as one row (size and camera of the first)."""
+    if not rows:
+        raise ValueError("no statistics to average")
+
+    def mean(values: list[float | None]) -> float | None:
+        vals = [v for v in values if v is not None and np.isfinite(v)]
+        return float(np.mean(vals)) if vals else None
+
+    first = rows[0]
+    return DepthStatistics(
+        name=name,
+        camera=first.camera,
+        width=first.width,
+        height=first.height,
+        median_depth_m=mean([r.median_depth_m for r in rows]) or float("nan"),
+        hole_fraction=mean([r.hole_fraction for r in rows]) or 0.0,
+        noise_mm=mean([r.noise_mm for r in rows]) or float("nan"),
+        noise_mm_per_m2=mean([r.noise_mm_per_m2 for r in rows]) or float("nan"),
+        spike_fraction=mean([r.spike_fraction for r in rows]) or 0.0,
+        background_hole_fraction=mean([r.background_hole_fraction for r in rows]),
+        background_noise_mm=mean([r.background_noise_mm for r in rows]),
     )
 
 
