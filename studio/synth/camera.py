@@ -101,7 +101,8 @@ def sample_camera(rng: np.random.Generator, size: tuple[int, int] = ZIVID_TWO_SI
         rng.uniform(-1, 1) * cfg.offset_jitter_m,
         cfg.height_m + rng.uniform(-1, 1) * cfg.height_jitter_m,
     ])
-    target = np.array([rng.uniform(-1, 1) * cfg.target_jitter_m, rng.uniform(-1, 1) * cfg.target_jitter_m, 0.0])
+    tj = cfg.target_jitter_m
+    target = np.array([rng.uniform(-1, 1) * tj, rng.uniform(-1, 1) * tj, 0.0])
     roll = math.radians(rng.uniform(-1, 1) * cfg.roll_jitter_deg)
     return Camera(zivid_two_intrinsics(size), int(size[0]), int(size[1]), look_at(eye, target, roll),
                   cfg.projector_offset_m)

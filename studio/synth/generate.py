@@ -103,7 +103,8 @@ def object_truths(placed: list[PlacedObject], camera: Camera,
     out = {}
     for obj in placed:
         com_bin = obj.com_bin_m
-        verts = np.concatenate([np.asarray(p.mesh.vertices) for p in obj.spec.parts]) @ obj.T_bin_object[:3, :3].T
+        verts = np.concatenate([np.asarray(p.mesh.vertices) for p in obj.spec.parts])
+        verts = verts @ obj.T_bin_object[:3, :3].T
         extent_mm = float(np.max(np.hypot(verts[:, 0], verts[:, 1]))) * 1000.0
         out[obj.id] = ObjectTruth(
             com_camera_m=(T_camera_bin[:3, :3] @ com_bin + T_camera_bin[:3, 3]).astype(np.float32),

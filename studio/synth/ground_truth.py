@@ -159,7 +159,8 @@ def grasp_quality(depth_m: np.ndarray, normals_camera: np.ndarray, instances: np
     pts = pixel_points(np.where(finite, depth_m, 0.0), intrinsics)
     rel = pts - com[ids]
     horiz = rel - np.einsum("hwc,c->hw", rel, up)[..., None] * up
-    distance_mm = np.where(ids > 0, np.sqrt(np.einsum("hwc,hwc->hw", horiz, horiz)) * 1000.0, np.nan).astype(np.float32)
+    horiz_mm = np.sqrt(np.einsum("hwc,hwc->hw", horiz, horiz)) * 1000.0
+    distance_mm = np.where(ids > 0, horiz_mm, np.nan).astype(np.float32)
     closeness = 1.0 - np.clip(np.nan_to_num(distance_mm, nan=0.0) / extent[ids], 0.0, 1.0)
     w = p.centre_weight
     quality = np.where(planarity > 0, planarity * ((1.0 - w) + w * closeness), 0.0).astype(np.float32)

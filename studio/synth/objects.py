@@ -256,7 +256,8 @@ def pillow_mesh(length_m: float, width_m: float, thickness_m: float, wrinkle_m: 
         coord = gx * math.cos(ang) + gy * math.sin(ang)
         wrinkles += rng.uniform(0.4, 1.0) * np.sin(2 * math.pi * coord / lam + phase)
     crease_ang = rng.uniform(0, math.pi)
-    crease = np.abs(np.sin(math.pi * (gx * math.cos(crease_ang) + gy * math.sin(crease_ang)) / (2 * wavelength_m)))
+    along = gx * math.cos(crease_ang) + gy * math.sin(crease_ang)
+    crease = np.abs(np.sin(math.pi * along / (2 * wavelength_m)))
     wrinkles = wrinkles / 2.0 - 0.8 * crease
     seam = 0.002
     top = seam + (thickness_m - seam) * shape + wrinkle_m * wrinkles * shape

@@ -40,7 +40,8 @@ class SceneGeometry:
 
     parts: list[RenderPart]
 
-    def raycasting_scene(self, opaque_only: bool = False) -> tuple[o3d.t.geometry.RaycastingScene, np.ndarray]:
+    def raycasting_scene(self, opaque_only: bool = False
+                         ) -> tuple[o3d.t.geometry.RaycastingScene, np.ndarray]:
         """An open3d scene and the map geometry id -> part index."""
         scene = o3d.t.geometry.RaycastingScene()
         ids = []
@@ -117,7 +118,8 @@ class Render:
     def normals_camera(self, which: str = "first") -> np.ndarray:
         """Normals (H, W, 3) of ``first`` or ``opaque`` hits in the camera frame."""
         hits = self.first if which == "first" else self.opaque
-        return np.einsum("hwj,ji->hwi", hits.normals_bin, self.camera.T_bin_camera[:3, :3].astype(np.float32))
+        R = self.camera.T_bin_camera[:3, :3].astype(np.float32)
+        return np.einsum("hwj,ji->hwi", hits.normals_bin, R)
 
     def points_camera(self, which: str = "first") -> np.ndarray:
         """Points (H, W, 3) of ``first`` or ``opaque`` hits in the camera frame (m)."""

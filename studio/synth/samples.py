@@ -27,7 +27,8 @@ SAMPLE_SEED = 0
 
 def sample_names() -> list[tuple[str, str, int]]:
     """(folder name, category, seed) of every sample scene."""
-    return [(f"{c}_{i:04d}", c, SAMPLE_SEED + i) for c in CATEGORY_NAMES for i in range(SAMPLES_PER_CATEGORY)]
+    return [(f"{c}_{i:04d}", c, SAMPLE_SEED + i)
+            for c in CATEGORY_NAMES for i in range(SAMPLES_PER_CATEGORY)]
 
 
 def write_samples(out: str | os.PathLike[str] = "sample_scenes", *, progress: bool = False) -> list[Path]:

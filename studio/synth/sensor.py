@@ -92,6 +92,11 @@ def depth_edges(depth_m: np.ndarray, jump_m: float) -> tuple[np.ndarray, np.ndar
     return (hi - lo) > jump_m, lo, hi
 
 
+def _norm(v: np.ndarray) -> np.ndarray:
+    """Euclidean norm over the last axis of (H, W, 3), at least 1e-9."""
+    return np.maximum(np.sqrt(np.einsum("hwc,hwc->hw", v, v)), 1e-9)
+
+
 def _ramp(x: np.ndarray, start: float, end: float) -> np.ndarray:
     """0 below ``start``, 1 above ``end``, linear in between."""
     return np.clip((x - start) / (end - start), 0.0, 1.0)
@@ -126,8 +131,8 @@ def measure_depth(render: Render, albedo_gray: np.ndarray, specular: np.ndarray,
     # 2. Hole probabilities from the geometry and the surface.
     to_cam = cam.centre_bin_m.astype(np.float32) - points
     to_proj = cam.projector_bin_m.astype(np.float32) - points
-    cos_c = np.abs(np.einsum("hwc,hwc->hw", normals, to_cam)) / np.maximum(np.sqrt(np.einsum("hwc,hwc->hw", to_cam, to_cam)), 1e-9)
-    cos_p = np.einsum("hwc,hwc->hw", normals, to_proj) / np.maximum(np.sqrt(np.einsum("hwc,hwc->hw", to_proj, to_proj)), 1e-9)
+    cos_c = np.abs(np.einsum("hwc,hwc->hw", normals, to_cam)) / _norm(to_cam)
+    cos_p = np.einsum("hwc,hwc->hw", normals, to_proj) / _norm(to_proj)
     angle = np.degrees(np.arccos(np.clip(np.minimum(cos_c, np.abs(cos_p)), 0.0, 1.0)))
     p_grazing = _ramp(angle, m.grazing_start_deg, m.grazing_end_deg)
     signal = albedo_gray * np.clip(cos_p, 0.0, 1.0)

@@ -91,7 +91,8 @@ def _radiance(render: Render, hits: Hits, alb: np.ndarray, spec: np.ndarray,
     to_proj = cam.projector_bin_m.astype(np.float32) - hits.points_bin
     dist = _norm(to_proj)
     ref = float(np.linalg.norm(cam.projector_bin_m))  # falloff relative to the bin floor's distance
-    n_l = np.clip(np.einsum("hwc,hwc->hw", hits.normals_bin, to_proj / np.maximum(dist, 1e-9)[..., None]), 0, 1)
+    to_proj_unit = to_proj / np.maximum(dist, 1e-9)[..., None]
+    n_l = np.clip(np.einsum("hwc,hwc->hw", hits.normals_bin, to_proj_unit), 0, 1)
     room = _unit(np.asarray(cfg.room_direction_bin, np.float32))
     n_r = np.clip(np.einsum("hwc,c->hw", hits.normals_bin, room), 0.0, 1.0)
     falloff = (ref / np.maximum(dist, 1e-3)) ** 2
@@ -105,7 +106,9 @@ def shade(geometry: SceneGeometry, render: Render, rng: np.random.Generator,
     """RGB uint8 image (H, W, 3) of the render (albedo/highlight of the opaque hits if known)."""
     cfg = cfg or LightConfig()
     a_opaque = albedo_map(geometry, render.opaque) if albedo_opaque is None else albedo_opaque
-    s_opaque = specular_map(geometry, render, render.opaque, cfg) if specular_opaque is None else specular_opaque
+    s_opaque = specular_opaque
+    if s_opaque is None:
+        s_opaque = specular_map(geometry, render, render.opaque, cfg)
     img = _radiance(render, render.opaque, a_opaque, s_opaque, render.projector_lit, cfg)
     if render.transparent.any():
         a_first = albedo_map(geometry, render.first)

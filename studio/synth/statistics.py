@@ -210,11 +210,14 @@ def statistics_table(rows: list[DepthStatistics]) -> str:
     )
     lines = []
     for s in rows:
+        bg_holes = "-"
+        if s.background_hole_fraction is not None:
+            bg_holes = _fmt(s.background_hole_fraction, ".1f", 100) + " %"
         lines.append(
             f"| {s.name} | {s.camera} | {s.width}x{s.height} | {_fmt(s.median_depth_m, '.3f')} "
             f"| {_fmt(s.hole_fraction, '.1f', 100)} % | {_fmt(s.noise_mm, '.2f')} "
             f"| {_fmt(s.noise_mm_per_m2, '.2f')} | {_fmt(s.spike_fraction, '.3f', 100)} % "
-            f"| {_fmt(s.background_hole_fraction, '.1f', 100) + ' %' if s.background_hole_fraction is not None else '-'} "
+            f"| {bg_holes} "
             f"| {_fmt(s.background_noise_mm, '.2f')} |"
         )
     return head + "\n".join(lines) + "\n"

@@ -91,7 +91,8 @@ def test_nothing_floats(heap):
             below = o3d.t.geometry.RaycastingScene()
             for vj, fj in meshes[:k]:
                 below.add_triangles(o3d.core.Tensor(vj), o3d.core.Tensor(fj))
-            gaps.append(float(below.compute_distance(o3d.core.Tensor(_surface_samples(v, f, 2))).numpy().min()))
+            mine = _surface_samples(v, f, 2)
+            gaps.append(float(below.compute_distance(o3d.core.Tensor(mine)).numpy().min()))
             me = o3d.t.geometry.RaycastingScene()
             me.add_triangles(o3d.core.Tensor(v), o3d.core.Tensor(f))
             pts = np.concatenate([_surface_samples(vj, fj, 2) for vj, fj in meshes[:k]])

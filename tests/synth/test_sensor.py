@@ -98,7 +98,8 @@ def _incidence_deg(rend) -> np.ndarray:
         d = p - hits.points_bin
         return np.abs(np.einsum("hwc,hwc->hw", n, d)) / np.linalg.norm(d, axis=-1)
 
-    return np.degrees(np.arccos(np.clip(np.minimum(cos_to(cam.centre_bin_m), cos_to(cam.projector_bin_m)), 0, 1)))
+    cos = np.minimum(cos_to(cam.centre_bin_m), cos_to(cam.projector_bin_m))
+    return np.degrees(np.arccos(np.clip(cos, 0, 1)))
 
 
 def test_grazing_walls_lose_depth(box_scene):
