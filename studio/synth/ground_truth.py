@@ -120,13 +120,27 @@ def _disc_normal_std(normals: np.ndarray, radius_px: np.ndarray, where: np.ndarr
     return out
 
 
+def _check_shapes(depth_m: np.ndarray, normals: np.ndarray, instances: np.ndarray,
+                  transparent: np.ndarray) -> None:
+    """Raise ValueError naming the array, the expected and the actual shape."""
+    if depth_m.ndim != 2:
+        raise ValueError(f"depth_m: expected shape (H, W), got {depth_m.shape}")
+    H, W = depth_m.shape
+    for name, arr, shape in (("normals_camera", normals, (H, W, 3)), ("instances", instances, (H, W)),
+                             ("transparent", transparent, (H, W))):
+        if arr.shape != shape:
+            raise ValueError(f"{name}: expected shape {shape}, got {arr.shape}")
+
+
 def grasp_quality(depth_m: np.ndarray, normals_camera: np.ndarray, instances: np.ndarray,
                   transparent: np.ndarray, intrinsics: Intrinsics, objects: dict[int, ObjectTruth],
                   up_camera: np.ndarray, params: GraspQualityParams | None = None) -> QualityTerms:
     """Ground-truth grasp quality (H, W) from exact depth (m), unit normals facing the camera
     (H, W, 3, camera frame), instance ids (0 = background), a transparency mask, per-object
-    truths and the up direction (against gravity) in the camera frame."""
+    truths and the up direction (against gravity) in the camera frame. Instance ids without
+    an entry in ``objects`` are not pickable."""
     p = params or GraspQualityParams()
+    _check_shapes(depth_m, normals_camera, instances, transparent)
     H, W = depth_m.shape
     finite = np.isfinite(depth_m) & (depth_m > 0)
     depth_mm = np.where(finite, depth_m * 1000.0, 0.0).astype(np.float32)

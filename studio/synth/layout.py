@@ -1,14 +1,16 @@
 """Placing objects in the bin: a heightmap drop without floating or interpenetration.
 
 The bin's inner floor is a grid of square cells (bin frame, metres) holding the height of the
-highest surface so far and which object owns it. An object at a candidate pose (x, y, yaw and an
-optional tilt) has, per cell it covers, the lowest and highest z of its surface (conservative: the
-min/max over the cell's corners, edge midpoints and centre, by ray casting). It rests at the
-lowest height where it touches the surface below in at least one cell; a candidate is kept only
-if its centre of mass lies inside the convex hull of its contact cells (it would not tip over),
-it fits inside the floor's footprint and it does not rise far above the rim. Each vertical line
-meets every object once, so objects stacked by this rule never intersect (up to the cell size
-of the conservative profile).
+highest surface so far and which object reaches it. An object at a candidate pose (x, y, yaw)
+has, per cell it covers, the lowest and highest z of its surface: ray casts through the cell
+corners plus the mesh vertices inside the cell, and a one-cell safety ring around the footprint
+(conservative, so that the solid between the samples stays inside). It rests at the lowest
+height where it touches the surface below in at least one cell. A candidate is kept only if its
+centre of mass lies inside the convex hull of its contact cells (it would not tip over); an
+unsupported one may instead tilt onto the surface below (the tilt that puts its COM lowest,
+up to ``max_tilt_deg``) if that rest is supported. It must fit on the floor's footprint and not
+rise far above the rim. Each vertical line meets every object once, so objects stacked by this
+rule never intersect (tests: < 0.2 mm) and touch what they rest on (within ``contact_mm``).
 """
 
 from __future__ import annotations
@@ -102,10 +104,9 @@ class ProfileCaster:
 
         Rays up and down through every cell corner give the surface there; vertices falling in
         a cell add the mesh's own extremes (wrinkle crests, dome tops): the surface of a
-        piecewise-planar mesh peaks at its vertices or on the cell borders. Silhouette cells
-        (not all corners hit) and the ring of cells around the footprint take the min (bottom)
-        / max (top) of their 3x3 neighbourhood, so that the solid between the samples stays
-        inside the profile.
+        piecewise-planar mesh peaks at its vertices or on the cell borders. The ring of cells
+        around the footprint takes the min (bottom) / max (top) of its 3x3 neighbourhood, so
+        that the solid reaching past the outermost samples stays inside the profile.
         """
         verts = self.vertices @ R.T
         lo, hi = verts[:, :2].min(0), verts[:, :2].max(0)

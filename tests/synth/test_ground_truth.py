@@ -192,3 +192,11 @@ def test_params_change_the_cup_size():
 
     big = exact_quality(rend, [at(1, spec, 0.0, 0.0)], GraspQualityParams(cup_radius_mm=25.0))
     assert 0 < (big.quality > 0).sum() < (small.quality > 0).sum()
+
+
+def test_shapes_are_checked():
+    K = Intrinsics(100.0, 100.0, 10.0, 10.0)
+    depth = np.ones((20, 30), np.float32)
+    with pytest.raises(ValueError, match=r"normals_camera: expected shape \(20, 30, 3\)"):
+        grasp_quality(depth, np.zeros((20, 30), np.float32), np.zeros((20, 30), np.int32),
+                      np.zeros((20, 30), bool), K, {}, np.array([0, 0, -1.0]))
