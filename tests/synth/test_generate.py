@@ -97,7 +97,11 @@ def test_scene_contents_are_consistent(complex_scene):
 @pytest.mark.parametrize("category", list(CATEGORIES))
 def test_categories(category):
     cfg = CATEGORIES[category]
-    meta = generate_scene(category, 1, (64, 40)).meta
+    scene = generate_scene(category, 1, (96, 60))
+    meta = scene.meta
+    # A plausible hole fraction: real scenes hold 16-37 % (RealSense), a Zivid far fewer.
+    holes = float((scene.depth_m == 0).mean())
+    assert 0.03 < holes < 0.4, holes
     n = len(meta["objects"])
     lo, hi = cfg.count
     assert lo <= n <= hi, (category, n)
