@@ -11,8 +11,6 @@ from __future__ import annotations
 import math
 import os
 import re
-import shutil
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
@@ -22,6 +20,7 @@ import numpy as np
 import yaml
 
 from .errors import StudioError
+from .fileio import atomic_write_text
 
 __all__ = [
     "Cup",
@@ -577,21 +576,8 @@ def save_gripper(g: Gripper, folder: str | os.PathLike[str]) -> Path:
     """Validate and write ``<folder>/<name>.yaml`` atomically, keeping the old file as ``.bak``."""
     text = dump_gripper_yaml(g)
     parse_gripper(yaml.safe_load(text), Path(folder) / f"{g.name}.yaml")  # re-validate
-    root = Path(folder)
-    root.mkdir(parents=True, exist_ok=True)
-    target = root / f"{sanitize_name(g.name)}.yaml"
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=root)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        if target.exists():
-            shutil.copy2(target, target.with_suffix(".yaml.bak"))
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    target = Path(folder) / f"{sanitize_name(g.name)}.yaml"
+    atomic_write_text(target, text, keep_backup=True)
     return target
 
 

@@ -212,37 +212,56 @@ def _check_inputs(quality: np.ndarray, normals: np.ndarray) -> tuple[np.ndarray,
 # fused per-channel update
 
 
-def _update_mean(best, arg, p, ch, inv_cup_area, *views):
-    """Score one channel (mean quality) and merge it into the running max/argmax in place."""
+def _channel_score(views, p_g, inv_cup_g, per_cup: bool):
+    """Score of one channel from its K cup views (4, H, W): w * A / (1 + F_Std^2 / sigma^2)."""
     s = views[0]
-    for v in views[1:]:
-        s = s + v
-    inv_area = p[1]
-    a = s[0] * inv_area
-    mx, my, mz = s[1] * inv_area, s[2] * inv_area, s[3] * inv_area
-    var = torch.clamp(1.0 - (mx * mx + my * my + mz * mz), min=0.0)
-    score = p[0] * a / (1.0 + var * p[2])
-    take = (score > best) | ((score == best) & (ch < arg))
-    best.copy_(torch.where(take, score, best))
-    arg.copy_(torch.where(take, ch, arg))
-
-
-def _update_min(best, arg, p, ch, inv_cup_area, *views):
-    """Score one channel (per-cup minimum quality) and merge it into the running max/argmax."""
-    s = views[0]
-    a = views[0][0] * inv_cup_area[0]
+    a = views[0][0] * inv_cup_g[0] if per_cup else None
     for i, v in enumerate(views[1:], start=1):
         s = s + v
-        a = torch.minimum(a, v[0] * inv_cup_area[i])
-    inv_area = p[1]
+        if per_cup:
+            a = torch.minimum(a, v[0] * inv_cup_g[i])
+    inv_area = p_g[1]
+    if not per_cup:
+        a = s[0] * inv_area
     mx, my, mz = s[1] * inv_area, s[2] * inv_area, s[3] * inv_area
     var = torch.clamp(1.0 - (mx * mx + my * my + mz * mz), min=0.0)
-    score = p[0] * a / (1.0 + var * p[2])
-    take = (score > best) | ((score == best) & (ch < arg))
-    best.copy_(torch.where(take, score, best))
-    arg.copy_(torch.where(take, ch, arg))
+    return p_g[0] * a / (1.0 + var * p_g[2])
 
 
+def _update(best, arg, p, ch, inv_cup, per_cup: bool, *views):
+    """Score G channels of K cups each and merge them into the running max/argmax in place.
+
+    p (G, 3) = [weight, 1 / area_px, 1 / edge_sigma^2] per channel, ch (G,) channel indices,
+    inv_cup (G, K) = 1 / cup area_px, views: G * K tensors (4, H, W), channel-major. Ties go to
+    the lowest channel index, so the result does not depend on the order of the calls.
+    """
+    g_count = ch.shape[0]
+    k = len(views) // g_count
+    top = topi = None
+    for g in range(g_count):
+        sc = _channel_score(views[g * k : (g + 1) * k], p[g], inv_cup[g], per_cup)
+        if top is None:
+            top, topi = sc, ch[g]
+        else:
+            t = (sc > top) | ((sc == top) & (ch[g] < topi))
+            top, topi = torch.where(t, sc, top), torch.where(t, ch[g], topi)
+    take = (top > best) | ((top == best) & (topi < arg))
+    best.copy_(torch.where(take, top, best))
+    arg.copy_(torch.where(take, topi, arg))
+
+
+def _update_mean(best, arg, p, ch, inv_cup, *views):
+    """:func:`_update` scoring the mean quality under the footprint."""
+    _update(best, arg, p, ch, inv_cup, False, *views)
+
+
+def _update_min(best, arg, p, ch, inv_cup, *views):
+    """:func:`_update` scoring the worst cup's mean quality (per-cup mode)."""
+    _update(best, arg, p, ch, inv_cup, True, *views)
+
+
+#: Channels of one footprint scored per kernel call (consecutive yaws).
+_GROUP = 4
 _lock = threading.Lock()
 _compiled: dict[bool, Callable] = {}
 _compile_failed = False
@@ -328,25 +347,32 @@ def match_footprints(
     maps: dict[tuple, torch.Tensor] = {}
     t_conv = 0.0
     backend = ""
-    # rotation-major: maps of yaw-dependent shapes (rectangles, image cups) live for one yaw.
-    by_yaw: dict[float, list[Channel]] = {}
-    for ch in channels:
-        if ch.duplicate_of is None:
-            by_yaw.setdefault(round(ch.yaw_deg, 9), []).append(ch)
-    for _, group in sorted(by_yaw.items()):
+    # Yaw blocks of _GROUP consecutive yaws: maps of yaw-dependent shapes (rectangles, image
+    # cups) live for one block; each footprint's distinct channels in a block go to one call.
+    yaws = sorted({round(c.yaw_deg, 9) for c in channels if c.duplicate_of is None})
+    for b in range(0, len(yaws), _GROUP):
+        block = set(yaws[b : b + _GROUP])
         for key in [k for k in maps if k[0] != "circle"]:
             del maps[key]
-        for ch in group:
-            for c in ch.cups:
+        for fi in range(len(footprints)):
+            chans = [c for c in channels if c.footprint == fi and c.duplicate_of is None
+                     and round(c.yaw_deg, 9) in block]
+            if not chans:
+                continue
+            for c in (cup for ch in chans for cup in ch.cups):
                 if c.key not in maps:
                     tc = time.perf_counter()
                     maps[c.key] = torch.from_numpy(_correlate_planes(x, c.mask, pad, (h, w)))
                     t_conv += time.perf_counter() - tc
+            if 1 < len(chans) < _GROUP:  # pad to a full group: a repeated channel is harmless
+                chans = chans + [chans[-1]] * (_GROUP - len(chans))
             views = [maps[c.key][:, pad + c.dy : pad + c.dy + h, pad + c.dx : pad + c.dx + w]
-                     for c in ch.cups]
-            p = torch.tensor([ch.weight, 1.0 / ch.area_px, params.inv_sigma2], dtype=torch.float32)
-            inv_cup = torch.tensor([1.0 / c.area_px for c in ch.cups], dtype=torch.float32)
-            chi = torch.tensor(ch.index, dtype=torch.int32)
+                     for ch in chans for c in ch.cups]
+            p = torch.tensor([[ch.weight, 1.0 / ch.area_px, params.inv_sigma2] for ch in chans],
+                             dtype=torch.float32)
+            inv_cup = torch.tensor([[1.0 / c.area_px for c in ch.cups] for ch in chans],
+                                   dtype=torch.float32)
+            chi = torch.tensor([ch.index for ch in chans], dtype=torch.int32)
             backend = _run_update(params.per_cup, best, arg, p, chi, inv_cup, *views)
     t_end = time.perf_counter()
     o_q, o_type, o_rot = _decode(best.numpy(), arg.numpy(), channels)

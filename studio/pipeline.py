@@ -17,6 +17,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from .errors import StudioError
+from .fileio import atomic_write_text
 from .footprints import Footprint, Gripper, load_library
 from .geometry import Geometry, GeometryParams, compute_geometry
 from .matching import MatchParams, MatchResult, match_footprints
@@ -114,11 +115,7 @@ class Detection:
 
     def write_json(self, path: str | os.PathLike[str]) -> Path:
         """Write the grasp list to ``path`` atomically."""
-        from .scene_io import _atomic_write_bytes
-
-        p = Path(path)
-        _atomic_write_bytes(p, (json.dumps(self.to_json(), indent=2) + "\n").encode())
-        return p
+        return atomic_write_text(path, json.dumps(self.to_json(), indent=2) + "\n")
 
 
 def _fit_size(scene: Scene, max_side_px: int | None) -> Scene:

@@ -10,7 +10,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -19,6 +18,7 @@ import cv2
 import numpy as np
 
 from .errors import StudioError
+from .fileio import atomic_write_bytes
 
 __all__ = [
     "Intrinsics",
@@ -351,21 +351,6 @@ def load_scene(path: str | os.PathLike[str]) -> Scene:
 # writing
 
 
-def _atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (temp file in the same folder, then rename)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def _encode_png(img: np.ndarray, path: Path) -> bytes:
     """Encode an array as PNG bytes."""
     ok, buf = cv2.imencode(".png", img)
@@ -416,6 +401,6 @@ def save_scene(scene: Scene, path: str | os.PathLike[str], *, depth_scale_m: flo
         q = np.clip(np.nan_to_num(scene.quality_gt, nan=0.0), 0.0, 1.0)
         files["quality_gt.png"] = np.rint(q * 65535.0).astype(np.uint16)
     for fname, img in files.items():
-        _atomic_write_bytes(root / fname, _encode_png(img, root / fname))
-    _atomic_write_bytes(root / "scene.json", (json.dumps(meta, indent=2) + "\n").encode())
+        atomic_write_bytes(root / fname, _encode_png(img, root / fname))
+    atomic_write_bytes(root / "scene.json", (json.dumps(meta, indent=2) + "\n").encode())
     return root

@@ -180,3 +180,14 @@ def test_real_scene_copy_with_gray_color(tmp_path, real_scenes):
 def test_intrinsics_matrix():
     K = Intrinsics(500, 400, 320, 240).K
     assert K[0, 0] == 500 and K[1, 1] == 400 and K[0, 2] == 320 and K[1, 2] == 240 and K[2, 2] == 1
+
+
+def test_written_files_follow_the_umask(tmp_path):
+    import os
+    import stat
+
+    d = save_scene(box_scene(), tmp_path / "s")
+    umask = os.umask(0)
+    os.umask(umask)
+    for f in d.iterdir():
+        assert stat.S_IMODE(f.stat().st_mode) == 0o666 & ~umask, f
