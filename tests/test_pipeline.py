@@ -45,6 +45,20 @@ def test_detect_every_real_scene(real_scenes):
             np.testing.assert_allclose(g.position[2], depth[v, u], rtol=1e-5)
 
 
+def test_detect_every_sample_scene():
+    from studio.scene_io import find_scenes
+
+    scenes = find_scenes(REPO / "sample_scenes")
+    assert len(scenes) >= 6
+    for d in scenes:
+        det = detect(d, quality="analytic")
+        check_grasps(det.to_json(), det.prepared.scene.shape)
+        assert det.grasps, d.name
+        inst = det.prepared.scene.instances
+        on_objects = sum(inst[g.pixel[1], g.pixel[0]] > 0 for g in det.grasps)
+        assert on_objects >= 0.8 * len(det.grasps), d.name
+
+
 @pytest.mark.parametrize("name", ["arc_test-image", "arc_input-0", "arc_input-1"])
 def test_arc_grasps_lie_on_objects_not_on_the_tote(real_scenes, name):
     d = next(p for p in real_scenes if p.name == name)
