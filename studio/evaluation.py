@@ -9,9 +9,11 @@ Per scene, with GT quality G (0..1) and instance ids I (0 = bin):
 * Objects = % of the scene's graspable objects (G > 0 somewhere; at most 20 per scene) with a
   feasible grasp; Multi = mean feasible grasps per grasped object; None = % scenes with no
   feasible grasp;
-* for multi-cup grasps (>= 2 active cups): feasibility = % feasible, edge wrapping = % whose
-  cups lie on different objects or whose cup-to-cup segments cross non-graspable surface
-  (G = 0: an edge, a gap, another object).
+* for multi-cup grasps (>= 2 active cups): feasibility = % feasible; edge wrapping = % that
+  span an edge: cups on different objects (or one on the bin), a cup-to-cup segment crossing
+  another object or the bin, or, on one graspable object, some cups on graspable surface and
+  others not (a cup over an edge or off the face). Cups all on an object with no graspable
+  surface at all (buried, transparent) are infeasible but not counted as wrapping.
 """
 
 from __future__ import annotations
@@ -98,10 +100,10 @@ def judge_grasp(g: Grasp, gt: np.ndarray, instances: np.ndarray) -> GraspOutcome
     oid = int(instances[g.pixel[1], g.pixel[0]])
     wrapped = False
     if len(cups) > 1:
-        wrapped = len(ids) > 1
+        wrapped = len(ids) > 1 or 0 in ids or bool((q > 0).any() and (q <= 0).any())
         for a, b in zip(cups[:-1], cups[1:]):
             seg = _segment_pixels(a, b)
-            if (gt[seg[:, 1], seg[:, 0]] <= 0).any() or len(set(instances[seg[:, 1], seg[:, 0]])) > 1:
+            if len(set(instances[seg[:, 1], seg[:, 0]].tolist())) > 1:
                 wrapped = True
     return GraspOutcome(feasible, float(q.mean()) if feasible else 0.0, oid, len(cups), wrapped)
 

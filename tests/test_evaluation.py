@@ -44,6 +44,12 @@ def test_judge_single_and_multi_cup_grasps():
     assert not span.feasible and span.wrapped
     off = judge_grasp(grasp([(60, 20), (90, 20)]), gt, inst)   # a cup outside the image
     assert not off.feasible
+    edge = judge_grasp(grasp([(25, 20), (37, 20)]), gt, inst)  # second cup on box 1's edge
+    assert not edge.feasible and edge.wrapped
+    gt2 = gt.copy()
+    gt2[inst == 2] = 0  # box 2 buried: no graspable surface at all
+    buried = judge_grasp(grasp([(45, 20), (65, 20)]), gt2, inst)
+    assert not buried.feasible and not buried.wrapped
 
 
 def test_scene_metrics_by_hand():
