@@ -1,0 +1,106 @@
+"""Start the dashboard: resolve scenes and folders, bind the server, print the URL."""
+
+from __future__ import annotations
+
+import ipaddress
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Sequence, TextIO
+
+from ..errors import StudioError
+from ..footprints import default_library_dir
+from ..scene_io import find_scenes
+from .state import AppConfig
+
+__all__ = ["sample_scenes_dir", "resolve_scenes", "is_loopback", "start_dashboard", "serve"]
+
+LOOPBACK_NAMES = {"localhost", "localhost.localdomain", "ip6-localhost"}
+
+
+def sample_scenes_dir() -> Path:
+    """The bundled ``sample_scenes/`` folder beside the package."""
+    import studio
+
+    return Path(studio.__file__).resolve().parents[1] / "sample_scenes"
+
+
+def resolve_scenes(paths: Sequence[str | Path], fallback_dir: Path,
+                   out: TextIO = sys.stderr) -> list[Path]:
+    """Scene folders to show: the given ones, else sample_scenes/, else a generated demo bin."""
+    if paths:
+        found = find_scenes(list(paths))
+        if not found:
+            raise StudioError("no scene folders found (a scene folder holds scene.json)",
+                              file=", ".join(map(str, paths)))
+        return found
+    sample = sample_scenes_dir()
+    found = find_scenes([sample]) if sample.is_dir() else []
+    if found:
+        return found
+    from .demo_scene import write_demo_scene
+
+    why = "is empty" if sample.is_dir() else "is missing"
+    demo = write_demo_scene(fallback_dir / "demo-bin")
+    print(f"studio serve: {sample} {why}; showing a generated demo bin instead "
+          "(pass scene folders: studio serve PATH ...)", file=out)
+    return [demo]
+
+
+def is_loopback(host: str) -> bool:
+    """True if ``host`` only accepts connections from this machine."""
+    if host in LOOPBACK_NAMES:
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def start_dashboard(scenes: Sequence[str | Path] = (), *, footprints: str | Path | None = None,
+                    host: str = "127.0.0.1", port: int = 8080, max_side_px: int = 640,
+                    quality: str = "auto", upload_dir: str | Path | None = None,
+                    out: TextIO = sys.stdout):
+    """Create the viser server and the app, start the worker; returns (server, app, url)."""
+    import viser
+
+    from .server import StudioApp
+
+    uploads = Path(upload_dir) if upload_dir else Path(tempfile.mkdtemp(prefix="studio-uploads-"))
+    uploads.mkdir(parents=True, exist_ok=True)
+    scene_paths = resolve_scenes(scenes, uploads)
+    fp_dir = Path(footprints) if footprints else default_library_dir()
+    if not fp_dir.is_dir():
+        raise StudioError("footprint folder not found", file=fp_dir)
+    if max_side_px < 32:
+        raise StudioError("working resolution too small", field="--max-side", expected=">= 32",
+                          actual=max_side_px)
+    config = AppConfig(tuple(scene_paths), fp_dir, uploads, max_side_px=max_side_px,
+                       quality=quality)
+    if not is_loopback(host):
+        print(f"studio serve: warning: listening on {host}: every machine that can reach this "
+              "one can view the dashboard, upload files and overwrite footprint files",
+              file=sys.stderr)
+    server = viser.ViserServer(host=host, port=port, verbose=False)
+    try:
+        app = StudioApp(server, config).start()
+    except BaseException:
+        server.stop()
+        raise
+    shown = "127.0.0.1" if host in ("0.0.0.0", "::") else host
+    url = f"http://{shown}:{server.get_port()}/"
+    print(f"Suction Studio dashboard: {url}  ({len(scene_paths)} scene(s), footprints from "
+          f"{fp_dir})", file=out, flush=True)
+    return server, app, url
+
+
+def serve(scenes: Sequence[str | Path] = (), **kwargs) -> int:
+    """Run the dashboard until Ctrl-C."""
+    server, app, _ = start_dashboard(scenes, **kwargs)
+    try:
+        while True:
+            time.sleep(1.0)
+    finally:
+        app.stop()
+        server.stop()

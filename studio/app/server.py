@@ -1,0 +1,505 @@
+"""The dashboard application: wires state, worker, 3D view and panels on a viser server.
+
+Every GUI control calls one :class:`StudioApp` method through :meth:`StudioApp.gui_callback`,
+which takes the state lock (two browser tabs share ``server.gui``), ignores the echoes of the
+app's own writes to GUI handles, and turns errors into a notification: ``str(StudioError)``
+for user errors, a generic line for internal ones (the traceback goes to the server log only).
+A change updates the state and submits a request to the latest-wins worker; the worker matches
+and then publishes the result inside ``server.atomic()``. A failed edit or recompute leaves the
+last good result on screen.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import logging
+import threading
+import time
+from collections import deque
+from pathlib import Path
+from typing import Any, Callable, Iterator
+
+import viser
+
+from ..errors import StudioError
+from ..footprints import Gripper, dump_gripper_yaml, load_gripper, save_gripper, scan_library
+from ..matching import MatchParams
+from ..pipeline import DetectParams, Prepared
+from ..quality import available_sources
+from . import editing
+from .editor import EditorPanel
+from .inspector import InspectorPanel
+from .panels import ScenePanel, StatusPanel, ViewsPanel, status_markdown
+from .recompute import Outcome, Recomputer, Request, edge_wrap_changes, warm_up_steps
+from .scene_view import SceneView
+from .state import COLOR_MODES, MATCH_SCOPES, AppConfig, AppState, SceneEntry, scene_labels
+from .uploads import UploadLimits, extract_scene_zip
+
+__all__ = ["StudioApp"]
+
+log = logging.getLogger(__name__)
+
+
+class StudioApp:
+    """The Suction Studio dashboard on one viser server (see the module docstring)."""
+
+    def __init__(self, server: viser.ViserServer, config: AppConfig, *,
+                 limits: UploadLimits = UploadLimits()) -> None:
+        self.server = server
+        self.config = config
+        self.limits = limits
+        grippers, errors = scan_library(config.footprints_dir)
+        self.library_errors = [str(e) for e in errors]
+        if not grippers:
+            detail = f": {self.library_errors[0]}" if self.library_errors else ""
+            raise StudioError(f"no usable footprint files{detail}", file=config.footprints_dir)
+        paths = list(config.scene_paths)
+        scenes = [SceneEntry(lab, p) for lab, p in zip(scene_labels(paths), paths)]
+        params = DetectParams(quality=config.quality, max_side_px=config.max_side_px)
+        self.state = AppState(scenes=scenes, library=list(grippers), params=params)
+        self.notices: deque[tuple[str, str]] = deque(maxlen=100)
+        """(title, body) of every notification sent, newest last (for tests and logs)."""
+        self.updates = 0
+        self.last_update_ms: float | None = None
+        self._tls = threading.local()
+        self._shown_prepared: Prepared | None = None
+        self._changes: list | None = None
+        self.recomputer = Recomputer()
+        self._warm_steps = warm_up_steps(grippers)
+        self.worker: Any = None
+
+        server.gui.configure_theme(control_layout="fixed", control_width="large",
+                                   show_logo=False, show_share_button=False,
+                                   dark_mode=False)
+        server.gui.set_panel_label("Suction Studio")
+        self.view = SceneView(server, max_points=config.max_points,
+                              on_pick=lambda rank: self._picked(rank))
+        self.status = StatusPanel(self)
+        tabs = server.gui.add_tab_group()
+        with tabs.add_tab("Scene"):
+            self.scene_panel = ScenePanel(self)
+            with server.gui.add_folder("2D views"):
+                self.views = ViewsPanel(self)
+        with tabs.add_tab("Gripper"):
+            self.editor = EditorPanel(self)
+        with tabs.add_tab("Grasps"):
+            self.inspector = InspectorPanel(self)
+        with self.syncing():
+            self.editor.sync(self.state.edited, self.state.gripper_names(), self.state.match_scope)
+        server.on_client_connect(self._client_connected)
+        self._guard_upload_size()
+
+    # -- lifecycle --------------------------------------------------------------------------
+
+    def start(self) -> "StudioApp":
+        """Start the worker (it compiles the matching kernels when idle) and the first match."""
+        from .worker import LatestWorker
+
+        self.worker = LatestWorker(self._run, idle=self._warm_step).start()
+        with self.state.lock:
+            self._refresh_status()
+            self.request_recompute()
+        return self
+
+    def stop(self) -> None:
+        """Stop the worker thread."""
+        if self.worker is not None:
+            self.worker.stop()
+
+    def wait_ready(self, timeout_s: float = 120.0, *, warm: bool = True) -> bool:
+        """Block until the latest request is published (and warm-up is done if ``warm``)."""
+        t_end = time.monotonic() + timeout_s
+        ok = self.state.wait_generation(self.state.generation, timeout_s)
+        while warm and ok and not self.state.warm and time.monotonic() < t_end:
+            time.sleep(0.05)
+        return ok and (self.state.warm or not warm)
+
+    # -- callbacks and sync guard -----------------------------------------------------------
+
+    @contextlib.contextmanager
+    def syncing(self) -> Iterator[None]:
+        """While active (this thread), GUI writes by the app do not re-enter the app."""
+        depth = getattr(self._tls, "depth", 0)
+        self._tls.depth = depth + 1
+        try:
+            yield
+        finally:
+            self._tls.depth = depth
+
+    def gui_callback(self, fn: Callable[[Any], Any], *, locked: bool = True) -> Callable[[Any], None]:
+        """Wrap a GUI callback: skip the app's own echoes, hold the lock, report errors."""
+
+        def callback(event: Any) -> None:
+            if getattr(self._tls, "depth", 0):
+                return
+            client = getattr(event, "client", None)
+            try:
+                if locked:
+                    with self.state.lock:
+                        fn(event)
+                else:
+                    fn(event)
+            except StudioError as exc:
+                self.report_error(str(exc), client)
+            except Exception as exc:  # never a traceback in the browser
+                log.exception("GUI callback failed")
+                self.report_error(f"internal error ({type(exc).__name__}); the server log has "
+                                  "the details", client)
+
+        return callback
+
+    def notify(self, title: str, body: str, client: viser.ClientHandle | None = None, *,
+               error: bool = False) -> None:
+        """Show a notification to one client, or to every client when ``client`` is None."""
+        self.notices.append((title, body))
+        targets = [client] if client is not None else list(self.server.get_clients().values())
+        for c in targets:
+            try:
+                c.add_notification(title, body, auto_close_seconds=10.0 if error else 4.0,
+                                   color="red" if error else "green")
+            except Exception:  # a client that just disconnected
+                log.debug("notification to a gone client dropped", exc_info=True)
+
+    def report_error(self, message: str, client: viser.ClientHandle | None = None) -> None:
+        """Record an error (the state is left as it was) and notify."""
+        with self.state.lock:
+            self.state.error = message
+            self._refresh_status()
+        self.notify("Not applied", message, client, error=True)
+
+    def _client_connected(self, client: viser.ClientHandle) -> None:
+        """New tab: point its camera at the scene and show footprint-library problems."""
+        with self.state.lock:
+            good = self.state.good
+        if good is not None:
+            pos, look = self.view.camera_pose(good.prepared)
+            client.camera.position, client.camera.look_at = tuple(pos), tuple(look)
+            client.camera.up_direction = (0.0, -1.0, 0.0)
+        for msg in self.library_errors:
+            client.add_notification("Footprint file skipped", msg, color="yellow",
+                                    auto_close_seconds=15.0)
+
+    # -- requests ---------------------------------------------------------------------------
+
+    def request_recompute(self) -> int:
+        """Snapshot the state and hand it to the worker; returns the request's generation."""
+        with self.state.lock:
+            req = self.state.next_request()
+        if self.worker is not None:
+            self.worker.submit(req)
+        return req.generation
+
+    def _warm_step(self) -> bool:
+        """One background compile step; False (and state.warm) when there are none left."""
+        step = next(self._warm_steps, None)
+        if step is None:
+            with self.state.lock:
+                self.state.warm = True
+                self._refresh_status()
+            return False
+        step()
+        return True
+
+    def _run(self, req: Request) -> None:
+        """Worker body: prepare (new scene: show it first), match, publish; errors keep state."""
+        try:
+            prepared = self.recomputer.prepared(req.scene_path, req.params)
+            if prepared is not self._shown_prepared:
+                self._publish_scene(prepared)
+            out = self.recomputer.run(req)
+            changes = edge_wrap_changes(out.detection, out.no_penalty) \
+                if out.no_penalty is not None else None
+            self._publish(out, changes)
+        except StudioError as exc:
+            self._failed(req, str(exc))
+        except Exception as exc:
+            log.exception("recompute failed")
+            self._failed(req, f"internal error while matching ({type(exc).__name__}); the "
+                              "server log has the details")
+
+    def _failed(self, req: Request, message: str) -> None:
+        """A recompute failed: keep the last good result, say why."""
+        with self.state.changed:
+            self.state.failed_generation = max(self.state.failed_generation, req.generation)
+            self.state.changed.notify_all()
+        self.report_error(message)
+
+    def _publish_scene(self, prepared: Prepared) -> None:
+        """Show a newly prepared scene (cloud, normals, colour and Q views) before matching."""
+        with self.state.lock, self.syncing(), self.server.atomic():
+            key = (str(prepared.scene.path), prepared.scene.shape)
+            self.view.set_scene(prepared, key)
+            self.view.set_colors(self.state.color_mode, prepared, None)
+            self.views.show_scene(prepared)
+            self._shown_prepared = prepared
+
+    def _publish(self, out: Outcome, changes: list | None) -> None:
+        """Send a finished result to the browser in one atomic update."""
+        st = self.state
+        alts = [a for a, _ in changes] if changes else []
+        with st.changed, self.syncing(), self.server.atomic():
+            n = len(out.grasps)
+            st.selected = min(st.selected, max(n - 1, 0))
+            self.view.set_colors(st.color_mode, out.prepared, out)
+            self.view.set_grasps(out, alts)
+            self.view.set_selected(out.grasps[st.selected] if n else None)
+            self.views.show_result(out, alts if st.debug_edge else None)
+            self._changes = changes
+            self.inspector.show(out, st.selected, changes if st.debug_edge else None,
+                                st.debug_edge)
+            self.editor.show_auto_scale(out.prepared.px_per_mm / out.prepared.resize_factor,
+                                        st.params.px_per_mm is None)
+            st.good = out
+            st.error = None
+            self.updates += 1
+            self.last_update_ms = (time.perf_counter() - out.request.submitted_s) * 1e3
+            self._refresh_status()
+            st.published_generation = max(st.published_generation, out.request.generation)
+            st.changed.notify_all()
+
+    def _refresh_status(self) -> None:
+        """Rewrite the status line from the state."""
+        st = self.state
+        self.status.show(status_markdown(st.scene.label, st.good, self.last_update_ms, st.warm,
+                                         st.error, self.updates))
+
+    # -- scene actions ----------------------------------------------------------------------
+
+    def select_scene(self, index: int) -> int:
+        """Switch to scene ``index``."""
+        with self.state.lock:
+            if not 0 <= index < len(self.state.scenes):
+                raise StudioError("no such scene", field="scene", actual=index)
+            self.state.scene_index = index
+            self.state.selected = 0
+            return self.request_recompute()
+
+    def set_params(self, **overrides: Any) -> int:
+        """Change detection parameters (validated first); returns the request's generation."""
+        with self.state.lock:
+            new = self.state.params.replace(**overrides)
+            _validate_params(new)
+            self.state.params = new
+            return self.request_recompute()
+
+    def set_color_mode(self, mode: str) -> None:
+        """Recolour the cloud (no recompute)."""
+        if mode not in COLOR_MODES:
+            raise StudioError("unknown colouring", field="colour by", expected=COLOR_MODES,
+                              actual=mode)
+        with self.state.lock, self.syncing():
+            self.state.color_mode = mode
+            good = self.state.good
+            if good is not None:
+                self.view.set_colors(mode, good.prepared, good)
+
+    def set_normals(self, visible: bool) -> None:
+        """Show or hide the normals (no recompute)."""
+        with self.state.lock:
+            self.state.show_normals = bool(visible)
+            self.view.set_normals_visible(bool(visible))
+
+    def upload_zip(self, filename: str, content: bytes,
+                   client: viser.ClientHandle | None = None) -> list[Path]:
+        """Extract an uploaded scene zip (safely), add its scenes and show the first one."""
+        if len(content) > self.limits.max_upload_bytes:
+            raise StudioError("upload too large", file=filename,
+                              expected=f"<= {self.limits.max_upload_bytes // (1024 * 1024)} MB",
+                              actual=f"{len(content) / (1024 * 1024):.1f} MB")
+        paths = extract_scene_zip(content, self.config.upload_dir, name=Path(filename).name,
+                                  limits=self.limits)
+        with self.state.lock:
+            first = None
+            for p in paths:
+                i = self.state.add_scene(p, uploaded=True)
+                first = i if first is None else first
+            with self.syncing():
+                self.state.scene_index = first
+                self.scene_panel.sync(self)
+            self.state.selected = 0
+            self.request_recompute()
+        self.notify("Scene uploaded", ", ".join(p.name for p in paths), client)
+        return paths
+
+    def grasp_json(self) -> tuple[str, bytes]:
+        """(file name, bytes) of the current grasp list as JSON."""
+        with self.state.lock:
+            good = self.state.good
+            if good is None:
+                raise StudioError("no result yet: wait for the first matching")
+            name = f"{good.prepared.scene.name}-grasps.json"
+            return name, (json.dumps(good.detection.to_json(), indent=2) + "\n").encode()
+
+    def send_download(self, client: viser.ClientHandle | None, filename: str, data: bytes) -> None:
+        """Send a file to the browser that asked (every client if unknown)."""
+        targets = [client] if client is not None else list(self.server.get_clients().values())
+        for c in targets:
+            c.send_file_download(filename, data, save_immediately=True)
+
+    # -- gripper actions --------------------------------------------------------------------
+
+    def _sync_editor(self) -> None:
+        """Show the edited gripper in the editor controls."""
+        with self.syncing():
+            st = self.state
+            self.editor.sync(st.edited, st.gripper_names(), st.match_scope)
+
+    def choose_gripper(self, name: str) -> None:
+        """Edit another library gripper."""
+        with self.state.lock:
+            names = self.state.gripper_names()
+            if name not in names:
+                raise StudioError("unknown gripper", field="gripper", expected=names, actual=name)
+            self.state.edit_index = names.index(name)
+            self._sync_editor()
+            if self.state.match_scope == MATCH_SCOPES[1]:
+                self.request_recompute()
+
+    def set_match_scope(self, scope: str) -> int:
+        """Match the whole library or the edited gripper only."""
+        if scope not in MATCH_SCOPES:
+            raise StudioError("unknown choice", field="match", expected=MATCH_SCOPES, actual=scope)
+        with self.state.lock:
+            self.state.match_scope = scope
+            return self.request_recompute()
+
+    def edit_gripper(self, edit: Callable[[Gripper], Gripper]) -> int:
+        """Apply a validated edit to the edited gripper and rematch; errors keep the old one."""
+        with self.state.lock:
+            new = edit(self.state.edited)
+            self.state.replace_edited(new)
+            self._sync_editor()
+            return self.request_recompute()
+
+    def add_cup(self) -> int:
+        """Add a cup and show it in the cup fields."""
+        with self.state.lock:
+            new, cup_id = editing.add_cup(self.state.edited)
+            self.state.replace_edited(new)
+            with self.syncing():
+                self.editor.cup.options = [c.id for c in new.cups]
+                self.editor.cup.value = cup_id
+            self._sync_editor()
+            return self.request_recompute()
+
+    def show_cup(self) -> None:
+        """Refresh the cup fields after another cup was chosen."""
+        with self.state.lock, self.syncing():
+            self.editor.show_cup(self.state.edited)
+
+    def show_preview(self) -> None:
+        """Refresh the footprint preview after another group was chosen."""
+        with self.state.lock, self.syncing():
+            self.editor.show_preview(self.state.edited)
+
+    def save_gripper(self, name: str | None = None,
+                     client: viser.ClientHandle | None = None) -> Path:
+        """Save the edited gripper (renamed to ``name`` if given) to the footprint folder."""
+        with self.state.lock:
+            g = self.state.edited
+            others = [x.name for i, x in enumerate(self.state.library)
+                      if i != self.state.edit_index]
+            if name:
+                g = editing.rename(g, name, others)
+            path = save_gripper(g, self.config.footprints_dir)
+            saved = dataclasses.replace(load_gripper(path), source=path)
+            self.state.replace_edited(saved)
+            self._sync_editor()
+            self.request_recompute()
+        self.notify("Gripper saved", str(path), client)
+        return path
+
+    def gripper_yaml(self) -> tuple[str, bytes]:
+        """(file name, bytes) of the edited gripper as YAML."""
+        with self.state.lock:
+            g = self.state.edited
+            return f"{g.name}.yaml", dump_gripper_yaml(g).encode()
+
+    def duplicate_gripper(self) -> str:
+        """Add a copy of the edited gripper to the library and edit it; returns its name."""
+        with self.state.lock:
+            copy = editing.duplicate(self.state.edited, self.state.gripper_names())
+            self.state.library.insert(self.state.edit_index + 1, copy)
+            self.state.edit_index += 1
+            self._sync_editor()
+            self.request_recompute()
+            return copy.name
+
+    def revert_gripper(self) -> None:
+        """Reload the edited gripper from its file."""
+        with self.state.lock:
+            g = self.state.edited
+            if g.source is None or not Path(g.source).is_file():
+                raise StudioError("this gripper has not been saved yet", field="gripper",
+                                  actual=g.name)
+            self.state.replace_edited(load_gripper(g.source))
+            self._sync_editor()
+            self.request_recompute()
+
+    # -- grasp inspection -------------------------------------------------------------------
+
+    def select_grasp(self, rank: int) -> None:
+        """Inspect grasp ``rank`` (0-based): inspector text and the tool frame in 3D."""
+        with self.state.lock, self.syncing():
+            good = self.state.good
+            n = len(good.grasps) if good is not None else 0
+            self.state.selected = max(0, min(int(rank), max(n - 1, 0)))
+            if good is None:
+                return
+            self.inspector.show(good, self.state.selected,
+                                self._changes if self.state.debug_edge else None,
+                                self.state.debug_edge)
+            self.view.set_selected(good.grasps[self.state.selected] if n else None)
+
+    def _picked(self, rank: int) -> None:
+        """A gripper was clicked in the 3D view."""
+        self.gui_callback(lambda e: self.select_grasp(rank))(None)
+
+    def set_debug(self, enabled: bool) -> int:
+        """Edge-wrapping debug mode on/off (rematches, with and without the F_Std penalty)."""
+        with self.state.lock:
+            self.state.debug_edge = bool(enabled)
+            return self.request_recompute()
+
+    # -- upload guard -----------------------------------------------------------------------
+
+    def _guard_upload_size(self) -> None:
+        """Drop oversized uploads as they start, before viser buffers their parts.
+
+        Uses viser internals (the upload-start message and the GUI's in-flight table); if they
+        change, :meth:`upload_zip` still refuses the file once it has arrived.
+        """
+        try:
+            from viser import _messages
+
+            gui = self.server.gui
+            states = gui._current_file_upload_states  # noqa: SLF001 (viser internal)
+            ws = self.server._websock_server  # noqa: SLF001
+        except AttributeError:  # pragma: no cover - other viser version
+            log.warning("viser internals changed: uploads are size-checked only on arrival")
+            return
+        limit = self.limits.max_upload_bytes
+
+        def on_start(client_id: int, message: Any) -> None:
+            if getattr(message, "size_bytes", 0) <= limit:
+                return
+            states.pop(message.transfer_uuid, None)
+            client = self.server.get_clients().get(client_id)
+            self.notify("Upload refused", f"{message.filename}: upload too large (expected <= "
+                        f"{limit // (1024 * 1024)} MB, got {message.size_bytes / 2**20:.1f} MB)",
+                        client, error=True)
+
+        ws.register_handler(_messages.FileTransferStartUpload, on_start)
+
+
+def _validate_params(p: DetectParams) -> None:
+    """Refuse out-of-range parameters before they reach the state."""
+    if p.quality not in available_sources():
+        raise StudioError("unknown quality source", field="Q source",
+                          expected=available_sources(), actual=p.quality)
+    MatchParams(px_per_mm=p.px_per_mm if p.px_per_mm is not None else 1.0,
+                rotation_step_deg=p.rotation_step_deg, edge_sigma=p.edge_sigma,
+                footprint_preference=p.footprint_preference, per_cup=p.per_cup).validate()
+    p.poses.validate()

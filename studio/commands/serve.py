@@ -1,0 +1,40 @@
+"""``studio serve``: the viser dashboard (3D scene, heatmaps, footprint editor, grasp inspector)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``serve`` subcommand."""
+    p = sub.add_parser(
+        "serve",
+        help="open the dashboard in the browser",
+        description="Serve the interactive dashboard: the scene's point cloud with the matched "
+        "grippers, Q / O_Q heatmaps, a footprint editor that rematches on every change, and a "
+        "grasp inspector. Opens the bundled sample_scenes/ when no scene is given.",
+    )
+    p.add_argument("scenes", nargs="*", metavar="SCENE_OR_DIR",
+                   help="scene folders or folders of scenes (default: sample_scenes/)")
+    p.add_argument("--footprints", metavar="DIR", default=None,
+                   help="footprint folder: loaded at start, the editor saves here "
+                        "(default: the shipped library in footprints/)")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="interface to listen on (default 127.0.0.1: this machine only)")
+    p.add_argument("--port", type=int, default=8080,
+                   help="port (default 8080; the next free one is used if it is taken)")
+    p.add_argument("--max-side", type=int, default=640,
+                   help="working resolution: longer image side in pixels (default 640)")
+    p.add_argument("--quality", choices=["auto", "network", "analytic"], default="auto",
+                   help="initial grasp-quality source (default auto)")
+    p.add_argument("--upload-dir", metavar="DIR", default=None,
+                   help="where uploaded scenes are extracted (default: a new temporary folder)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Execute ``studio serve`` (runs until Ctrl-C)."""
+    from ..app.launch import serve
+
+    return serve(args.scenes, footprints=args.footprints, host=args.host, port=args.port,
+                 max_side_px=args.max_side, quality=args.quality, upload_dir=args.upload_dir)
