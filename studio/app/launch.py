@@ -14,7 +14,8 @@ from ..footprints import default_library_dir
 from ..scene_io import find_scenes
 from .state import AppConfig
 
-__all__ = ["sample_scenes_dir", "resolve_scenes", "is_loopback", "start_dashboard", "serve"]
+__all__ = ["sample_scenes_dir", "resolve_scenes", "is_loopback", "matching_threads",
+           "start_dashboard", "serve"]
 
 LOOPBACK_NAMES = {"localhost", "localhost.localdomain", "ip6-localhost"}
 
@@ -58,10 +59,31 @@ def is_loopback(host: str) -> bool:
         return False
 
 
+def matching_threads(threads: int | None = None) -> int:
+    """Set torch's intra-op threads for the dashboard process (default: half the cores).
+
+    The matching runs hundreds of small fused kernels per edit; each is a parallel region whose
+    threads meet at a barrier, and when a core is busy (the viser server, the browser, other
+    work) that barrier waits for the descheduled thread. On 2 cores under load one thread was
+    5x faster than two (see the report in README). Leaving half the cores to the server and
+    the browser keeps edits fast. Set before the first (compiled) matching: the compiled
+    kernels depend on the thread count.
+    """
+    import os
+
+    import torch
+
+    n = threads if threads is not None else max(1, min(4, (os.cpu_count() or 2) // 2))
+    if n < 1:
+        raise StudioError("must be at least 1", field="--threads", actual=n)
+    torch.set_num_threads(int(n))
+    return int(n)
+
+
 def start_dashboard(scenes: Sequence[str | Path] = (), *, footprints: str | Path | None = None,
                     host: str = "127.0.0.1", port: int = 8080, max_side_px: int = 640,
                     quality: str = "auto", upload_dir: str | Path | None = None,
-                    out: TextIO = sys.stdout):
+                    threads: int | None = None, out: TextIO = sys.stdout):
     """Create the viser server and the app, start the worker; returns (server, app, url)."""
     import viser
 
@@ -82,6 +104,7 @@ def start_dashboard(scenes: Sequence[str | Path] = (), *, footprints: str | Path
         print(f"studio serve: warning: listening on {host}: every machine that can reach this "
               "one can view the dashboard, upload files and overwrite footprint files",
               file=sys.stderr)
+    matching_threads(threads)
     server = viser.ViserServer(host=host, port=port, verbose=False)
     try:
         app = StudioApp(server, config).start()

@@ -244,6 +244,7 @@ class SceneView:
             if old is not None:
                 old.remove()
             self._meshes[name] = None
+            self._owners.pop(name, None)
             return
         handle = self.server.scene.add_batched_meshes_simple(
             name, mesh[0], mesh[1],

@@ -70,9 +70,9 @@ class StudioApp:
         self._warm_steps = warm_up_steps(grippers)
         self.worker: Any = None
 
-        server.gui.configure_theme(control_layout="fixed", control_width="large",
-                                   show_logo=False, show_share_button=False,
-                                   dark_mode=False)
+        server.gui.configure_theme(control_width="large", show_logo=False,
+                                   show_share_button=False, dark_mode=False)
+        server.gui.main_panel.dock_right()
         server.gui.set_panel_label("Suction Studio")
         self.view = SceneView(server, max_points=config.max_points,
                               on_pick=lambda rank: self._picked(rank))

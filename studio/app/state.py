@@ -56,7 +56,8 @@ class AppConfig:
 def scene_labels(paths: list[Path]) -> list[str]:
     """Unique dropdown labels: folder names, with the parent folder added where names repeat."""
     names = [p.name for p in paths]
-    out = [f"{p.parent.name}/{n}" if names.count(n) > 1 else n for p, n in zip(paths, names)]
+    out = [f"{p.parent.name}/{n}" if names.count(n) > 1 and p.parent.name else n
+           for p, n in zip(paths, names)]
     seen: dict[str, int] = {}
     for i, lab in enumerate(out):
         k = seen.get(lab, 0)

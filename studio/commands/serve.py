@@ -29,6 +29,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="initial grasp-quality source (default auto)")
     p.add_argument("--upload-dir", metavar="DIR", default=None,
                    help="where uploaded scenes are extracted (default: a new temporary folder)")
+    p.add_argument("--threads", type=int, default=None,
+                   help="torch threads for the matching (default: half the CPU cores)")
     p.set_defaults(func=run)
 
 
@@ -37,4 +39,5 @@ def run(args: argparse.Namespace) -> int:
     from ..app.launch import serve
 
     return serve(args.scenes, footprints=args.footprints, host=args.host, port=args.port,
-                 max_side_px=args.max_side, quality=args.quality, upload_dir=args.upload_dir)
+                 max_side_px=args.max_side, quality=args.quality, upload_dir=args.upload_dir,
+                 threads=args.threads)

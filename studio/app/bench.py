@@ -1,0 +1,128 @@
+"""``studio bench dashboard``: time from a GUI edit to the finished scene update.
+
+A real viser server (127.0.0.1, free port) runs the real app with the default gripper library
+at the dashboard's working resolution. After the first result and the background kernel
+compilation, each edit sets the 'Cup radius (mm)' GUI handle (as a browser edit does: the
+handle's value, whose callback validates the edit and submits the recompute) and waits until
+the worker has published the result, i.e. until its ``server.atomic()`` block has completed.
+Edits alternate the radius of the edited gripper's first cup around its file value and cycle
+over the scenes.
+"""
+
+from __future__ import annotations
+
+import os
+import statistics
+import tempfile
+import time
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from ..errors import StudioError
+from ..footprints import default_library_dir
+from ..scene_io import find_scenes
+
+__all__ = ["bench_dashboard"]
+
+DEFAULT_MAX_SIDE_PX = 640
+#: Radius offsets (mm) cycled through by the edits: every edit changes the value.
+RADIUS_STEPS_MM = (-1.0, 0.0, 1.0, 0.5, -0.5, 0.0)
+
+
+def _scenes(scene_paths: Sequence[str | os.PathLike[str]] | None, tmp: Path) -> list[Path]:
+    """The benchmark's scenes: given ones, else sample_scenes/, else the generated demo bin."""
+    from .launch import resolve_scenes
+
+    import io
+
+    return resolve_scenes(list(scene_paths or []), tmp, out=io.StringIO())
+
+
+def bench_dashboard(scene_paths: Sequence[str | os.PathLike[str]] | None = None, edits: int = 50,
+                    max_side_px: int | None = None, threads: int | None = None) -> dict:
+    """Median / p90 edit-to-update latency (ms) over ``edits`` cup-radius edits; prints progress."""
+    import viser
+
+    from .launch import matching_threads
+    from .server import StudioApp
+    from .state import AppConfig
+
+    if edits < 1:
+        raise StudioError("at least one edit is needed", field="--edits", actual=edits)
+    side = int(max_side_px or DEFAULT_MAX_SIDE_PX)
+    with tempfile.TemporaryDirectory(prefix="studio-bench-") as tmp:
+        scenes = _scenes(scene_paths, Path(tmp))
+        config = AppConfig(tuple(scenes), default_library_dir(), Path(tmp) / "uploads",
+                           max_side_px=side)
+        n_threads = matching_threads(threads)
+        server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+        app = None
+        try:
+            t0 = time.perf_counter()
+            app = StudioApp(server, config).start()
+            print(f"bench dashboard: {len(scenes)} scene(s) at max side {side} px; waiting for the "
+                  "first result and kernel compilation...", flush=True)
+            if not app.wait_ready(600.0, warm=True):
+                raise StudioError("the dashboard did not become ready within 10 minutes")
+            print(f"bench dashboard: ready after {time.perf_counter() - t0:.1f} s", flush=True)
+            return {**_measure(app, scenes, edits, side), "threads": n_threads}
+        finally:
+            if app is not None:
+                app.stop()
+            server.stop()
+
+
+def _measure(app, scenes: list[Path], edits: int, side: int) -> dict:
+    """Run the timed edits; returns the figures."""
+    load_before = os.getloadavg()
+    radius = app.editor.radius
+    base = float(radius.value)
+    per_scene = max(1, -(-edits // len(scenes)))
+    times_ms: list[float] = []
+    matching_ms: list[float] = []
+    sizes = set()
+    for si in range(len(scenes)):
+        if len(times_ms) >= edits:
+            break
+        if si:
+            gen = app.select_scene(si)
+            app.state.wait_generation(gen, 120.0)
+        for k in range(per_scene):
+            if len(times_ms) >= edits:
+                break
+            value = base + RADIUS_STEPS_MM[len(times_ms) % len(RADIUS_STEPS_MM)]
+            if value == float(radius.value):
+                value += 0.25
+            t0 = time.perf_counter()
+            radius.value = value  # fires the GUI callback, as a browser edit does
+            gen = app.state.generation
+            if not app.state.wait_generation(gen, 60.0):
+                raise StudioError("an edit was not published within 60 s")
+            dt = (time.perf_counter() - t0) * 1e3
+            if app.state.error:
+                raise StudioError(f"edit failed: {app.state.error}")
+            good = app.state.good
+            times_ms.append(dt)
+            matching_ms.append(good.detection.timings_ms["matching"])
+            h, w = good.prepared.scene.shape
+            sizes.add((w, h))
+            if len(times_ms) % 10 == 0 or len(times_ms) == edits:
+                print(f"bench dashboard: {len(times_ms)}/{edits} edits, median so far "
+                      f"{statistics.median(times_ms):.0f} ms", flush=True)
+    w, h = max(sizes)
+    arr = np.array(times_ms)
+    return {
+        "median_ms": float(np.median(arr)), "p90_ms": float(np.percentile(arr, 90)),
+        "mean_ms": float(arr.mean()), "min_ms": float(arr.min()), "max_ms": float(arr.max()),
+        "matching_median_ms": float(np.median(matching_ms)), "edits": len(times_ms),
+        "width": int(w), "height": int(h), "sizes": sorted(sizes),
+        "scenes": [p.name for p in scenes],
+        "grippers": [g.name for g in app.state.library],
+        "footprints": sum(len(g.activation_groups) for g in app.state.library),
+        "backend": app.state.good.detection.match.backend,
+        "loadavg_before": [round(x, 2) for x in load_before],
+        "loadavg_after": [round(x, 2) for x in os.getloadavg()],
+        "cpu_count": os.cpu_count(),
+    }

@@ -1,0 +1,82 @@
+"""Fixtures of the dashboard tests: small generated bins, a copy of the gripper library, and
+the real app on a real viser server (port 0, no browser)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+import pytest
+
+# Unit tests use the eager matching backend (same maths, no multi-second kernel compilation);
+# `studio bench dashboard` measures the compiled path.
+os.environ.setdefault("STUDIO_MATCH_BACKEND", "eager")
+
+from studio.app.demo_scene import write_demo_scene  # noqa: E402
+from studio.app.launch import matching_threads  # noqa: E402
+from studio.footprints import default_library_dir  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[2]
+#: Working resolution of the unit-test app (longer side, pixels).
+TEST_SIDE_PX = 240
+
+
+@pytest.fixture(scope="session")
+def scenes_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Two small generated bins (different seeds and sizes) in one folder."""
+    root = tmp_path_factory.mktemp("scenes")
+    write_demo_scene(root / "bin-a", 240, 180, seed=0)
+    write_demo_scene(root / "bin-b", 200, 150, seed=1)
+    return root
+
+
+@pytest.fixture
+def library_dir(tmp_path: Path) -> Path:
+    """A writable copy of the shipped footprint library."""
+    dst = tmp_path / "footprints"
+    dst.mkdir()
+    for f in default_library_dir().glob("*.yaml"):
+        shutil.copy2(f, dst / f.name)
+    return dst
+
+
+@pytest.fixture
+def make_app(tmp_path: Path, scenes_root: Path, library_dir: Path):
+    """Factory: a started StudioApp on a real viser server; everything is stopped afterwards."""
+    import viser
+
+    from studio.app.server import StudioApp
+    from studio.app.state import AppConfig
+    from studio.app.uploads import UploadLimits
+
+    import torch
+
+    threads = torch.get_num_threads()
+    matching_threads()  # as `studio serve` does: half the cores for the matching
+    made = []
+
+    def make(scenes: list[Path] | None = None, limits: UploadLimits = UploadLimits(),
+             wait: bool = True) -> StudioApp:
+        paths = scenes or [scenes_root / "bin-a", scenes_root / "bin-b"]
+        config = AppConfig(tuple(paths), library_dir, tmp_path / "uploads",
+                           max_side_px=TEST_SIDE_PX, quality="analytic")
+        server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+        app = StudioApp(server, config, limits=limits)
+        made.append((server, app))
+        app.start()
+        if wait:
+            assert app.wait_ready(120.0, warm=False), "first result not published"
+        return app
+
+    yield make
+    for server, app in made:
+        app.stop()
+        server.stop()
+    torch.set_num_threads(threads)
+
+
+@pytest.fixture
+def app(make_app):
+    """A started app on the two generated bins, first result published."""
+    return make_app()
