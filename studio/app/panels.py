@@ -34,9 +34,14 @@ def status_markdown(scene: str, outcome: Outcome | None, update_ms: float | None
     else:
         det = outcome.detection
         h, w = outcome.prepared.scene.shape
+        if update_ms is None:
+            latency = ""
+        elif updates <= 1:
+            latency = f" · first result after {update_ms / 1000:.1f} s"
+        else:
+            latency = f" · edit to update {update_ms:.0f} ms"
         parts.append(f"**{len(det.grasps)} grasps** · matching {det.timings_ms['matching']:.0f} ms"
-                     + (f" · edit to update {update_ms:.0f} ms" if update_ms is not None else "")
-                     + f" · {w}x{h} px · update #{updates}")
+                     f"{latency} · {w}x{h} px · update #{updates}")
     if not warm:
         parts.append("_warming up: compiling matching kernels in the background..._")
     if error:

@@ -169,13 +169,23 @@ class SceneView:
     # -- scene ------------------------------------------------------------------------------
 
     def camera_pose(self, prepared: Prepared) -> tuple[np.ndarray, np.ndarray]:
-        """(position, look_at) of the initial viewpoint for a scene, camera frame (m)."""
-        pts = prepared.geometry.points_m[prepared.prep.measured]
-        centre = np.median(pts, axis=0) if len(pts) else np.array([0.0, 0.0, 1.0])
-        h, w = prepared.scene.shape
-        half = 0.5 * max(w / prepared.scene.intrinsics.fx, h / prepared.scene.intrinsics.fy)
-        dist = max(0.15, 1.1 * half * float(centre[2]) / math.tan(math.radians(37.5)))
-        pos = centre + np.array([0.0, 0.35 * dist, -dist])
+        """(position, look_at) of the initial viewpoint, camera frame (m).
+
+        Frames the graspable area (Q >= 0.3; the whole measured cloud if there is little of it)
+        from above and slightly in front, for viser's 75 degree field of view.
+        """
+        measured = prepared.prep.measured
+        focus = measured & (prepared.quality >= 0.3)
+        if focus.sum() < 0.01 * max(1, measured.sum()):
+            focus = measured
+        pts = prepared.geometry.points_m[focus]
+        if len(pts) == 0:
+            return np.array([0.0, 0.0, -0.5]), np.array([0.0, 0.0, 1.0])
+        lo, hi = np.percentile(pts, [2, 98], axis=0)
+        centre = 0.5 * (lo + hi)
+        half = 0.5 * float(max(hi[0] - lo[0], hi[1] - lo[1]))
+        dist = max(0.15, 1.6 * half / math.tan(math.radians(37.5)))
+        pos = centre + np.array([0.0, 0.45 * dist, -dist])
         return pos, centre
 
     def set_scene(self, prepared: Prepared, key: object) -> bool:

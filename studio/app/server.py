@@ -40,6 +40,8 @@ from .uploads import UploadLimits, extract_scene_zip
 __all__ = ["StudioApp"]
 
 log = logging.getLogger(__name__)
+#: Point colourings that change with every matching (the others only with the scene or Q).
+MATCH_COLOR_MODES = ("O_Q", "best gripper")
 
 
 class StudioApp:
@@ -242,7 +244,8 @@ class StudioApp:
         with st.changed, self.syncing(), self.server.atomic():
             n = len(out.grasps)
             st.selected = min(st.selected, max(n - 1, 0))
-            self.view.set_colors(st.color_mode, out.prepared, out)
+            if st.color_mode in MATCH_COLOR_MODES:  # RGB and Q were sent with the scene
+                self.view.set_colors(st.color_mode, out.prepared, out)
             self.view.set_grasps(out, alts)
             self.view.set_selected(out.grasps[st.selected] if n else None)
             self.views.show_result(out, alts if st.debug_edge else None)

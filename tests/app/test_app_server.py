@@ -303,3 +303,28 @@ def test_serve_command_is_registered() -> None:
     args = build_parser().parse_args(["serve", "a", "b", "--port", "9000", "--host", "0.0.0.0"])
     assert args.scenes == ["a", "b"] and args.port == 9000 and args.host == "0.0.0.0"
     assert build_parser().parse_args(["serve"]).host == "127.0.0.1"
+
+
+def test_oversized_upload_is_dropped_when_it_starts(make_app) -> None:
+    """viser buffers an upload's parts before on_upload fires: the app drops big ones early."""
+    import asyncio
+
+    from viser import _messages
+
+    from studio.app.uploads import UploadLimits
+
+    app = make_app(limits=UploadLimits(max_upload_bytes=1000))
+    ws = app.server._websock_server
+    uuid = app.scene_panel.upload._impl.uuid
+    states = app.server.gui._current_file_upload_states
+
+    def start(transfer: str, size: int) -> None:
+        msg = _messages.FileTransferStartUpload(uuid, transfer, "scene.zip", "application/zip",
+                                                2, size)
+        asyncio.run(ws._handle_incoming_message(0, msg))
+
+    start("small", 900)
+    assert "small" in states  # accepted: viser will collect its parts
+    start("big", 10**9)
+    assert "big" not in states  # dropped before any part is buffered
+    assert app.notices[-1][0] == "Upload refused" and "too large" in app.notices[-1][1]
