@@ -22,7 +22,6 @@ import numpy as np
 
 from ..errors import StudioError
 from ..footprints import default_library_dir
-from ..scene_io import find_scenes
 
 __all__ = ["bench_dashboard"]
 
@@ -33,9 +32,9 @@ RADIUS_STEPS_MM = (-1.0, 0.0, 1.0, 0.5, -0.5, 0.0)
 
 def _scenes(scene_paths: Sequence[str | os.PathLike[str]] | None, tmp: Path) -> list[Path]:
     """The benchmark's scenes: given ones, else sample_scenes/, else the generated demo bin."""
-    from .launch import resolve_scenes
-
     import io
+
+    from .launch import resolve_scenes
 
     return resolve_scenes(list(scene_paths or []), tmp, out=io.StringIO())
 

@@ -25,7 +25,8 @@ RIM_M = 0.62
 HeightFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
-def _box(cx: float, cy: float, length: float, width: float, height: float, yaw_deg: float) -> HeightFn:
+def _box(cx: float, cy: float, length: float, width: float, height: float,
+         yaw_deg: float) -> HeightFn:
     """Height (m above the floor, NaN outside) of a box with its top at ``height``."""
     c, s = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
 

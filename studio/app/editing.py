@@ -1,8 +1,9 @@
 """Footprint edits as pure functions: each returns a new, fully validated :class:`Gripper`.
 
-Every edit goes through the YAML mapping (:func:`gripper_to_dict` -> change -> :func:`parse_gripper`),
-so the dashboard accepts exactly what a footprint file accepts and an invalid edit (overlapping
-cups, an empty group, a non-positive radius) raises the same :class:`StudioError` the file would.
+Every edit goes through the YAML mapping (:func:`gripper_to_dict` -> change ->
+:func:`parse_gripper`), so the dashboard accepts exactly what a footprint file accepts, and an
+invalid edit (overlapping cups, an empty group, a non-positive radius) raises the same
+:class:`StudioError` the file would.
 Lengths are millimetres in the tool frame (x along the gripper, y = z x x).
 """
 
@@ -86,7 +87,7 @@ def set_cup(
     height_mm: float | None = None,
     shape: str | None = None,
 ) -> Gripper:
-    """Move/resize cup ``cup_id``: centre (x_mm, y_mm), circle radius or rect width x height (mm)."""
+    """Move/resize cup ``cup_id``: centre (x_mm, y_mm), circle radius or rect sides (mm)."""
     _require_editable(g)
     d = gripper_to_dict(g)
     for i, e in enumerate(d["cups"]):
@@ -186,7 +187,7 @@ def parse_groups_text(text: str, g: Gripper) -> dict[str, list[str]]:
 
 
 def set_groups(g: Gripper, text: str) -> Gripper:
-    """Replace the activation groups by the ones written in ``text`` (see :func:`groups_to_text`)."""
+    """Replace the activation groups by those written in ``text`` (:func:`groups_to_text`)."""
     d = gripper_to_dict(g)
     d["activation_groups"] = parse_groups_text(text, g)
     return rebuild(g, d)

@@ -91,11 +91,14 @@ class ScenePanel:
             "Download grasps (JSON)", hint="The grasp list of the current result, as written by "
                                            "'studio detect' (camera frame, metres).")
         self.scene.on_update(app.gui_callback(
-            lambda e: app.select_scene([s.label for s in app.state.scenes].index(self.scene.value))))
-        self.quality.on_update(app.gui_callback(lambda e: app.set_params(quality=self.quality.value)))
+            lambda e: app.select_scene([s.label for s in app.state.scenes].index(
+                self.scene.value))))
+        self.quality.on_update(app.gui_callback(
+            lambda e: app.set_params(quality=self.quality.value)))
         self.color.on_update(app.gui_callback(lambda e: app.set_color_mode(self.color.value)))
         self.normals.on_update(app.gui_callback(lambda e: app.set_normals(self.normals.value)))
-        self.top_k.on_update(app.gui_callback(lambda e: app.set_params(top_k=int(self.top_k.value))))
+        self.top_k.on_update(app.gui_callback(
+            lambda e: app.set_params(top_k=int(self.top_k.value))))
         self.upload.on_upload(app.gui_callback(
             lambda e: app.upload_zip(self.upload.value.name, self.upload.value.content, e.client),
             locked=False))

@@ -128,10 +128,12 @@ def _gripper_instances(grasps: Sequence[Grasp], grippers: dict[str, Gripper],
                 continue
             lift = 0.0 if on else h_act - h_in
             h = h_act if on else h_in
-            centre = (p + R @ np.array([cup.x_mm / 1000, cup.y_mm / 1000, -lift])).astype(np.float32)
+            offset = np.array([cup.x_mm / 1000, cup.y_mm / 1000, -lift])
+            centre = (p + R @ offset).astype(np.float32)
             ccol = col if on else INACTIVE_COLOR
             if cup.shape == "rect":
-                box.add(centre, q, (cup.width_mm / 1000, cup.height_mm / 1000, h), ccol, opacity, rank)
+                box.add(centre, q, (cup.width_mm / 1000, cup.height_mm / 1000, h), ccol,
+                        opacity, rank)
             else:
                 r = cup.radius_mm if cup.shape == "circle" else math.sqrt(cup.area_mm2 / math.pi)
                 cyl.add(centre, q, (r / 1000, r / 1000, h), ccol, opacity, rank)

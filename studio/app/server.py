@@ -12,7 +12,6 @@ last good result on screen.
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import json
 import logging
 import threading
@@ -24,17 +23,17 @@ from typing import Any, Callable, Iterator
 import viser
 
 from ..errors import StudioError
-from ..footprints import Gripper, dump_gripper_yaml, load_gripper, save_gripper, scan_library
+from ..footprints import scan_library
 from ..matching import MatchParams
 from ..pipeline import DetectParams, Prepared
 from ..quality import available_sources
-from . import editing
 from .editor import EditorPanel
+from .editor_actions import EditorActions
 from .inspector import InspectorPanel
 from .panels import ScenePanel, StatusPanel, ViewsPanel, status_markdown
 from .recompute import Outcome, Recomputer, Request, edge_wrap_changes, warm_up_steps
 from .scene_view import SceneView
-from .state import COLOR_MODES, MATCH_SCOPES, AppConfig, AppState, SceneEntry, scene_labels
+from .state import COLOR_MODES, AppConfig, AppState, SceneEntry, scene_labels
 from .uploads import UploadLimits, extract_scene_zip
 
 __all__ = ["StudioApp"]
@@ -44,7 +43,7 @@ log = logging.getLogger(__name__)
 MATCH_COLOR_MODES = ("O_Q", "best gripper")
 
 
-class StudioApp:
+class StudioApp(EditorActions):
     """The Suction Studio dashboard on one viser server (see the module docstring)."""
 
     def __init__(self, server: viser.ViserServer, config: AppConfig, *,
@@ -130,7 +129,8 @@ class StudioApp:
         finally:
             self._tls.depth = depth
 
-    def gui_callback(self, fn: Callable[[Any], Any], *, locked: bool = True) -> Callable[[Any], None]:
+    def gui_callback(self, fn: Callable[[Any], Any], *,
+                     locked: bool = True) -> Callable[[Any], None]:
         """Wrap a GUI callback: skip the app's own echoes, hold the lock, report errors."""
 
         def callback(event: Any) -> None:
@@ -340,106 +340,6 @@ class StudioApp:
         targets = [client] if client is not None else list(self.server.get_clients().values())
         for c in targets:
             c.send_file_download(filename, data, save_immediately=True)
-
-    # -- gripper actions --------------------------------------------------------------------
-
-    def _sync_editor(self) -> None:
-        """Show the edited gripper in the editor controls."""
-        with self.syncing():
-            st = self.state
-            self.editor.sync(st.edited, st.gripper_names(), st.match_scope)
-
-    def choose_gripper(self, name: str) -> None:
-        """Edit another library gripper."""
-        with self.state.lock:
-            names = self.state.gripper_names()
-            if name not in names:
-                raise StudioError("unknown gripper", field="gripper", expected=names, actual=name)
-            self.state.edit_index = names.index(name)
-            self._sync_editor()
-            if self.state.match_scope == MATCH_SCOPES[1]:
-                self.request_recompute()
-
-    def set_match_scope(self, scope: str) -> int:
-        """Match the whole library or the edited gripper only."""
-        if scope not in MATCH_SCOPES:
-            raise StudioError("unknown choice", field="match", expected=MATCH_SCOPES, actual=scope)
-        with self.state.lock:
-            self.state.match_scope = scope
-            return self.request_recompute()
-
-    def edit_gripper(self, edit: Callable[[Gripper], Gripper]) -> int:
-        """Apply a validated edit to the edited gripper and rematch; errors keep the old one."""
-        with self.state.lock:
-            new = edit(self.state.edited)
-            self.state.replace_edited(new)
-            self._sync_editor()
-            return self.request_recompute()
-
-    def add_cup(self) -> int:
-        """Add a cup and show it in the cup fields."""
-        with self.state.lock:
-            new, cup_id = editing.add_cup(self.state.edited)
-            self.state.replace_edited(new)
-            with self.syncing():
-                self.editor.cup.options = [c.id for c in new.cups]
-                self.editor.cup.value = cup_id
-            self._sync_editor()
-            return self.request_recompute()
-
-    def show_cup(self) -> None:
-        """Refresh the cup fields after another cup was chosen."""
-        with self.state.lock, self.syncing():
-            self.editor.show_cup(self.state.edited)
-
-    def show_preview(self) -> None:
-        """Refresh the footprint preview after another group was chosen."""
-        with self.state.lock, self.syncing():
-            self.editor.show_preview(self.state.edited)
-
-    def save_gripper(self, name: str | None = None,
-                     client: viser.ClientHandle | None = None) -> Path:
-        """Save the edited gripper (renamed to ``name`` if given) to the footprint folder."""
-        with self.state.lock:
-            g = self.state.edited
-            others = [x.name for i, x in enumerate(self.state.library)
-                      if i != self.state.edit_index]
-            if name:
-                g = editing.rename(g, name, others)
-            path = save_gripper(g, self.config.footprints_dir)
-            saved = dataclasses.replace(load_gripper(path), source=path)
-            self.state.replace_edited(saved)
-            self._sync_editor()
-            self.request_recompute()
-        self.notify("Gripper saved", str(path), client)
-        return path
-
-    def gripper_yaml(self) -> tuple[str, bytes]:
-        """(file name, bytes) of the edited gripper as YAML."""
-        with self.state.lock:
-            g = self.state.edited
-            return f"{g.name}.yaml", dump_gripper_yaml(g).encode()
-
-    def duplicate_gripper(self) -> str:
-        """Add a copy of the edited gripper to the library and edit it; returns its name."""
-        with self.state.lock:
-            copy = editing.duplicate(self.state.edited, self.state.gripper_names())
-            self.state.library.insert(self.state.edit_index + 1, copy)
-            self.state.edit_index += 1
-            self._sync_editor()
-            self.request_recompute()
-            return copy.name
-
-    def revert_gripper(self) -> None:
-        """Reload the edited gripper from its file."""
-        with self.state.lock:
-            g = self.state.edited
-            if g.source is None or not Path(g.source).is_file():
-                raise StudioError("this gripper has not been saved yet", field="gripper",
-                                  actual=g.name)
-            self.state.replace_edited(load_gripper(g.source))
-            self._sync_editor()
-            self.request_recompute()
 
     # -- grasp inspection -------------------------------------------------------------------
 

@@ -105,7 +105,8 @@ def _plan(zf: zipfile.ZipFile, upload: str, limits: UploadLimits):
         if info.file_size > MIB and info.file_size > limits.max_ratio * max(info.compress_size, 1):
             raise StudioError("suspicious compression ratio (zip bomb?)", file=upload,
                               field="entry", expected=f"<= {limits.max_ratio:g}x",
-                              actual=f"{info.filename}: {info.file_size / max(info.compress_size, 1):.0f}x")
+                              actual=f"{info.filename}: "
+                                     f"{info.file_size / max(info.compress_size, 1):.0f}x")
         if any(p.startswith(".") or p == "__MACOSX" for p in path.parts):
             continue
         if path.name in SCENE_FILES:
