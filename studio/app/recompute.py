@@ -2,8 +2,8 @@
 
 A :class:`Request` is an immutable snapshot (scene, grippers, parameters) taken under the state
 lock when something changes. :class:`Recomputer` keeps the scene-dependent stages (pre-processing,
-geometry, Q) of the last few scenes, so a footprint or parameter edit re-runs only
-:func:`match_and_pose`. No viser here.
+geometry, Q) of the last few scenes, so a footprint or parameter edit re-runs only matching and
+poses, and its :class:`IncrementalMatcher` re-matches only the grippers that changed. No viser.
 """
 
 from __future__ import annotations
@@ -19,9 +19,10 @@ import numpy as np
 
 from ..footprints import Cup, Gripper
 from ..matching import MatchParams, match_footprints
-from ..pipeline import Detection, DetectParams, Prepared, match_and_pose, prepare
+from ..pipeline import Detection, DetectParams, Prepared, prepare
 from ..poses import Grasp
 from ..scene_io import load_scene
+from .incremental import IncrementalMatcher
 
 __all__ = ["Request", "Outcome", "Recomputer", "edge_wrap_changes", "warm_up_steps"]
 
@@ -69,6 +70,9 @@ class Recomputer:
     def __init__(self, cache_size: int = 4) -> None:
         self._cache: OrderedDict[tuple, Prepared] = OrderedDict()
         self._cache_size = cache_size
+        self.matcher = IncrementalMatcher()
+        """Re-matches only the grippers that changed since the last request."""
+        self._matcher_no_penalty = IncrementalMatcher()
 
     @staticmethod
     def _key(scene_path: Path, p: DetectParams) -> tuple:
@@ -99,10 +103,11 @@ class Recomputer:
         """Prepare (cached), match and pose; in debug mode also without the F_Std penalty."""
         t0 = time.perf_counter()
         prep = self.prepared(req.scene_path, req.params)
-        det = match_and_pose(prep, req.grippers, req.params)
+        det = self.matcher.match_and_pose(prep, req.grippers, req.params)
         no_pen = None
         if req.debug_edge and req.params.edge_sigma > 0:
-            no_pen = match_and_pose(prep, req.grippers, req.params.replace(edge_sigma=0.0))
+            no_pen = self._matcher_no_penalty.match_and_pose(
+                prep, req.grippers, req.params.replace(edge_sigma=0.0))
         return Outcome(req, prep, det, no_pen, (time.perf_counter() - t0) * 1e3)
 
 

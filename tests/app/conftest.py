@@ -22,6 +22,17 @@ REPO = Path(__file__).resolve().parents[2]
 TEST_SIDE_PX = 240
 
 
+@pytest.fixture(scope="module", autouse=True)
+def dashboard_threads():
+    """Torch threads as `studio serve` sets them (half the cores), restored afterwards."""
+    import torch
+
+    before = torch.get_num_threads()
+    matching_threads()
+    yield
+    torch.set_num_threads(before)
+
+
 @pytest.fixture(scope="session")
 def scenes_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Two small generated bins (different seeds and sizes) in one folder."""
@@ -50,10 +61,6 @@ def make_app(tmp_path: Path, scenes_root: Path, library_dir: Path):
     from studio.app.state import AppConfig
     from studio.app.uploads import UploadLimits
 
-    import torch
-
-    threads = torch.get_num_threads()
-    matching_threads()  # as `studio serve` does: half the cores for the matching
     made = []
 
     def make(scenes: list[Path] | None = None, limits: UploadLimits = UploadLimits(),
@@ -73,7 +80,6 @@ def make_app(tmp_path: Path, scenes_root: Path, library_dir: Path):
     for server, app in made:
         app.stop()
         server.stop()
-    torch.set_num_threads(threads)
 
 
 @pytest.fixture
