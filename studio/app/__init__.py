@@ -1,8 +1,9 @@
 """The dashboard (``studio serve``): a viser app on top of the core pipeline.
 
 Modules: :mod:`.state` (shared state + lock), :mod:`.recompute` (what the worker runs),
-:mod:`.worker` (latest-wins thread), :mod:`.editing` (footprint edits), :mod:`.scene_view` (3D
-nodes), :mod:`.panels` / :mod:`.editor` / :mod:`.inspector` (GUI), :mod:`.server` (wiring),
+:mod:`.incremental` (re-match only edited grippers), :mod:`.worker` (latest-wins thread),
+:mod:`.editing` (footprint edits), :mod:`.scene_view` (3D nodes), :mod:`.panels` /
+:mod:`.editor` / :mod:`.inspector` (GUI), :mod:`.editor_actions` and :mod:`.server` (wiring),
 :mod:`.uploads` (safe zip extraction), :mod:`.launch` (CLI start-up), :mod:`.bench`
 (edit-to-update benchmark), :mod:`.demo_scene` (fallback scene). The core stages never import
 viser; only this package does.

@@ -6,7 +6,9 @@ compilation, each edit sets the 'Cup radius (mm)' GUI handle (as a browser edit 
 handle's value, whose callback validates the edit and submits the recompute) and waits until
 the worker has published the result, i.e. until its ``server.atomic()`` block has completed.
 Edits alternate the radius of the edited gripper's first cup around its file value and cycle
-over the scenes.
+over the scenes. A cup edit re-matches only the edited gripper (incremental matching); for
+comparison the result also holds ``param_median_ms``, edits of the edge-wrapping sigma, which
+re-match the whole library.
 """
 
 from __future__ import annotations
@@ -73,6 +75,28 @@ def bench_dashboard(scene_paths: Sequence[str | os.PathLike[str]] | None = None,
             server.stop()
 
 
+def _timed_edit(app, handle, value: float) -> float:
+    """Set a GUI handle and wait for the published result: milliseconds."""
+    t0 = time.perf_counter()
+    handle.value = value  # fires the GUI callback, as a browser edit does
+    gen = app.state.generation
+    if not app.state.wait_generation(gen, 60.0):
+        raise StudioError("an edit was not published within 60 s")
+    dt = (time.perf_counter() - t0) * 1e3
+    if app.state.error:
+        raise StudioError(f"edit failed: {app.state.error}")
+    return dt
+
+
+def _param_edits(app, n: int) -> list[float]:
+    """``n`` edits of the edge-wrapping sigma (whole-library re-match), restored after."""
+    sigma = app.editor.sigma
+    base = float(sigma.value)
+    out = [_timed_edit(app, sigma, round(base + 0.01 * (1 + k % 2), 2)) for k in range(n)]
+    _timed_edit(app, sigma, base)
+    return out
+
+
 def _measure(app, scenes: list[Path], edits: int, side: int) -> dict:
     """Run the timed edits; returns the figures."""
     load_before = os.getloadavg()
@@ -94,14 +118,7 @@ def _measure(app, scenes: list[Path], edits: int, side: int) -> dict:
             value = base + RADIUS_STEPS_MM[len(times_ms) % len(RADIUS_STEPS_MM)]
             if value == float(radius.value):
                 value += 0.25
-            t0 = time.perf_counter()
-            radius.value = value  # fires the GUI callback, as a browser edit does
-            gen = app.state.generation
-            if not app.state.wait_generation(gen, 60.0):
-                raise StudioError("an edit was not published within 60 s")
-            dt = (time.perf_counter() - t0) * 1e3
-            if app.state.error:
-                raise StudioError(f"edit failed: {app.state.error}")
+            dt = _timed_edit(app, radius, value)
             good = app.state.good
             times_ms.append(dt)
             matching_ms.append(good.detection.timings_ms["matching"])
@@ -110,12 +127,14 @@ def _measure(app, scenes: list[Path], edits: int, side: int) -> dict:
             if len(times_ms) % 10 == 0 or len(times_ms) == edits:
                 print(f"bench dashboard: {len(times_ms)}/{edits} edits, median so far "
                       f"{statistics.median(times_ms):.0f} ms", flush=True)
+    params_ms = _param_edits(app, max(5, edits // 5))
     w, h = max(sizes)
     arr = np.array(times_ms)
     return {
         "median_ms": float(np.median(arr)), "p90_ms": float(np.percentile(arr, 90)),
         "mean_ms": float(arr.mean()), "min_ms": float(arr.min()), "max_ms": float(arr.max()),
         "matching_median_ms": float(np.median(matching_ms)), "edits": len(times_ms),
+        "param_median_ms": float(np.median(params_ms)), "param_edits": len(params_ms),
         "width": int(w), "height": int(h), "sizes": sorted(sizes),
         "scenes": [p.name for p in scenes],
         "grippers": [g.name for g in app.state.library],
