@@ -33,7 +33,7 @@ REPO = Path(__file__).resolve().parents[2]
 CHROMIUM = Path(os.environ.get("STUDIO_CHROMIUM", "/usr/bin/chromium"))
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
                  "--disable-component-update", "--disable-sync", "--no-first-run"]
-VIEWPORT = {"width": 1280, "height": 800}
+VIEWPORT = {"width": 1100, "height": 720}
 URL_RE = re.compile(r"Suction Studio dashboard: (http://\S+)")
 UPDATE_RE = re.compile(r"update #(\d+)")
 
