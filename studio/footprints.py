@@ -712,10 +712,9 @@ def footprint_kernel(
     return k, (reach_y, reach_x), rc
 
 
-def footprint_preview(
-    footprint: Footprint, px_per_mm: float, yaw_rad: float = 0.0, *, size_px: int = 240
-) -> np.ndarray:
-    """An RGB preview (size_px square, uint8): all cups grey, active cups white, tool axes."""
+def footprint_preview(footprint: Footprint, yaw_rad: float = 0.0, *, size_px: int = 240) -> np.ndarray:
+    """An RGB preview (size_px square, uint8), scaled to fit the whole gripper: all cups grey,
+    the active group's cups white, tool x axis red and y axis green."""
     g = footprint.gripper
     reach = max(max(c.reach_mm for c in g.cups), 1.0)
     if g.body is not None:

@@ -26,7 +26,7 @@ from .preprocessing import Preprocessed, PreprocessParams, preprocess_depth
 from .quality import QualityInputs, get_quality_source
 from .scene_io import Scene, load_scene
 
-__all__ = ["DetectParams", "Prepared", "Detection", "prepare", "match_and_pose", "detect",
+__all__ = ["DetectParams", "Prepared", "Detection", "prepare", "match_params", "match_and_pose", "detect",
            "footprints_of"]
 
 

@@ -188,6 +188,6 @@ def test_footprint_image_import(tmp_path):
 def test_preview_marks_active_cups():
     g = load_gripper(REPO / "footprints" / "linear-3cup.yaml")
     centre = next(f for f in g.footprints() if f.group == "centre")
-    img = footprint_preview(centre, 2.0, 0.0, size_px=200)
+    img = footprint_preview(centre, 0.0, size_px=200)
     assert img.shape == (200, 200, 3)
     assert (img == 245).all(-1).sum() > 0 and (img == 90).all(-1).sum() > 0

@@ -188,7 +188,7 @@ class EditorPanel:
             self.preview_group.options = groups
         fp = next((f for f in g.footprints() if f.group == self.preview_group.value),
                   g.footprints()[0])
-        self.preview.image = footprint_preview(fp, 1.0, 0.0, size_px=PREVIEW_PX)
+        self.preview.image = footprint_preview(fp, 0.0, size_px=PREVIEW_PX)
 
     def show_auto_scale(self, px_per_mm_captured: float, auto: bool) -> None:
         """Show the automatic scale (captured resolution) while 'Automatic scale' is ticked."""
