@@ -9,17 +9,27 @@ from pathlib import Path
 
 import pytest
 
-# Unit tests use the eager matching backend (same maths, no multi-second kernel compilation);
-# `studio bench dashboard` measures the compiled path.
-os.environ.setdefault("STUDIO_MATCH_BACKEND", "eager")
-
-from studio.app.demo_scene import write_demo_scene  # noqa: E402
-from studio.app.launch import matching_threads  # noqa: E402
-from studio.footprints import default_library_dir  # noqa: E402
+from studio.app.demo_scene import write_demo_scene
+from studio.app.launch import matching_threads
+from studio.footprints import default_library_dir
 
 REPO = Path(__file__).resolve().parents[2]
 #: Working resolution of the unit-test app (longer side, pixels).
 TEST_SIDE_PX = 240
+
+
+@pytest.fixture(scope="package", autouse=True)
+def eager_matching():
+    """Dashboard tests use the eager matching backend (same maths, no multi-second kernel
+    compilation); only for this package: the core tests exercise the compiled path, and
+    `studio bench dashboard` measures it."""
+    before = os.environ.get("STUDIO_MATCH_BACKEND")
+    os.environ["STUDIO_MATCH_BACKEND"] = "eager"
+    yield
+    if before is None:
+        del os.environ["STUDIO_MATCH_BACKEND"]
+    else:
+        os.environ["STUDIO_MATCH_BACKEND"] = before
 
 
 @pytest.fixture(scope="module", autouse=True)
