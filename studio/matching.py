@@ -24,13 +24,14 @@ builds the full kernel of every channel and correlates it by FFT in float64.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import os
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
+from typing import Callable, Iterator, Sequence
 
 import cv2
 import numpy as np
@@ -50,6 +51,7 @@ __all__ = [
     "match_reference",
     "evaluate_channel_at",
     "match_backend",
+    "backend_override",
 ]
 
 log = logging.getLogger(__name__)
@@ -267,9 +269,31 @@ _compiled: dict[bool, Callable] = {}
 _compile_failed = False
 
 
+_local = threading.local()
+
+
+@contextlib.contextmanager
+def backend_override(name: str) -> Iterator[None]:
+    """Within the block (this thread only), use backend ``name`` ('eager', 'compiled', 'auto').
+
+    The dashboard matches eagerly while the compiled kernels are still being built in the
+    background, so that its first result does not wait for compilation.
+    """
+    before = getattr(_local, "backend", None)
+    _local.backend = name
+    try:
+        yield
+    finally:
+        _local.backend = before
+
+
 def match_backend() -> str:
-    """The fused-kernel backend in use: 'compiled' (torch.compile/inductor) or 'eager'."""
-    want = os.environ.get("STUDIO_MATCH_BACKEND", "auto").lower()
+    """The fused-kernel backend in use: 'compiled' (torch.compile/inductor) or 'eager'.
+
+    Chosen by :func:`backend_override`, else $STUDIO_MATCH_BACKEND (auto | compiled | eager);
+    'auto' compiles unless compilation failed before in this process.
+    """
+    want = (getattr(_local, "backend", None) or os.environ.get("STUDIO_MATCH_BACKEND", "auto")).lower()
     if want not in ("auto", "compiled", "eager"):
         raise StudioError("unknown backend", field="STUDIO_MATCH_BACKEND",
                           expected="auto, compiled or eager", actual=want)

@@ -205,3 +205,20 @@ def test_eager_backend_gives_the_same_maps(monkeypatch):
     eager = match_footprints(q, n, fps, p)
     assert eager.backend == "eager"
     assert np.abs(compiled.o_q - eager.o_q).max() < 1e-6
+
+
+def test_backend_override_is_per_thread():
+    import threading
+
+    from studio.matching import backend_override, match_backend
+
+    seen = {}
+    with backend_override("eager"):
+        assert match_backend() == "eager"
+        t = threading.Thread(target=lambda: seen.setdefault("other", match_backend()))
+        t.start()
+        t.join()
+    assert seen["other"] == match_backend()  # the other thread was not affected
+    with pytest.raises(StudioError, match="unknown backend"):
+        with backend_override("fast"):
+            match_backend()

@@ -24,7 +24,7 @@ import viser
 
 from ..errors import StudioError
 from ..footprints import scan_library
-from ..matching import MatchParams
+from ..matching import MatchParams, backend_override
 from ..pipeline import DetectParams, Prepared
 from ..quality import available_sources
 from .editor import EditorPanel
@@ -210,7 +210,9 @@ class StudioApp(EditorActions):
             prepared = self.recomputer.prepared(req.scene_path, req.params)
             if prepared is not self._shown_prepared:
                 self._publish_scene(prepared)
-            out = self.recomputer.run(req)
+            # until the background warm-up has compiled the kernels, match eagerly (same maths)
+            with contextlib.nullcontext() if self.state.warm else backend_override("eager"):
+                out = self.recomputer.run(req)
             changes = edge_wrap_changes(out.detection, out.no_penalty) \
                 if out.no_penalty is not None else None
             self._publish(out, changes)
