@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import reprlib
 from os import PathLike
 from pathlib import Path
 from typing import Any
@@ -9,9 +10,18 @@ from typing import Any
 __all__ = ["StudioError"]
 
 
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxtuple, _REPR.maxdict = 3, 12, 12, 8
+_REPR.maxstring, _REPR.maxother = 120, 120
+
+
 def _short(value: Any, limit: int = 120) -> str:
-    """Render a value for an error message, truncated to ``limit`` characters."""
-    text = repr(value) if not isinstance(value, str) else value
+    """Render a value for an error message, truncated to ``limit`` characters.
+
+    Containers are rendered with bounded depth and length (reprlib): a small file whose parsed
+    value is huge (a YAML alias bomb) must not make the error message itself explode.
+    """
+    text = _REPR.repr(value) if not isinstance(value, str) else value
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
