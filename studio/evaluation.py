@@ -201,6 +201,7 @@ def evaluate(
     progress: Callable[[int, int, str], None] | None = None,
 ) -> list[SceneResult]:
     """Run every method on every scene with ground truth; return the judged grasps."""
+    params.validate()
     for m in methods:
         if m not in METHODS:
             raise StudioError("unknown method", field="methods", expected=", ".join(METHODS), actual=m)

@@ -25,6 +25,9 @@ __all__ = [
     "compute_geometry",
 ]
 
+#: Plausible image scales at the working depth (pixels per mm), as accepted by the matching.
+SCALE_RANGE_PX_PER_MM = (0.01, 100.0)
+
 
 @dataclass(frozen=True)
 class GeometryParams:
@@ -125,6 +128,13 @@ def compute_geometry(
 ) -> Geometry:
     """Point cloud, normals and S_Std of a filled depth image, at mm scales set by the depth."""
     scale = px_per_mm_at(intrinsics, working_depth_m)
+    lo, hi = SCALE_RANGE_PX_PER_MM
+    if not lo <= scale <= hi:  # filter sizes follow the scale: refuse before allocating them
+        raise StudioError("image scale fx / working depth out of range: check the focal length "
+                          "and the depth units", field="px_per_mm",
+                          expected=f"{lo:g}..{hi:g} px/mm",
+                          actual=f"{scale:.4g} px/mm (fx {intrinsics.fx:g} px at "
+                                 f"{working_depth_m:.4g} m)")
     normals = estimate_normals(
         depth_m,
         intrinsics,

@@ -24,10 +24,13 @@ from .matching import MatchParams, MatchResult, match_footprints
 from .poses import Grasp, PoseParams, grasps_from_matches
 from .preprocessing import Preprocessed, PreprocessParams, preprocess_depth
 from .quality import QualityInputs, get_quality_source
-from .scene_io import Scene, load_scene
+from .scene_io import Scene, load_scene, validate_scene
 
 __all__ = ["DetectParams", "Prepared", "Detection", "prepare", "match_params", "match_and_pose", "detect",
            "footprints_of"]
+
+#: Smallest and largest working resolution (longer image side, pixels) of ``max_side_px``.
+MIN_SIDE_PX, MAX_SIDE_PX = 32, 8192
 
 
 @dataclass(frozen=True)
@@ -71,6 +74,19 @@ class DetectParams:
         for sub, kw in nested.items():
             direct[sub] = dataclasses.replace(getattr(self, sub), **kw)
         return dataclasses.replace(self, **direct)
+
+    def validate(self) -> None:
+        """Raise StudioError on out-of-range values (before any work is done)."""
+        side = self.max_side_px
+        if side is not None and (isinstance(side, bool) or not isinstance(side, int)
+                                 or not MIN_SIDE_PX <= side <= MAX_SIDE_PX):
+            raise StudioError("out of range", field="max_side_px",
+                              expected=f"{MIN_SIDE_PX}..{MAX_SIDE_PX} pixels", actual=side)
+        MatchParams(px_per_mm=1.0 if self.px_per_mm is None else self.px_per_mm,
+                    rotation_step_deg=self.rotation_step_deg, edge_sigma=self.edge_sigma,
+                    footprint_preference=self.footprint_preference,
+                    per_cup=self.per_cup).validate()
+        self.poses.validate()
 
 
 @dataclass
@@ -132,9 +148,15 @@ def _fit_size(scene: Scene, max_side_px: int | None) -> Scene:
 def prepare(scene: Scene, params: DetectParams = DetectParams(), quality_source=None) -> Prepared:
     """Pre-process depth, compute geometry and Q for a scene (footprint independent)."""
     t0 = time.perf_counter()
+    validate_scene(scene)
     captured_w = scene.shape[1]
     scene = _fit_size(scene, params.max_side_px)
-    prep = preprocess_depth(scene.depth_m, params.preprocess)
+    try:
+        prep = preprocess_depth(scene.depth_m, params.preprocess)
+    except StudioError as exc:  # name the depth file of a scene read from a folder
+        if exc.file is None and scene.path is not None:
+            raise exc.with_file(scene.path / "depth.png") from exc
+        raise
     t1 = time.perf_counter()
     geometry = compute_geometry(prep.depth_m, scene.intrinsics, prep.working_depth_m,
                                 params.geometry)
@@ -202,6 +224,7 @@ def detect(
     ``detect(path, top_k=5, quality="analytic", per_cup=True)``.
     """
     p = (params or DetectParams()).replace(**overrides) if overrides else (params or DetectParams())
+    p.validate()
     sc = scene if isinstance(scene, Scene) else load_scene(scene)
     if grippers is None or isinstance(grippers, (str, os.PathLike)):
         grippers = load_library(grippers)

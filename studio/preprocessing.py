@@ -124,6 +124,16 @@ def large_hole_mask(measured: np.ndarray, radius_px: int) -> np.ndarray:
     return cv2.morphologyEx(holes, cv2.MORPH_OPEN, k).astype(bool)
 
 
+def _depth_summary(d: np.ndarray) -> str:
+    """What a depth image holds, for error messages: its finite positive range, or why none."""
+    finite = np.isfinite(d)
+    positive = finite & (d > 0)
+    if not positive.any():
+        return "no finite positive value" if d.size else "an empty image"
+    v = d[positive]
+    return f"{positive.mean():.0%} of pixels in {float(v.min()):.4g}..{float(v.max()):.4g} m"
+
+
 def preprocess_depth(depth_m: np.ndarray, params: PreprocessParams = PreprocessParams()) -> Preprocessed:
     """Range check, fill holes, remove outliers, refill: the depth every later stage uses."""
     d = np.asarray(depth_m, dtype=np.float32)
@@ -132,7 +142,8 @@ def preprocess_depth(depth_m: np.ndarray, params: PreprocessParams = PreprocessP
     in_range = valid_depth_mask(d, params)
     if not in_range.any():
         raise StudioError("depth has no valid measurement in range",
-                          expected=f"{params.min_depth_m}..{params.max_depth_m} m")
+                          expected=f"{params.min_depth_m}..{params.max_depth_m} m",
+                          actual=_depth_summary(d))
     d = np.where(in_range, d, 0).astype(np.float32)
     first = fill_holes(d, in_range)
     outliers = find_outliers(d, first, in_range, params)

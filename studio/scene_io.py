@@ -25,6 +25,8 @@ __all__ = [
     "Scene",
     "load_scene",
     "save_scene",
+    "validate_scene",
+    "read_png",
     "is_scene_dir",
     "find_scenes",
     "SCENE_FORMAT",
@@ -169,6 +171,8 @@ def _read_json(path: Path) -> dict[str, Any]:
     except json.JSONDecodeError as exc:
         raise StudioError(f"invalid JSON at line {exc.lineno} column {exc.colno}: {exc.msg}",
                           file=path) from exc
+    except RecursionError as exc:
+        raise StudioError("invalid JSON: nested too deeply", file=path) from exc
     if not isinstance(data, dict):
         raise StudioError("top level must be a JSON object", file=path,
                           actual=type(data).__name__)
@@ -211,10 +215,7 @@ def _parse_meta(data: dict[str, Any], path: Path) -> tuple[Intrinsics, float]:
         raise StudioError("must be an object with fx, fy, cx, cy", file=path,
                           field="intrinsics", actual=intr)
     fx, fy, cx, cy = (_finite_number(intr, k, path, "intrinsics.") for k in ("fx", "fy", "cx", "cy"))
-    for key, value in (("fx", fx), ("fy", fy)):
-        if not 1.0 <= value <= 1e5:
-            raise StudioError("focal length out of range", file=path, field=f"intrinsics.{key}",
-                              expected="1..100000 pixels", actual=value)
+    _check_focal(fx, fy, path)
     scale = _finite_number(data, "depth_scale_m", path)
     lo, hi = _DEPTH_SCALE_RANGE_M
     if not lo <= scale <= hi:
@@ -224,8 +225,28 @@ def _parse_meta(data: dict[str, Any], path: Path) -> tuple[Intrinsics, float]:
     return Intrinsics(fx, fy, cx, cy), scale
 
 
-def _decode_png(path: Path, *, flags: int) -> np.ndarray:
-    """Decode an image file strictly: missing, empty, corrupt or truncated files raise."""
+def _check_focal(fx: float, fy: float, path: Path | None) -> None:
+    """Focal lengths must be plausible pixel values."""
+    for key, value in (("fx", fx), ("fy", fy)):
+        if not 1.0 <= value <= 1e5:
+            raise StudioError("focal length out of range", file=path, field=f"intrinsics.{key}",
+                              expected="1..100000 pixels", actual=value)
+
+
+def _check_principal_point(intr: Intrinsics, w: int, h: int, path: Path | None) -> None:
+    """The principal point must lie within (or near) the w x h image."""
+    if not (-w <= intr.cx <= 2 * w and -h <= intr.cy <= 2 * h):
+        raise StudioError("principal point far outside the image", file=path,
+                          field="intrinsics.cx/cy", expected=f"within the {w}x{h} image",
+                          actual=(intr.cx, intr.cy))
+
+
+def read_png(path: Path, *, flags: int, max_side_px: int = MAX_SIDE_PX) -> np.ndarray:
+    """Decode a PNG strictly: missing, empty, corrupt, truncated or oversized files raise.
+
+    The size in the header is checked before decoding, so a small file that would expand to
+    gigabytes (a decompression bomb) is refused without allocating it.
+    """
     try:
         size = path.stat().st_size
     except OSError as exc:
@@ -238,14 +259,16 @@ def _decode_png(path: Path, *, flags: int) -> np.ndarray:
     raw = np.fromfile(str(path), dtype=np.uint8)
     if raw[:8].tobytes() != b"\x89PNG\r\n\x1a\n":
         raise StudioError("not a PNG file", file=path)
+    if raw[12:16].tobytes() != b"IHDR":
+        raise StudioError("corrupt PNG: no IHDR header chunk", file=path)
     # A PNG ends with an IEND chunk; a truncated file lacks it (OpenCV may decode it partially).
     if b"IEND" not in raw[-32:].tobytes():
         raise StudioError("truncated PNG (no IEND chunk)", file=path)
     width = int.from_bytes(raw[16:20].tobytes(), "big")
     height = int.from_bytes(raw[20:24].tobytes(), "big")
-    if width > MAX_SIDE_PX or height > MAX_SIDE_PX or width == 0 or height == 0:
+    if width > max_side_px or height > max_side_px or width == 0 or height == 0:
         raise StudioError("image size out of range", file=path,
-                          expected=f"1..{MAX_SIDE_PX} pixels a side", actual=f"{width}x{height}")
+                          expected=f"1..{max_side_px} pixels a side", actual=f"{width}x{height}")
     img = cv2.imdecode(raw, flags)
     if img is None:
         raise StudioError("corrupt PNG: cannot be decoded", file=path)
@@ -254,7 +277,7 @@ def _decode_png(path: Path, *, flags: int) -> np.ndarray:
 
 def _read_depth_png(path: Path, scale: float, shape: tuple[int, int] | None) -> np.ndarray:
     """Read a uint16 depth PNG and convert to metres (float32, 0 = missing)."""
-    img = _decode_png(path, flags=cv2.IMREAD_UNCHANGED)
+    img = read_png(path, flags=cv2.IMREAD_UNCHANGED)
     if img.ndim != 2:
         raise StudioError("depth must be a single-channel image", file=path,
                           expected="1 channel", actual=f"{img.shape[2]} channels")
@@ -268,7 +291,7 @@ def _read_depth_png(path: Path, scale: float, shape: tuple[int, int] | None) -> 
 
 def _read_color_png(path: Path, shape: tuple[int, int]) -> np.ndarray:
     """Read colour (RGB, gray, RGBA, 8 or 16 bit) as RGB uint8 of the depth's size."""
-    img = _decode_png(path, flags=cv2.IMREAD_UNCHANGED)
+    img = read_png(path, flags=cv2.IMREAD_UNCHANGED)
     if img.dtype == np.uint16:
         img = (img >> 8).astype(np.uint8)
     elif img.dtype != np.uint8:
@@ -291,7 +314,7 @@ def _read_color_png(path: Path, shape: tuple[int, int]) -> np.ndarray:
 
 def _read_label_png(path: Path, shape: tuple[int, int]) -> np.ndarray:
     """Read a single-channel 8/16-bit label image of the depth's size."""
-    img = _decode_png(path, flags=cv2.IMREAD_UNCHANGED)
+    img = read_png(path, flags=cv2.IMREAD_UNCHANGED)
     if img.ndim != 2 or img.dtype not in (np.uint8, np.uint16):
         raise StudioError("must be a single-channel 8- or 16-bit image", file=path,
                           actual=f"{img.dtype}, shape {img.shape}")
@@ -306,6 +329,69 @@ def _read_quality_png(path: Path, shape: tuple[int, int]) -> np.ndarray:
     img = _read_label_png(path, shape)
     full = 65535.0 if img.dtype == np.uint16 else 255.0
     return img.astype(np.float32) / np.float32(full)
+
+
+#: Scene array -> (file it is stored in, dtype kinds accepted, description, channels).
+_ARRAYS = {
+    "depth_m": ("depth.png", "f", "float metres (not raw sensor units)", None),
+    "color": ("color.png", "u1", "uint8 RGB", 3),
+    "background_depth_m": ("background_depth.png", "f", "float metres", None),
+    "instances": ("instances.png", "ui", "integer ids", None),
+    "quality_gt": ("quality_gt.png", "f", "float in [0, 1]", None),
+}
+
+
+def _check_array(scene: Scene, attr: str) -> None:
+    """``scene.<attr>`` is None (optional arrays) or an array of the depth's size and a valid
+    dtype; raise StudioError naming the array."""
+    a = getattr(scene, attr)
+    if a is None and attr != "depth_m":
+        return
+    fname, kinds, what, channels = _ARRAYS[attr]
+    file = scene.path / fname if scene.path is not None else None
+    field = f"Scene.{attr}"
+    if not isinstance(a, np.ndarray):
+        raise StudioError("must be a numpy array", file=file, field=field, expected=what,
+                          actual=type(a).__name__)
+    ok_dtype = a.dtype == np.uint8 if kinds == "u1" else a.dtype.kind in kinds
+    if not ok_dtype:
+        raise StudioError("wrong dtype", file=file, field=field, expected=what,
+                          actual=str(a.dtype))
+    if attr == "depth_m":
+        if a.ndim != 2 or min(a.shape) < 1 or max(a.shape) > MAX_SIDE_PX:
+            raise StudioError("depth must be a 2-D image (H, W)", file=file, field=field,
+                              expected=f"1..{MAX_SIDE_PX} pixels a side", actual=f"shape {a.shape}")
+        return
+    want = scene.depth_m.shape + ((channels,) if channels else ())
+    if a.shape != want:
+        raise StudioError("not pixel-aligned with depth: shapes differ", file=file, field=field,
+                          expected=f"shape {want}", actual=f"shape {a.shape}")
+
+
+def validate_scene(scene: Scene) -> Scene:
+    """Check a Scene built in memory as :func:`load_scene` checks files; return it unchanged.
+
+    Depth (H, W) float metres (NaN, inf and 0 count as missing); colour (H, W, 3) uint8;
+    background depth (H, W) float; instances (H, W) integer; quality_gt (H, W) float;
+    intrinsics finite, with plausible focal lengths and principal point.
+    """
+    for attr in _ARRAYS:
+        _check_array(scene, attr)
+    meta = scene.path / "scene.json" if scene.path is not None else None
+    intr = scene.intrinsics
+    if not isinstance(intr, Intrinsics):
+        raise StudioError("must be Intrinsics(fx, fy, cx, cy)", file=meta,
+                          field="Scene.intrinsics", actual=type(intr).__name__)
+    for key in ("fx", "fy", "cx", "cy"):
+        value = getattr(intr, key)
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) \
+                or not math.isfinite(value):
+            raise StudioError("must be a finite number", file=meta, field=f"intrinsics.{key}",
+                              actual=value)
+    _check_focal(intr.fx, intr.fy, meta)
+    h, w = scene.shape
+    _check_principal_point(intr, w, h, meta)
+    return scene
 
 
 def load_scene(path: str | os.PathLike[str]) -> Scene:
@@ -323,10 +409,7 @@ def load_scene(path: str | os.PathLike[str]) -> Scene:
     h, w = depth.shape
     if not np.any(depth > 0):
         raise StudioError("depth has no valid measurement (all pixels are 0)", file=depth_path)
-    if not (-w <= intrinsics.cx <= 2 * w and -h <= intrinsics.cy <= 2 * h):
-        raise StudioError("principal point far outside the image", file=meta_path,
-                          field="intrinsics.cx/cy", expected=f"within the {w}x{h} image",
-                          actual=(intrinsics.cx, intrinsics.cy))
+    _check_principal_point(intrinsics, w, h, meta_path)
     scene = Scene(depth_m=depth, intrinsics=intrinsics, meta=meta, path=root)
     optional = {
         "color.png": lambda p: _read_color_png(p, (h, w)),

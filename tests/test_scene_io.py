@@ -10,8 +10,10 @@ import cv2
 import numpy as np
 import pytest
 
+import studio
 from studio.errors import StudioError
-from studio.scene_io import Intrinsics, find_scenes, load_scene, save_scene
+from studio.pipeline import DetectParams, prepare
+from studio.scene_io import Intrinsics, Scene, find_scenes, load_scene, save_scene, validate_scene
 from tests.conftest import box_scene
 
 
@@ -191,3 +193,115 @@ def test_written_files_follow_the_umask(tmp_path):
     os.umask(umask)
     for f in d.iterdir():
         assert stat.S_IMODE(f.stat().st_mode) == 0o666 & ~umask, f
+
+
+# ----------------------------------------------------------------------------------------------
+# in-memory scenes (studio.detect / prepare on a Scene object) and hostile files
+
+
+def _broken(**changes) -> Scene:
+    """A valid box scene with some attributes replaced."""
+    s = box_scene()
+    for k, v in changes.items():
+        setattr(s, k, v)
+    return s
+
+
+@pytest.mark.parametrize("attr,value,words", [
+    ("depth_m", np.ones((120, 160), np.uint16), ["Scene.depth_m", "wrong dtype", "uint16"]),
+    ("depth_m", np.ones((120, 160, 1), np.float32), ["Scene.depth_m", "2-D", "(120, 160, 1)"]),
+    ("depth_m", np.zeros((0, 0), np.float32), ["Scene.depth_m", "(0, 0)"]),
+    ("depth_m", [[1.0, 1.0]], ["Scene.depth_m", "numpy array", "list"]),
+    ("color", np.zeros((60, 80, 3), np.uint8), ["Scene.color", "pixel-aligned", "(60, 80, 3)"]),
+    ("color", np.zeros((120, 160), np.uint8), ["Scene.color", "(120, 160, 3)"]),
+    ("color", np.zeros((120, 160, 3), np.float32), ["Scene.color", "wrong dtype", "float32"]),
+    ("background_depth_m", np.ones((50, 160), np.float32),
+     ["Scene.background_depth_m", "shapes differ"]),
+    ("background_depth_m", np.ones((120, 160), np.uint16), ["Scene.background_depth_m", "dtype"]),
+    ("instances", np.zeros((120, 160), np.float32), ["Scene.instances", "integer"]),
+    ("quality_gt", np.zeros((5, 5), np.float32), ["Scene.quality_gt", "(5, 5)"]),
+])
+def test_in_memory_scene_arrays_are_checked(attr, value, words):
+    with pytest.raises(StudioError) as e:
+        validate_scene(_broken(**{attr: value}))
+    assert all(w in str(e.value) for w in words), str(e.value)
+
+
+@pytest.mark.parametrize("intr,words", [
+    (Intrinsics(float("nan"), 200, 80, 60), ["intrinsics.fx", "finite", "nan"]),
+    (Intrinsics(200, 200, float("inf"), 60), ["intrinsics.cx", "finite", "inf"]),
+    (Intrinsics(-200, 200, 80, 60), ["intrinsics.fx", "out of range", "-200"]),
+    (Intrinsics(1e9, 1e9, 80, 60), ["intrinsics.fx", "out of range"]),
+    (Intrinsics(200, 200, 5000, 60), ["principal point", "160x120"]),
+])
+def test_in_memory_intrinsics_are_checked(intr, words):
+    with pytest.raises(StudioError) as e:
+        studio.detect(_broken(intrinsics=intr), quality="analytic")
+    assert all(w in str(e.value) for w in words), str(e.value)
+
+
+def test_loaded_scene_errors_name_the_file(tmp_path):
+    s = load_scene(_scene(tmp_path))
+    s.color = s.color[:, :80]
+    with pytest.raises(StudioError, match=r"s/color\.png: Scene\.color"):
+        validate_scene(s)
+
+
+def test_nan_and_inf_depth_count_as_missing():
+    s = box_scene()
+    s.depth_m = s.depth_m.copy()
+    s.depth_m[50:60, 70:90] = np.nan
+    s.depth_m[0, :] = np.inf
+    s.depth_m[1, :] = -1.0
+    prep = prepare(s, DetectParams(quality="analytic"))
+    assert not prep.prep.measured[50:60, 70:90].any() and not prep.prep.measured[:2].any()
+    assert np.isfinite(prep.prep.depth_m).all() and np.isfinite(prep.quality).all()
+    assert np.isfinite(prep.geometry.normals).all()
+
+
+@pytest.mark.parametrize("fill", [np.nan, np.inf, 0.0, -1.0])
+def test_depth_without_any_measurement_is_a_clear_error(fill):
+    s = _broken(depth_m=np.full((120, 160), fill, np.float32))
+    with pytest.raises(StudioError, match="no valid measurement.*no finite positive value"):
+        studio.detect(s, quality="analytic")
+
+
+def test_plausible_but_wrong_depth_scale_names_depth_png(tmp_path):
+    d = _scene(tmp_path)  # saved at 1e-4 m per unit: 1 m is 10000 units
+    meta = json.loads((d / "scene.json").read_text())
+    meta["depth_scale_m"] = 1e-2  # accepted units, but now the floor is 100 m away
+    (d / "scene.json").write_text(json.dumps(meta))
+    with pytest.raises(StudioError) as e:
+        studio.detect(d, quality="analytic")
+    msg = str(e.value)
+    assert "depth.png" in msg and "no valid measurement" in msg and "100 m" in msg, msg
+
+
+def test_absurd_image_scale_is_refused_before_filtering():
+    # fx 1e5 px at 5 cm: 2000 px/mm, normal filters of thousands of pixels
+    s = _broken(intrinsics=Intrinsics(1e5, 1e5, 79.5, 59.5),
+                depth_m=np.full((120, 160), 0.06, np.float32), background_depth_m=None)
+    with pytest.raises(StudioError, match="px_per_mm: image scale fx / working depth out of range"):
+        studio.detect(s, quality="analytic")
+
+
+def test_deeply_nested_scene_json(tmp_path):
+    d = _scene(tmp_path)
+    (d / "scene.json").write_text("[" * 100_000 + "]" * 100_000)
+    _expect(d, "scene.json", "nested too deeply")
+
+
+def test_png_header_claiming_a_huge_image_is_refused_before_decoding(tmp_path):
+    d = _scene(tmp_path)
+    raw = bytearray((d / "depth.png").read_bytes())
+    raw[16:24] = (100_000).to_bytes(4, "big") + (100_000).to_bytes(4, "big")  # IHDR width, height
+    (d / "depth.png").write_bytes(bytes(raw))
+    _expect(d, "depth.png", "image size out of range", "100000x100000")
+
+
+def test_png_without_ihdr_chunk(tmp_path):
+    d = _scene(tmp_path)
+    raw = bytearray((d / "color.png").read_bytes())
+    raw[12:16] = b"JUNK"
+    (d / "color.png").write_bytes(bytes(raw))
+    _expect(d, "color.png", "no IHDR")

@@ -24,7 +24,6 @@ import viser
 
 from ..errors import StudioError
 from ..footprints import scan_library
-from ..matching import MatchParams
 from ..pipeline import DetectParams, Prepared
 from ..quality import available_sources
 from .editor import EditorPanel
@@ -402,7 +401,4 @@ def _validate_params(p: DetectParams) -> None:
     if p.quality not in available_sources():
         raise StudioError("unknown quality source", field="Q source",
                           expected=available_sources(), actual=p.quality)
-    MatchParams(px_per_mm=p.px_per_mm if p.px_per_mm is not None else 1.0,
-                rotation_step_deg=p.rotation_step_deg, edge_sigma=p.edge_sigma,
-                footprint_preference=p.footprint_preference, per_cup=p.per_cup).validate()
-    p.poses.validate()
+    p.validate()
