@@ -21,6 +21,7 @@ import yaml
 
 from .errors import StudioError
 from .fileio import atomic_write_text
+from .scene_io import read_png
 
 __all__ = [
     "Cup",
@@ -51,6 +52,10 @@ UNITS_TO_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4}
 MAX_REACH_MM = 2000.0
 #: Largest footprint kernel side in pixels accepted by rasterisation.
 MAX_KERNEL_PX = 2049
+#: Smallest cup radius or pad side (mm): anything smaller is a typo (or a unit mix-up).
+MIN_CUP_MM = 0.1
+#: Finest footprint image resolution accepted (mm per pixel).
+MIN_MM_PER_PX = 1e-3
 MAX_CUPS = 64
 MAX_FILE_BYTES = 1024 * 1024
 
@@ -276,6 +281,10 @@ def _validate_cups(cups: list[Cup], src: Path | None) -> None:
         if c.id in seen:
             raise StudioError("duplicate cup id", file=src, field=f"cups[{i}].id", actual=c.id)
         seen[c.id] = i
+        small = [v for v in (c.radius_mm, c.width_mm, c.height_mm) if v and v < MIN_CUP_MM]
+        if c.shape in ("circle", "rect") and small:
+            raise StudioError("cup absurdly small", file=src, field=f"cups[{i}]",
+                              expected=f">= {MIN_CUP_MM} mm", actual=f"{small[0]:g} mm")
         if c.reach_mm > MAX_REACH_MM:
             raise StudioError("cup lies absurdly far from the tool centre", file=src,
                               field=f"cups[{i}]", expected=f"reach <= {MAX_REACH_MM} mm",
@@ -304,6 +313,10 @@ def _parse_groups(d: Any, cups: list[Cup], src: Path | None) -> tuple[tuple[str,
             raise StudioError("must be a list of cup ids", file=src, field=fld, actual=members)
         if not members:
             raise StudioError("empty activation group", file=src, field=fld, actual=members)
+        for m in members:
+            if isinstance(m, bool) or not isinstance(m, (str, int)):
+                raise StudioError("cup ids must be names", file=src, field=fld,
+                                  expected=f"one of {ids}", actual=m)
         members = [str(m) for m in members]
         for m in members:
             if m not in ids:
@@ -347,7 +360,11 @@ def parse_gripper(data: Any, source: str | os.PathLike[str] | None = None) -> Gr
                 raise StudioError("missing required key", file=src, field=f"body.{k}")
             dims.append(_num(b[k], src, f"body.{k}", positive=True) * scale)
         body = Body(*dims)
-    description = str(data.get("description", ""))
+    description = data.get("description", "")
+    if not isinstance(description, (str, int, float)) or isinstance(description, bool):
+        raise StudioError("must be text", file=src, field="description",
+                          actual=type(description).__name__)
+    description = str(description)
     image_file = None
     if data.get("image") is not None:
         if data.get("cups") is not None:
@@ -365,6 +382,27 @@ def parse_gripper(data: Any, source: str | os.PathLike[str] | None = None) -> Gr
     return Gripper(name, tuple(cups), groups, sym, body, description, src, image_file)
 
 
+class _SafeNoAliasLoader(yaml.SafeLoader):
+    """yaml.safe_load's loader without aliases: footprint files need none, and a few hundred
+    bytes of nested aliases (a 'billion laughs' file) expand to billions of values."""
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        if self.check_event(yaml.AliasEvent):
+            mark = self.peek_event().start_mark
+            raise yaml.composer.ComposerError(None, None, "aliases (*name) are not allowed in a "
+                                              "footprint file", mark)
+        return super().compose_node(parent, index)
+
+
+def _safe_load_no_aliases(text: str) -> Any:
+    """Parse one YAML document with :class:`_SafeNoAliasLoader`."""
+    loader = _SafeNoAliasLoader(text)
+    try:
+        return loader.get_single_data()
+    finally:
+        loader.dispose()
+
+
 def _read_yaml(path: Path) -> Any:
     """Load a YAML file safely, with errors naming the file and the line."""
     if not path.is_file():
@@ -378,12 +416,14 @@ def _read_yaml(path: Path) -> Any:
     except UnicodeDecodeError as exc:
         raise StudioError("not UTF-8 text", file=path) from exc
     try:
-        return yaml.safe_load(text)
+        return _safe_load_no_aliases(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1} column {mark.column + 1}" if mark else ""
         problem = getattr(exc, "problem", None) or "syntax error"
         raise StudioError(f"invalid YAML{where}: {problem}", file=path) from exc
+    except RecursionError as exc:
+        raise StudioError("invalid YAML: nested too deeply", file=path) from exc
 
 
 def load_gripper(path: str | os.PathLike[str]) -> Gripper:
@@ -446,6 +486,9 @@ def _cups_from_mask(mask: np.ndarray, mm_per_px: float, src: Path | None) -> lis
     """Connected components of a contact mask -> image cups, centred on the image centre."""
     if mm_per_px <= 0 or not math.isfinite(mm_per_px):
         raise StudioError("must be positive", file=src, field="mm_per_px", actual=mm_per_px)
+    if mm_per_px < MIN_MM_PER_PX:
+        raise StudioError("absurdly fine footprint image", file=src, field="mm_per_px",
+                          expected=f">= {MIN_MM_PER_PX} mm per pixel", actual=mm_per_px)
     n, labels, stats, centroids = cv2.connectedComponentsWithStats(mask.astype(np.uint8), 8)
     if n <= 1:
         raise StudioError("footprint image has no contact (white) pixels", file=src)
@@ -472,13 +515,8 @@ def _read_mask_png(path: Path) -> np.ndarray:
     """A footprint PNG as a bool mask (white = contact)."""
     if not path.is_file():
         raise StudioError("footprint image not found", file=path)
-    img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-    if img is None:
-        raise StudioError("cannot decode footprint image", file=path)
-    if max(img.shape) > MAX_KERNEL_PX:
-        raise StudioError("footprint image too large", file=path,
-                          expected=f"<= {MAX_KERNEL_PX} px a side", actual=img.shape)
-    return img >= 128
+    # read_png checks the header first: a small file that decodes to gigapixels is refused
+    return read_png(path, flags=cv2.IMREAD_GRAYSCALE, max_side_px=MAX_KERNEL_PX) >= 128
 
 
 def _cups_from_image_entry(entry: Any, src: Path | None) -> tuple[list[Cup], str]:
@@ -508,6 +546,7 @@ def gripper_from_image(
     """A gripper from a footprint PNG (white = contact) at ``mm_per_px``; one cup per blob."""
     p = Path(path)
     cups = _cups_from_mask(_read_mask_png(p), float(mm_per_px), p)
+    _validate_cups(cups, p)
     gname = name or sanitize_name(p.stem)
     if not NAME_RE.match(gname):
         raise StudioError("invalid gripper name", file=p, field="name", actual=gname)
@@ -550,7 +589,11 @@ def _clean(v: float) -> float | int:
 
 
 class _FlowDumper(yaml.SafeDumper):
-    """Safe dumper writing short lists/mappings (cups, groups) in flow style."""
+    """Safe dumper writing short lists/mappings (cups, groups) in flow style, never aliases
+    (the loader refuses them)."""
+
+    def ignore_aliases(self, data: Any) -> bool:
+        return True
 
 
 def _repr_dict(dumper: yaml.SafeDumper, data: dict) -> yaml.Node:
@@ -669,10 +712,26 @@ def _image_cup_mask(cup: Cup, px_per_mm: float, yaw_rad: float) -> np.ndarray:
     return _trim(m)
 
 
+def _raster_side_px(cup: Cup, px_per_mm: float) -> int:
+    """Side (pixels) of the grid :func:`rasterise_cup` builds for ``cup`` (before trimming)."""
+    if cup.shape == "circle":
+        return 2 * int(math.floor(cup.radius_mm * px_per_mm + 1e-9)) + 1
+    if cup.shape == "rect":
+        half = math.hypot(cup.width_mm * px_per_mm, cup.height_mm * px_per_mm) / 2
+        return 2 * (int(math.ceil(half)) + 1) + 1
+    assert cup.mask is not None
+    f = cup.mm_per_px * px_per_mm
+    return 2 * (int(math.ceil(0.5 * math.hypot(*cup.mask.shape) * f)) + 2) + 1
+
+
 def rasterise_cup(cup: Cup, px_per_mm: float, yaw_rad: float = 0.0) -> RasterCup:
     """Rasterise one cup at ``px_per_mm`` and ``yaw_rad`` (circle masks do not depend on yaw)."""
     if not (math.isfinite(px_per_mm) and px_per_mm > 0):
         raise StudioError("scale must be positive", field="px_per_mm", actual=px_per_mm)
+    side = _raster_side_px(cup, px_per_mm)
+    if side > MAX_KERNEL_PX:  # checked before the mask grid (side x side) is allocated
+        raise StudioError("cup too large at this scale", field=f"cup {cup.id}",
+                          expected=f"<= {MAX_KERNEL_PX} px", actual=f"{side} px")
     dy, dx = cup_offset_px(cup, px_per_mm, yaw_rad)
     if cup.shape == "circle":
         r = cup.radius_mm * px_per_mm

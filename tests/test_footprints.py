@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 from pathlib import Path
 
 import cv2
@@ -191,3 +192,121 @@ def test_preview_marks_active_cups():
     img = footprint_preview(centre, 0.0, size_px=200)
     assert img.shape == (200, 200, 3)
     assert (img == 245).all(-1).sum() > 0 and (img == 90).all(-1).sum() > 0
+
+
+# ----------------------------------------------------------------------------------------------
+# hostile footprint files
+
+
+def _alias_bomb(levels: int = 9) -> str:
+    """A flow list of nested aliases: a few hundred bytes that expand to 9**levels strings."""
+    parts = ["&a0 [" + ", ".join(["lol"] * 9) + "]"]
+    parts += [f"&a{i} [" + ", ".join([f"*a{i - 1}"] * 9) + "]" for i in range(1, levels)]
+    return "[" + ", ".join(parts) + "]"
+
+
+@pytest.mark.parametrize("template", [
+    "name: g\ncups: [{{id: a, radius: 5}}]\ndescription: {bomb}\n",
+    "name: g\ncups: [{{id: a, radius: 5}}]\nactivation_groups: {{all: {bomb}}}\n",
+    "name: {bomb}\ncups: [{{id: a, radius: 5}}]\n",
+    "name: g\ncups: [{{id: a, x: {bomb}, radius: 5}}]\n",
+])
+def test_yaml_alias_bomb_is_refused_at_once(tmp_path, template):
+    f = tmp_path / "bomb.yaml"
+    f.write_text(template.format(bomb=_alias_bomb()))
+    assert f.stat().st_size < 1000
+    t0 = time.perf_counter()
+    with pytest.raises(StudioError, match=r"bomb\.yaml: invalid YAML at line \d+ .*aliases"):
+        load_gripper(f)
+    assert time.perf_counter() - t0 < 1.0  # before the fix: 30-60 s and 700 MB at 8 levels
+
+
+def test_saved_files_never_contain_aliases(tmp_path):
+    g = parse_gripper(with_(activation_groups={"all": ["a", "b"], "same": ["a", "b"]}))
+    assert "*" not in dump_gripper_yaml(g) and "&" not in dump_gripper_yaml(g)
+    assert load_gripper(save_gripper(g, tmp_path)).same_as(g)
+
+
+def test_deeply_nested_yaml(tmp_path):
+    f = tmp_path / "deep.yaml"
+    f.write_text("name: g\ncups: " + "[" * 50_000 + "]" * 50_000)
+    with pytest.raises(StudioError, match=r"deep\.yaml: invalid YAML: nested too deeply"):
+        load_gripper(f)
+
+
+@pytest.mark.parametrize("data,field,words", [
+    (with_(description={"a": 1}), "description", "must be text"),
+    (with_(activation_groups={"all": [["a"]]}), "activation_groups.all", "cup ids must be names"),
+    (with_(activation_groups={"all": ["a", "zz"]}), "activation_groups.all", "unknown cup id"),
+    (with_(activation_groups={"all": []}), "activation_groups.all", "empty activation group"),
+    (with_(cups=[{"id": "a", "x": 0, "y": 0, "radius": 1e-300}]), "cups[0]", "absurdly small"),
+    (with_(cups=[{"id": "a", "x": 0, "y": 0, "shape": "rect", "width": 0.01, "height": 5}],
+           activation_groups=None), "cups[0]", "absurdly small"),
+])
+def test_more_validation_errors(data, field, words):
+    with pytest.raises(StudioError) as e:
+        parse_gripper(data, "g.yaml")
+    msg = str(e.value)
+    assert "g.yaml" in msg and field in msg and words in msg, msg
+
+
+def _blob_png(path: Path) -> bytes:
+    """A valid two-blob footprint PNG; returns its bytes."""
+    img = np.zeros((41, 81), np.uint8)
+    cv2.circle(img, (20, 20), 10, 255, -1)
+    cv2.circle(img, (60, 20), 10, 255, -1)
+    cv2.imwrite(str(path), img)
+    return path.read_bytes()
+
+
+@pytest.mark.parametrize("mangle,words", [
+    (lambda raw: raw[: len(raw) // 2], "truncated PNG"),
+    (lambda raw: b"", "file is empty"),
+    (lambda raw: b"GIF89a" + raw[6:], "not a PNG file"),
+    (lambda raw: raw[:12] + b"JUNK" + raw[16:], "no IHDR"),
+    (lambda raw: raw[:16] + (50_000).to_bytes(4, "big") * 2 + raw[24:], "image size out of range"),
+])
+def test_corrupt_footprint_png_names_the_file(tmp_path, mangle, words):
+    f = tmp_path / "fp.png"
+    f.write_bytes(mangle(_blob_png(f)))
+    with pytest.raises(StudioError) as e:
+        gripper_from_image(f, 0.5)
+    assert str(f) in str(e.value) and words in str(e.value), str(e.value)
+    (tmp_path / "g.yaml").write_text("name: g\nimage: {file: fp.png, mm_per_px: 0.5}\n")
+    with pytest.raises(StudioError, match=words):  # the same through a YAML image entry
+        load_gripper(tmp_path / "g.yaml")
+
+
+def test_footprint_png_scale_is_validated_like_yaml_cups(tmp_path):
+    f = tmp_path / "fp.png"
+    _blob_png(f)
+    with pytest.raises(StudioError, match=r"fp\.png: cups\[0\]: cup lies absurdly far"):
+        gripper_from_image(f, 1e6)
+    with pytest.raises(StudioError, match=r"mm_per_px: absurdly fine"):
+        gripper_from_image(f, 1e-300)
+
+
+def test_huge_cup_is_a_clear_error_at_detection():
+    import studio
+    from tests.conftest import box_scene
+
+    huge = parse_gripper({"name": "huge", "cups": [{"id": "a", "x": 0, "y": 0, "radius": 1000}]})
+    with pytest.raises(StudioError, match="larger than the image|too large at this scale"):
+        studio.detect(box_scene(), [huge], quality="analytic", rotation_step_deg=90)
+    with pytest.raises(StudioError, match="too large at this scale"):
+        studio.detect(box_scene(), [huge], quality="analytic", rotation_step_deg=90, px_per_mm=5)
+
+
+@pytest.mark.parametrize("cup", [Cup("a", 0, 0, "circle", radius_mm=50),
+                                 Cup("a", 0, 0, "rect", width_mm=60, height_mm=40)])
+def test_huge_kernel_is_refused_before_it_is_allocated(cup):
+    import tracemalloc
+
+    tracemalloc.start()
+    try:
+        with pytest.raises(StudioError, match="cup a: cup too large at this scale"):
+            rasterise_cup(cup, 100.0, 0.3)  # 5000 px radius: a 10001^2 grid (1.6 GB) before
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 5 * 2**20, f"{peak / 2**20:.0f} MB allocated"
