@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ipaddress
+import socket
 import sys
 import tempfile
 import time
@@ -14,7 +15,7 @@ from ..footprints import default_library_dir
 from ..scene_io import find_scenes
 from .state import AppConfig
 
-__all__ = ["sample_scenes_dir", "resolve_scenes", "is_loopback", "matching_threads",
+__all__ = ["sample_scenes_dir", "resolve_scenes", "is_loopback", "check_bindable", "matching_threads",
            "start_dashboard", "serve"]
 
 LOOPBACK_NAMES = {"localhost", "localhost.localdomain", "ip6-localhost"}
@@ -59,6 +60,18 @@ def is_loopback(host: str) -> bool:
         return False
 
 
+def check_bindable(host: str) -> None:
+    """Refuse a host this machine cannot listen on (viser would retry 1000 ports, then hang)."""
+    try:
+        infos = socket.getaddrinfo(host, 0, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)
+        family, kind, proto, _, addr = infos[0]
+        with socket.socket(family, kind, proto) as s:
+            s.bind(addr)
+    except (OSError, UnicodeError) as exc:
+        raise StudioError(f"cannot listen on this address: {getattr(exc, 'strerror', None) or exc}",
+                          field="--host", actual=host) from exc
+
+
 def matching_threads(threads: int | None = None) -> int:
     """Set torch's intra-op threads for the dashboard process (default: half the cores).
 
@@ -100,6 +113,10 @@ def start_dashboard(scenes: Sequence[str | Path] = (), *, footprints: str | Path
                           actual=max_side_px)
     config = AppConfig(tuple(scene_paths), fp_dir, uploads, max_side_px=max_side_px,
                        quality=quality)
+    if not 0 <= port <= 65535:
+        raise StudioError("port out of range", field="--port", expected="0..65535 (0 = any free)",
+                          actual=port)
+    check_bindable(host)
     if not is_loopback(host):
         print(f"studio serve: warning: listening on {host}: every machine that can reach this "
               "one can view the dashboard, upload files and overwrite footprint files",
@@ -112,6 +129,7 @@ def start_dashboard(scenes: Sequence[str | Path] = (), *, footprints: str | Path
         server.stop()
         raise
     shown = "127.0.0.1" if host in ("0.0.0.0", "::") else host
+    shown = f"[{shown}]" if ":" in shown else shown  # IPv6 literal in a URL
     url = f"http://{shown}:{server.get_port()}/"
     print(f"Suction Studio dashboard: {url}  ({len(scene_paths)} scene(s), footprints from "
           f"{fp_dir})", file=out, flush=True)
