@@ -18,6 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from .errors import StudioError
+
 __all__ = ["synthetic_inputs", "bench_matching", "machine_info"]
 
 
@@ -99,12 +101,28 @@ def _fast_child(conn, width: int, height: int, px_per_mm: float, step: float, re
     conn.close()
 
 
+def _check_bench_args(width: int, height: int, px_per_mm: float, step: float, repeats: int,
+                      footprint_file: str | None) -> None:
+    """Refuse bad benchmark arguments in this process, before the child is spawned."""
+    from .matching import MatchParams
+
+    for name, v in (("--width", width), ("--height", height)):
+        if not 16 <= v <= 8192:
+            raise StudioError("image size out of range", field=name, expected="16..8192 pixels",
+                              actual=v)
+    if repeats < 1:
+        raise StudioError("must be at least 1", field="--repeats", actual=repeats)
+    MatchParams(px_per_mm=px_per_mm, rotation_step_deg=step).validate()
+    _footprints(footprint_file)
+
+
 def bench_matching(
     width: int = 1280, height: int = 800, px_per_mm: float = 2.0, rotation_step_deg: float = 5.0,
     repeats: int = 7, reference: bool = True, footprint_file: str | None = None,
     log=print,
 ) -> dict[str, Any]:
     """Time the fast path (median of ``repeats``) and the reference on the same inputs."""
+    _check_bench_args(width, height, px_per_mm, rotation_step_deg, repeats, footprint_file)
     ctx = mp.get_context("spawn")
     with tempfile.TemporaryDirectory() as tmp:
         out = os.path.join(tmp, "fast.npz")
@@ -116,7 +134,12 @@ def bench_matching(
                                                      footprint_file))
         proc.start()
         child.close()
-        fast = parent.recv()
+        try:
+            fast = parent.recv()
+        except EOFError:
+            proc.join()
+            raise StudioError("the benchmark's child process failed (its error is printed "
+                              "above)", field="exit code", actual=proc.exitcode) from None
         proc.join()
         fast_maps = dict(np.load(out))
     result: dict[str, Any] = {
