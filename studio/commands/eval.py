@@ -49,6 +49,7 @@ def run(args: argparse.Namespace) -> int:
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     params = DetectParams(quality=args.quality, checkpoint=args.checkpoint,
                           max_side_px=args.max_side).replace(top_k=args.top)
+    params.validate()  # before the progress bar: an error is then one clean line
     _, msg = get_quality_source(args.quality, args.checkpoint)
     bar = tqdm(total=0, unit="scene", file=sys.stderr)
 
@@ -58,9 +59,11 @@ def run(args: argparse.Namespace) -> int:
         bar.set_postfix_str(name)
         bar.refresh()
 
-    results = evaluate(args.scenes, methods, grippers=load_library(args.footprints), params=params,
-                       progress=progress)
-    bar.close()
+    try:
+        results = evaluate(args.scenes, methods, grippers=load_library(args.footprints),
+                           params=params, progress=progress)
+    finally:
+        bar.close()
     table = aggregate(results)
     n_scenes = len({(r.scene, r.category) for r in results})
     report = markdown_report(table, title="Grasp evaluation", notes=[
