@@ -10,7 +10,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import yaml
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from studio.errors import StudioError
@@ -139,3 +139,73 @@ def test_arbitrary_yaml_text(tmp_path_factory, text):
         load_gripper(f)
     except StudioError as e:
         assert str(f) in str(e)
+
+
+# ----------------------------------------------------------------------------------------------
+# in-memory scenes: studio.detect / prepare on a Scene object with arbitrary arrays
+
+
+#: The contract of each Scene array: dtype and shape (of a 48x64 scene).
+GOOD_ARRAYS = {"depth_m": (np.float32, (48, 64)), "color": (np.uint8, (48, 64, 3)),
+               "background_depth_m": (np.float32, (48, 64)), "instances": (np.int32, (48, 64)),
+               "quality_gt": (np.float32, (48, 64))}
+odd_values = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-5, 70000),
+                       st.sampled_from([np.nan, np.inf, -np.inf, 0.0, 1e30, -1.0, 1e-30]))
+
+
+def _fuzz_array(attr, good, dtype, shape, fill, rng_seed):
+    """A valid array with a patch of odd values (good), or an arbitrary one."""
+    ok_dtype, ok_shape = GOOD_ARRAYS[attr]
+    rng = np.random.default_rng(rng_seed)
+    with np.errstate(invalid="ignore", over="ignore"):
+        if good:
+            arr = box_scene(h=48, w=64, box=(10, 30, 15, 45), f=80.0).__dict__[attr]
+            arr = (arr if arr is not None else np.full(ok_shape, 0.9)).astype(ok_dtype)
+            mask = rng.random(ok_shape[:2]) < rng.random()
+            arr[mask] = np.asarray(fill).astype(ok_dtype)
+            return arr
+        return np.full(shape, fill).astype(dtype)
+
+
+@SETTINGS
+@given(attr=st.sampled_from(sorted(GOOD_ARRAYS)), good=st.booleans(),
+       dtype=st.sampled_from([np.uint8, np.uint16, np.int32, np.float32, np.float64, np.bool_]),
+       shape=st.sampled_from([(48, 64), (48, 64, 3), (20, 30), (48, 64, 1), (0, 64), (1, 64)]),
+       fill=odd_values, seed=st.integers(0, 2**16))
+def test_in_memory_scene_arrays_never_crash(attr, good, dtype, shape, fill, seed):
+    from studio.pipeline import DetectParams, prepare
+
+    s = box_scene(h=48, w=64, box=(10, 30, 15, 45), f=80.0)
+    setattr(s, attr, _fuzz_array(attr, good, dtype, shape, fill, seed))
+    try:
+        prep = prepare(s, DetectParams(quality="analytic"))
+    except StudioError as e:
+        event("refused")
+        assert f"Scene.{attr}" in str(e) or "depth" in str(e) or "px_per_mm" in str(e), str(e)
+    else:  # accepted: every map the later stages use is finite
+        event("accepted")
+        assert np.isfinite(prep.prep.depth_m).all() and np.isfinite(prep.quality).all()
+        assert np.isfinite(prep.geometry.normals).all()
+
+
+focal = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(0.5, 2e5),
+                  st.integers(-10, 10**6))
+centre = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(-100, 200))
+
+
+@SETTINGS
+@given(fx=focal, fy=focal, cx=centre, cy=centre)
+def test_in_memory_intrinsics_never_crash(fx, fy, cx, cy):
+    from studio.pipeline import DetectParams, prepare
+    from studio.scene_io import Intrinsics
+
+    s = box_scene(h=48, w=64, box=(10, 30, 15, 45), f=80.0)
+    s.intrinsics = Intrinsics(fx, fy, cx, cy)
+    try:
+        prep = prepare(s, DetectParams(quality="analytic"))
+    except StudioError as e:
+        event("refused")
+        assert "intrinsics" in str(e) or "px_per_mm" in str(e), str(e)
+    else:
+        event("accepted")
+        assert np.isfinite(prep.geometry.points_m).all() and np.isfinite(prep.quality).all()
