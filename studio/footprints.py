@@ -8,6 +8,7 @@ centres are in millimetres in that frame. In the image, a footprint at yaw theta
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import re
@@ -667,10 +668,22 @@ def cup_offset_px(cup: Cup, px_per_mm: float, yaw_rad: float) -> tuple[int, int]
 
 
 def _disc(radius_px: float) -> np.ndarray:
-    """Pixels whose centres lie within ``radius_px`` of the centre pixel (at least one pixel)."""
+    """Pixels whose centres lie within ``radius_px`` of the centre pixel (at least one pixel).
+
+    Read-only and shared: a circle does not change with yaw, so every yaw of every footprint
+    reuses one mask per radius instead of holding a copy per channel.
+    """
+    return _disc_cached(round(float(radius_px), 9))
+
+
+@functools.lru_cache(maxsize=16)
+def _disc_cached(radius_px: float) -> np.ndarray:
+    """:func:`_disc` for a rounded radius (at most 16 kept: <= 64 MB at the largest size)."""
     h = int(math.floor(radius_px + 1e-9))
-    yy, xx = np.mgrid[-h : h + 1, -h : h + 1]
-    return (yy * yy + xx * xx) <= radius_px * radius_px + 1e-9
+    yy, xx = np.ogrid[-h : h + 1, -h : h + 1]
+    m = (yy * yy + xx * xx) <= radius_px * radius_px + 1e-9
+    m.flags.writeable = False
+    return m
 
 
 def _rect(width_px: float, height_px: float, yaw_rad: float) -> np.ndarray:

@@ -156,8 +156,13 @@ def footprint_weights(footprints: Sequence[Footprint], preference: float) -> np.
     return (areas / areas.max()) ** preference
 
 
-def plan_channels(footprints: Sequence[Footprint], params: MatchParams) -> list[Channel]:
-    """All (footprint, yaw) channels, footprint-major, with rasterised cups and duplicates marked."""
+def plan_channels(footprints: Sequence[Footprint], params: MatchParams,
+                  shape: tuple[int, int] | None = None) -> list[Channel]:
+    """All (footprint, yaw) channels, footprint-major, with rasterised cups and duplicates marked.
+
+    With the image ``shape`` (H, W), a footprint larger than the image is refused at its first
+    channel, before the masks of all its yaws are built.
+    """
     params.validate()
     if not footprints:
         raise StudioError("no footprints to match", field="footprints")
@@ -168,6 +173,8 @@ def plan_channels(footprints: Sequence[Footprint], params: MatchParams) -> list[
         for ri, yaw in enumerate(rotations_deg(fp.gripper.symmetry_deg, params.rotation_step_deg)):
             cups = tuple(rasterise_cup(c, params.px_per_mm, math.radians(yaw)) for c in fp.cups)
             ch = Channel(len(channels), fi, ri, float(yaw), cups, float(weights[fi]), None)
+            if shape is not None:
+                _check_reach([ch], shape)
             dup = seen.get(ch.key)
             if dup is not None:
                 ch = Channel(ch.index, fi, ri, float(yaw), cups, ch.weight, dup)
@@ -334,8 +341,8 @@ def match_footprints(
     """Best footprint, yaw and score per pixel (the fast path; equal to :func:`match_reference`)."""
     t0 = time.perf_counter()
     q, n = _check_inputs(quality, normals)
-    channels = plan_channels(footprints, params)
     h, w = q.shape
+    channels = plan_channels(footprints, params, (h, w))
     pad = _check_reach(channels, (h, w)) + 1
     x = np.zeros((4, h + 2 * pad, w + 2 * pad), np.float32)
     x[0, pad : pad + h, pad : pad + w] = q
@@ -419,8 +426,8 @@ def match_reference(
     """The matching done the plain way: full kernel per channel, FFT correlation in float64."""
     t0 = time.perf_counter()
     q, n = _check_inputs(quality, normals)
-    channels = plan_channels(footprints, params)
     h, w = q.shape
+    channels = plan_channels(footprints, params, (h, w))
     reach = _check_reach(channels, (h, w))
     size = (_fast_len(h + 2 * reach + 1), _fast_len(w + 2 * reach + 1))
     planes = torch.from_numpy(np.concatenate([q[None], np.moveaxis(n, -1, 0)]).astype(np.float64))
