@@ -293,9 +293,11 @@ class StudioApp(EditorActions):
                               actual=mode)
         with self.state.lock, self.syncing():
             self.state.color_mode = mode
-            good = self.state.good
-            if good is not None:
-                self.view.set_colors(mode, good.prepared, good)
+            shown = self._shown_prepared  # the cloud on screen: may be newer than state.good
+            if shown is not None:
+                good = self.state.good
+                self.view.set_colors(mode, shown, good if good is not None
+                                     and good.prepared is shown else None)
 
     def set_normals(self, visible: bool) -> None:
         """Show or hide the normals (no recompute)."""

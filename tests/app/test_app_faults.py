@@ -187,3 +187,39 @@ def test_huge_kernels_from_the_controls_are_refused_without_allocating(app) -> N
     app.editor.scale.value = 0.5  # back to a sane scale: matching works again
     settle(app)
     assert app.state.error is None and app.state.good is not good
+
+
+def test_colour_change_while_a_new_scene_is_being_matched(app, monkeypatch) -> None:
+    """Found by the soak: the new scene's cloud is shown before its matching finishes; a colour
+    change in between coloured it with the previous scene's result (IndexError when the new
+    scene has more points, wrong colours when it has as many)."""
+    import threading
+    import time
+
+    app.scene_panel.scene.value = "bin-b"  # 200x150
+    settle(app)
+    release, entered = threading.Event(), threading.Event()
+    real = app.recomputer.run
+
+    def held(req):
+        entered.set()
+        release.wait(30)
+        return real(req)
+
+    monkeypatch.setattr(app.recomputer, "run", held)
+    app.scene_panel.scene.value = "bin-a"  # 240x180: more points than bin-b
+    assert entered.wait(30)
+    deadline = time.monotonic() + 10
+    while app.view._cloud is None or len(app.view._cloud.points) == 0 or \
+            app._shown_prepared.scene.path.name != "bin-a":
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+    for mode in ("O_Q", "best gripper", "Q", "RGB"):
+        app.scene_panel.color.value = mode
+        assert not any("internal error" in b for _, b in app.notices), app.notices[-1]
+        assert len(app.view._cloud.colors) == len(app.view._cloud.points)
+    app.scene_panel.color.value = "O_Q"
+    release.set()
+    settle(app)
+    assert app.state.good.prepared.scene.path.name == "bin-a" and app.state.error is None
+    assert not any("internal error" in b for _, b in app.notices)
