@@ -7,7 +7,7 @@ import json
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    """Add the ``bench`` subcommand and its three benchmarks."""
+    """Add the ``bench`` subcommand and its benchmarks."""
     p = sub.add_parser(
         "bench",
         help="run a benchmark and print its figures",
@@ -53,6 +53,23 @@ def register(sub: argparse._SubParsersAction) -> None:
     d.add_argument("--json", action="store_true", help="print the figures as JSON on the last line")
     d.set_defaults(func=run_dashboard)
 
+    s = bsub.add_parser("soak", help="thousands of random dashboard edits: errors and memory",
+                        description="Run the dashboard on a free 127.0.0.1 port (a temporary copy "
+                        "of the gripper library, so saves never touch footprints/) and make "
+                        "random edits through the real GUI handles, a fifth of them invalid, with "
+                        "scene switches; then report recomputes published, expected and internal "
+                        "errors, memory growth after a warm-up, and whether the files saved "
+                        "on the way are valid. Exit status 1 on any internal error.")
+    s.add_argument("scenes", nargs="*", help="scene folders (default: the sample scenes)")
+    s.add_argument("--edits", type=int, default=3000, help="number of edits (default 3000)")
+    s.add_argument("--seed", type=int, default=0, help="random seed of the edits (default 0)")
+    s.add_argument("--max-side", type=int, default=None,
+                   help="working resolution, longer side in pixels (default 320)")
+    s.add_argument("--quality", choices=["auto", "network", "analytic"], default="analytic",
+                   help="grasp-quality source (default analytic)")
+    s.add_argument("--json", action="store_true", help="print the figures as JSON on the last line")
+    s.set_defaults(func=run_soak)
+
 
 def _emit(result: dict, as_json: bool) -> int:
     """Print the result: a readable summary, plus the JSON object last when asked."""
@@ -90,3 +107,24 @@ def run_dashboard(args: argparse.Namespace) -> int:
     except ImportError as exc:
         raise StudioError(f"the dashboard is unavailable in this build: {exc}") from exc
     return _emit(bench_dashboard(args.scenes or None, args.edits, args.max_side), args.json)
+
+
+def run_soak(args: argparse.Namespace) -> int:
+    """Execute ``studio bench soak``."""
+    from ..errors import StudioError
+
+    try:
+        from ..app.soak import bench_soak
+    except ImportError as exc:
+        raise StudioError(f"the dashboard is unavailable in this build: {exc}") from exc
+    res = bench_soak(args.scenes or None, args.edits, args.seed, args.max_side, args.quality)
+    print(f"bench soak: {res['edits']} edits in {res['duration_s']:.0f} s, "
+          f"{res['recomputes_published']} recomputes published, {res['expected_errors']} "
+          f"expected errors, {res['internal_errors']} internal errors, "
+          f"{res['escaped_exceptions']} escaped exceptions; RSS {res['rss_start_mb']:.0f} -> "
+          f"{res['rss_end_mb']:.0f} MB ({res['rss_growth_mb']:+.0f} MB); files valid: "
+          f"{res['files_valid']}")
+    _emit(res, args.json)
+    bad = res["internal_errors"] or res["escaped_exceptions"] or not res["files_valid"] \
+        or not res["final_published"]
+    return 1 if bad else 0

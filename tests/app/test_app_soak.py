@@ -1,0 +1,48 @@
+"""Soak: 1500 random GUI edits (a fifth of them invalid) and scene switches on the real app.
+
+Prints the figures (edits, recomputes published, expected and internal errors, memory) and
+asserts: no internal error, no exception escaping a callback, no stalled worker, a published
+final result, valid footprint files, and bounded memory growth.
+
+Memory bound: RSS is measured after the warm-up (every scene, colour mode, debug and per-cup
+mode once, 100 edits) and after a garbage collection and malloc_trim at each tenth of the run.
+Measured on the 2-core CI machine kind: +2 to +12 MB over 1500 edits here and +55 MB over 8000
+edits of `studio bench soak` (6 scenes at 320 px, RSS 369 -> 424 MB), flat in the second half
+(caches that fill and stay: the 4-scene preparation cache, shared disc masks, torch's
+allocator). A leak of one 240x180 float32 map per published recompute (~170 kB, ~100
+recomputes here) would add ~17 MB in the second half alone, so the second-half bound is 15 MB
+and the total bound 60 MB.
+"""
+
+from __future__ import annotations
+
+import json
+
+from studio.app.soak import run_soak
+
+EDITS = 1500
+
+
+def test_soak_random_edits_and_scene_switches(app, capsys, record_property) -> None:
+    res = run_soak(app, edits=EDITS, seed=0)
+    for key in ("edits", "duration_s", "recomputes_published", "expected_errors",
+                "internal_errors", "rss_start_mb", "rss_end_mb", "rss_growth_mb",
+                "rss_growth_second_half_mb"):
+        record_property(key, res[key])
+    with capsys.disabled():
+        print(f"\nsoak: {res['edits']} edits in {res['duration_s']:.0f} s "
+              f"({res['scene_switches']} scene switches), {res['recomputes_published']} "
+              f"recomputes published, {res['invalid_edits_made']} invalid edits made, "
+              f"{res['expected_errors']} expected errors, {res['internal_errors']} internal "
+              f"errors, {res['escaped_exceptions']} escaped; RSS {res['rss_start_mb']:.0f} -> "
+              f"{res['rss_end_mb']:.0f} MB ({res['rss_growth_mb']:+.1f}, second half "
+              f"{res['rss_growth_second_half_mb']:+.1f}), peak {res['rss_peak_mb']:.0f} MB, "
+              f"load {res['loadavg']}")
+        print("soak figures:", json.dumps({k: v for k, v in res.items() if k != "actions"}))
+    assert res["internal_errors"] == 0, res["internal_messages"]
+    assert res["escaped_exceptions"] == 0, res["escaped_messages"]
+    assert res["stalled_waits"] == 0 and res["final_published"]
+    assert res["files_valid"], res["file_problems"]
+    assert res["recomputes_published"] >= 50 and res["scene_switches"] >= 30
+    assert res["expected_errors"] >= res["invalid_edits_made"] * 0.9  # refused, with a notice
+    assert res["rss_growth_mb"] < 60 and res["rss_growth_second_half_mb"] < 15, res["rss_samples_mb"]
