@@ -1,0 +1,188 @@
+"""Load: several browser clients on one ``studio serve`` at once (headless Chromium pages).
+
+Four pages connect to one server; an edit in one shows up in all of them; two pages editing
+the same field at once end in one consistent state, in every page and in the saved file; the
+server stays responsive. Times are printed per client. The scene is a small generated bin
+(160x120, 19k points) so that four software-WebGL pages fit on a 2-core machine.
+"""
+
+from __future__ import annotations
+
+import os
+import queue
+import shutil
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from studio.app.demo_scene import write_demo_scene
+from studio.footprints import default_library_dir, load_gripper
+from tests.app.test_app_browser import CHROMIUM, CHROMIUM_ARGS, URL_RE, _free_port
+
+pytestmark = pytest.mark.browser
+
+REPO = Path(__file__).resolve().parents[2]
+CLIENTS = 4
+#: Smaller than the other browser tests: four pages render software WebGL at once on 2 cores.
+VIEWPORT = {"width": 760, "height": 480}
+UPDATE_JS = "() => { const m = /update #(\\d+)/.exec(document.body.innerText); " \
+            "return m ? Number(m[1]) : -1; }"
+
+
+@pytest.fixture(scope="module")
+def served_small(tmp_path_factory: pytest.TempPathFactory):
+    """``studio serve`` on a free port with a 160x120 bin; yields (url, footprint folder)."""
+    root = tmp_path_factory.mktemp("load")
+    scene = write_demo_scene(root / "scenes" / "small-bin", 160, 120)
+    lib = root / "footprints"
+    shutil.copytree(default_library_dir(), lib)
+    env = dict(os.environ, STUDIO_MATCH_BACKEND="eager",
+               PYTHONPATH=os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]))
+    cmd = [sys.executable, "-m", "studio", "serve", str(scene), "--port", str(_free_port()),
+           "--footprints", str(lib), "--upload-dir", str(root / "uploads"), "--quality",
+           "analytic"]
+    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    lines: queue.Queue[str] = queue.Queue()
+    threading.Thread(target=lambda: [lines.put(x) for x in proc.stdout], daemon=True).start()
+    seen: list[str] = []
+    url = None
+    deadline = time.monotonic() + 60
+    try:
+        while url is None and time.monotonic() < deadline and proc.poll() is None:
+            try:
+                seen.append(lines.get(timeout=0.5))
+            except queue.Empty:
+                continue
+            m = URL_RE.search(seen[-1])
+            url = m.group(1) if m else None
+        assert url, "studio serve printed no URL:\n" + "".join(seen)
+        yield url, lib, seen, lines
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:  # pragma: no cover
+            proc.kill()
+            proc.wait(5)
+
+
+@pytest.fixture(scope="module")
+def browser():
+    """Headless Chromium whose background pages are not throttled (all four are 'visible')."""
+    from playwright.sync_api import sync_playwright
+
+    assert CHROMIUM.is_file(), f"{CHROMIUM} missing: .ci/run installs Debian's chromium"
+    args = CHROMIUM_ARGS + ["--disable-background-timer-throttling",
+                            "--disable-renderer-backgrounding",
+                            "--disable-backgrounding-occluded-windows"]
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=args)
+        yield b
+        b.close()
+
+
+def _open(browser, url: str):
+    """A new page on the dashboard, connected and showing a first result."""
+    page = browser.new_page(viewport=VIEWPORT)
+    page.goto(url)
+    page.wait_for_function("() => /update #\\d+/.test(document.body.innerText)", timeout=60_000)
+    return page
+
+
+def _updates(pages) -> list[int]:
+    """The update counter shown by each page."""
+    return [p.evaluate(UPDATE_JS) for p in pages]
+
+
+def _time_to_update(pages, before: int, timeout_s: float = 30.0) -> list[float]:
+    """Seconds until each page shows an update number above ``before`` (polled round-robin)."""
+    t0 = time.perf_counter()
+    done: dict[int, float] = {}
+    while len(done) < len(pages) and time.perf_counter() - t0 < timeout_s:
+        for i, p in enumerate(pages):
+            if i not in done and p.evaluate(UPDATE_JS) > before:
+                done[i] = time.perf_counter() - t0
+        time.sleep(0.02)
+    assert len(done) == len(pages), f"pages {sorted(set(range(len(pages))) - set(done))} " \
+                                    f"did not update within {timeout_s} s"
+    return [done[i] for i in range(len(pages))]
+
+
+def _settled(pages, timeout_s: float = 30.0) -> int:
+    """Wait until every page shows the same update number for a second; return it."""
+    t_end = time.monotonic() + timeout_s
+    last, since = None, time.monotonic()
+    while time.monotonic() < t_end:
+        now = _updates(pages)
+        if len(set(now)) == 1 and now == last and time.monotonic() - since > 1.0:
+            return now[0]
+        if now != last:
+            last, since = now, time.monotonic()
+        time.sleep(0.1)
+    pytest.fail(f"pages never agreed on an update: {last}")
+
+
+def _set_number(page, label: str, value: str) -> None:
+    """Type a value into a number field and commit it (no waiting for animation frames: four
+    pages rendering software WebGL make Playwright's actionability checks take seconds)."""
+    field = page.get_by_label(label)
+    field.fill(value, force=True)
+    field.press("Enter")
+
+
+def test_four_clients_at_once(served_small, browser, capsys) -> None:
+    url, lib, _, _ = served_small
+    t0 = time.perf_counter()
+    pages, connect_s = [], []
+    for _ in range(CLIENTS):
+        t = time.perf_counter()
+        pages.append(_open(browser, url))
+        connect_s.append(time.perf_counter() - t)
+    try:
+        for p in pages:
+            p.get_by_role("tab", name="Gripper").click(force=True)
+        base = _settled(pages)
+
+        # 1. an edit in one page shows up in all of them
+        _set_number(pages[0], "Cup radius (mm)", "15")
+        one_edit = _time_to_update(pages, base)
+        _settled(pages)
+        assert {p.get_by_label("Cup radius (mm)").input_value() for p in pages} == {"15"}
+
+        # 2. two pages editing the same field at once: one consistent outcome everywhere
+        before = _settled(pages)
+        _set_number(pages[1], "Cup radius (mm)", "17")
+        _set_number(pages[2], "Cup radius (mm)", "19")
+        _set_number(pages[1], "Cup x (mm)", "-55")
+        concurrent = _time_to_update(pages, before)
+        final = _settled(pages)
+        radii = {p.get_by_label("Cup radius (mm)").input_value() for p in pages}
+        xs = {p.get_by_label("Cup x (mm)").input_value() for p in pages}
+        assert len(radii) == 1 and radii <= {"17", "19"} and xs == {"-55"}, (radii, xs)
+        pages[3].get_by_text("Save to library", exact=True).click(force=True)
+        saved = lib / "linear-3cup.yaml"
+        deadline = time.monotonic() + 15
+        while time.monotonic() < deadline and not (lib / "linear-3cup.yaml.bak").exists():
+            time.sleep(0.1)
+        cup = load_gripper(saved).cup("a")
+        assert cup.radius_mm == float(radii.pop()) and cup.x_mm == -55.0  # file == every page
+        load_gripper(lib / "linear-3cup.yaml.bak")
+
+        # 3. still responsive: an edit from the last page reaches all pages
+        _set_number(pages[3], "Cup radius (mm)", "12")
+        last_edit = _time_to_update(pages, final)
+        total = time.perf_counter() - t0
+    finally:
+        for p in pages:
+            p.close()
+    with capsys.disabled():
+        print(f"\nload: {CLIENTS} clients; connect s {[round(x, 1) for x in connect_s]}; "
+              f"edit -> update in every client s {[round(x, 2) for x in one_edit]}; "
+              f"two pages editing at once -> s {[round(x, 2) for x in concurrent]}; "
+              f"after save s {[round(x, 2) for x in last_edit]}; total {total:.0f} s")
+    assert max(one_edit + last_edit) < 10.0
