@@ -310,3 +310,18 @@ def test_huge_kernel_is_refused_before_it_is_allocated(cup):
     finally:
         tracemalloc.stop()
     assert peak < 5 * 2**20, f"{peak / 2**20:.0f} MB allocated"
+
+
+@pytest.mark.parametrize("text", [
+    "!!python/object/apply:os.system ['touch pwned']\n",
+    "name: !!python/object/new:subprocess.Popen [['touch', 'pwned']]\ncups: []\n",
+    "name: g\ncups: [{id: a, radius: !!python/name:os.getcwd }]\n",
+])
+def test_python_tags_are_never_constructed(tmp_path, text, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    f = tmp_path / "evil.yaml"
+    f.write_text(text)
+    with pytest.raises(StudioError, match=r"evil\.yaml: invalid YAML .*could not determine a "
+                                          r"constructor for the tag .*python"):
+        load_gripper(f)
+    assert not (tmp_path / "pwned").exists()

@@ -46,3 +46,20 @@ def test_soak_random_edits_and_scene_switches(app, capsys, record_property) -> N
     assert res["recomputes_published"] >= 50 and res["scene_switches"] >= 30
     assert res["expected_errors"] >= res["invalid_edits_made"] * 0.9  # refused, with a notice
     assert res["rss_growth_mb"] < 60 and res["rss_growth_second_half_mb"] < 15, res["rss_samples_mb"]
+
+
+def test_bench_soak_command(tmp_path, capsys) -> None:
+    """`studio bench soak` runs its own server and library copy; JSON figures on the last line."""
+    from studio.app.demo_scene import write_demo_scene
+    from studio.cli import main
+    from studio.footprints import default_library_dir
+
+    before = {p: p.read_bytes() for p in default_library_dir().rglob("*") if p.is_file()}
+    scene = write_demo_scene(tmp_path / "bin", 160, 120)
+    assert main(["bench", "soak", str(scene), "--edits", "120", "--max-side", "160",
+                 "--json"]) == 0
+    res = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert res["edits"] == 120 and res["internal_errors"] == 0 and res["files_valid"]
+    assert res["recomputes_published"] >= 3 and res["final_published"]
+    # saves went to the temporary copy: the shipped library is untouched
+    assert {p: p.read_bytes() for p in default_library_dir().rglob("*") if p.is_file()} == before
