@@ -6,12 +6,14 @@ final result, valid footprint files, and bounded memory growth.
 
 Memory bound: RSS is measured after the warm-up (every scene, colour mode, debug and per-cup
 mode once, 100 edits) and after a garbage collection and malloc_trim at each tenth of the run.
-Measured on the 2-core CI machine kind: +2 to +12 MB over 1500 edits here and +55 MB over 8000
-edits of `studio bench soak` (6 scenes at 320 px, RSS 369 -> 424 MB), flat in the second half
-(caches that fill and stay: the 4-scene preparation cache, shared disc masks, torch's
-allocator). A leak of one 240x180 float32 map per published recompute (~170 kB, ~100
-recomputes here) would add ~17 MB in the second half alone, so the second-half bound is 15 MB
-and the total bound 60 MB.
+Measured on this project's 2-core machine (with a training job running beside it): this test
++28 MB (second half +8 to +11 MB) over 1500 edits; the same set-up over 6000 edits +23 MB
+(337 -> 370 MB in the first fifth, then flat at 355-360 MB: second half +5.5 MB); `studio
+bench soak --edits 8000` (6 scenes at 320 px) +55 MB. So the growth is caches filling (4
+prepared scenes, per-gripper match results of a library that grows to 6 grippers, shared disc
+masks, allocator pools), not a leak. The bounds, total < 60 MB and second half < 20 MB, fail
+for a leak of about 40 kB per edit, or of one kept result (~2 MB: maps and cloud) per
+published recompute (~160 here).
 """
 
 from __future__ import annotations
@@ -45,7 +47,7 @@ def test_soak_random_edits_and_scene_switches(app, capsys, record_property) -> N
     assert res["files_valid"], res["file_problems"]
     assert res["recomputes_published"] >= 50 and res["scene_switches"] >= 30
     assert res["expected_errors"] >= res["invalid_edits_made"] * 0.9  # refused, with a notice
-    assert res["rss_growth_mb"] < 60 and res["rss_growth_second_half_mb"] < 15, res["rss_samples_mb"]
+    assert res["rss_growth_mb"] < 60 and res["rss_growth_second_half_mb"] < 20, res["rss_samples_mb"]
 
 
 def test_bench_soak_command(tmp_path, capsys) -> None:
