@@ -88,7 +88,8 @@ CHILD = textwrap.dedent('''
 def _crash_during(phase: str, folder: Path) -> None:
     """Run the child until it reaches ``phase``, then SIGKILL it."""
     marker = folder.parent / f"{phase}.marker"
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]))
+    env = dict(os.environ,
+               PYTHONPATH=os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]))
     proc = subprocess.Popen([sys.executable, "-c", CHILD, phase, str(folder), str(marker)],
                             cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:

@@ -15,7 +15,8 @@ from ..footprints import default_library_dir
 from ..scene_io import find_scenes
 from .state import AppConfig
 
-__all__ = ["sample_scenes_dir", "resolve_scenes", "is_loopback", "check_bindable", "matching_threads",
+__all__ = ["sample_scenes_dir", "resolve_scenes", "is_loopback", "check_bindable",
+           "matching_threads",
            "start_dashboard", "serve"]
 
 LOOPBACK_NAMES = {"localhost", "localhost.localdomain", "ip6-localhost"}

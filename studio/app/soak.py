@@ -11,8 +11,8 @@ Every ``wait_every`` edits the soak waits for the worker to publish the latest r
 Figures: edits made, recomputes published, expected (validation) errors, unexpected/internal
 errors, exceptions that escaped a callback, waits that timed out, the process's resident
 memory after a warm-up, at every tenth of the run and at the end (each after a garbage
-collection and malloc_trim, so freed buffers do not count), its growth, and the duration. The footprint files
-written by the soak's saves are re-read at the end.
+collection and malloc_trim, so freed buffers do not count), its growth, and the duration.
+The footprint files written by the soak's saves are re-read at the end.
 """
 
 from __future__ import annotations
@@ -27,7 +27,6 @@ from typing import TYPE_CHECKING, Any, Callable
 
 from ..errors import StudioError
 from ..footprints import load_gripper, scan_library
-from .editing import groups_to_text
 from .state import COLOR_MODES, MATCH_SCOPES
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -179,8 +178,8 @@ class _Editor:
 
     def cup_radius(self) -> None:
         self._pick_cup()
-        value = self.rng.choice(BAD_NUMBERS) if self._bad() else \
-            round(min(max(float(self.ed.radius.value) * self.rng.uniform(0.85, 1.15), 3.0), 25.0), 2)
+        r = float(self.ed.radius.value) * self.rng.uniform(0.85, 1.15)
+        value = self.rng.choice(BAD_NUMBERS) if self._bad() else round(min(max(r, 3.0), 25.0), 2)
         self._set(self.ed.radius, value)
 
     def overlap(self) -> None:
@@ -375,7 +374,8 @@ def run_soak(app: "StudioApp", edits: int = 3000, seed: int = 0, *, wait_every: 
         "rss_growth_mb": round(rss_end - rss_start, 1), "rss_peak_mb": round(peak, 1),
         "rss_growth_second_half_mb": round(rss_end - samples[len(samples) // 2], 1),
         "rss_samples_mb": [round(x, 1) for x in samples],
-        "scene_switches": editor.counts.get("scene", 0), "actions": dict(sorted(editor.counts.items())),
+        "scene_switches": editor.counts.get("scene", 0),
+        "actions": dict(sorted(editor.counts.items())),
         "library_size": len(app.state.library),
         "loadavg": [round(x, 2) for x in os.getloadavg()], "cpu_count": os.cpu_count(),
     }

@@ -127,7 +127,8 @@ def test_save_on_a_full_disk_loses_neither_the_file_nor_the_edit(app, library_di
 
 
 @pytest.mark.parametrize("name", ["../../../etc/passwd", "/tmp/abs", "..", "a\\..\\b", "CON",
-                                  "näme ünïcode", "x" * 300, "a\x00b", "-", "..yaml", "<script>"])
+                                  "näme ünïcode", "x" * 300, "a\x00b", "-", "..yaml",
+                                  "<script>"])
 def test_footprint_names_are_sanitised_and_stay_in_the_library(app, library_dir: Path,
                                                                tmp_path: Path, name: str) -> None:
     outside = {p for p in tmp_path.rglob("*") if not p.is_relative_to(library_dir)}

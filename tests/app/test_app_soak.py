@@ -47,7 +47,8 @@ def test_soak_random_edits_and_scene_switches(app, capsys, record_property) -> N
     assert res["files_valid"], res["file_problems"]
     assert res["recomputes_published"] >= 50 and res["scene_switches"] >= 30
     assert res["expected_errors"] >= res["invalid_edits_made"] * 0.9  # refused, with a notice
-    assert res["rss_growth_mb"] < 60 and res["rss_growth_second_half_mb"] < 20, res["rss_samples_mb"]
+    assert res["rss_growth_mb"] < 60, res["rss_samples_mb"]
+    assert res["rss_growth_second_half_mb"] < 20, res["rss_samples_mb"]
 
 
 def test_bench_soak_command(tmp_path, capsys) -> None:
