@@ -170,6 +170,7 @@ class _Editor:
     # -- actions ------------------------------------------------------------------------------
 
     def cup_position(self) -> None:
+        """Move a cup by a few mm (or to NaN / inf)."""
         self._pick_cup()
         h = self.rng.choice((self.ed.x, self.ed.y))
         value = self.rng.choice(BAD_NUMBERS[2:]) if self._bad() else \
@@ -177,6 +178,7 @@ class _Editor:
         self._set(h, value)
 
     def cup_radius(self) -> None:
+        """Scale a cup's radius by +-15 % (or set it negative, zero, NaN, inf, 1e9)."""
         self._pick_cup()
         r = float(self.ed.radius.value) * self.rng.uniform(0.85, 1.15)
         value = self.rng.choice(BAD_NUMBERS) if self._bad() else round(min(max(r, 3.0), 25.0), 2)
@@ -194,10 +196,12 @@ class _Editor:
         self._set(self.ed.y, round(b.y_mm, 2))
 
     def cup_shape(self) -> None:
+        """Switch a cup between round cup and rectangular pad."""
         self._pick_cup()
         self._set(self.ed.shape, "rect" if self.ed.shape.value == "circle" else "circle")
 
     def pad_size(self) -> None:
+        """Resize a rectangular pad (or set a side to an invalid number)."""
         self._pick_cup()
         if self.ed.shape.value != "rect":
             return
@@ -207,6 +211,7 @@ class _Editor:
         self._set(h, value)
 
     def groups(self) -> None:
+        """Rewrite the activation groups: random subsets of the cups, or invalid text."""
         if self._bad():
             self._set(self.ed.groups, self.rng.choice(BAD_GROUPS))
             return
@@ -218,37 +223,45 @@ class _Editor:
         self._set(self.ed.groups, "\n".join(lines))
 
     def symmetry(self) -> None:
+        """Set the rotational symmetry (or 0, negative, 720, NaN)."""
         value = self.rng.choice((0.0, -5.0, 720.0, float("nan"))) if self._bad() else \
             self.rng.choice((90.0, 180.0, 360.0, 120.0))
         self._set(self.ed.symmetry, value)
 
     def add_cup(self) -> None:
+        """Click 'Add cup' (up to MAX_CUPS cups)."""
         if len(self._cups()) < MAX_CUPS and editable(self.app):
             self._set(self.ed.add, True)
 
     def remove_cup(self) -> None:
+        """Remove a chosen cup (never the last one)."""
         if len(self._cups()) > 1 and editable(self.app):
             self._pick_cup()
             self._set(self.ed.remove, True)
 
     def gripper(self) -> None:
+        """Edit another library gripper."""
         self._set(self.ed.gripper, self.rng.choice(self.app.state.gripper_names()))
 
     def step(self) -> None:
+        """Set the rotation step (or 0, negative, 1000)."""
         value = self.rng.choice((0.0, -5.0, 1000.0)) if self._bad() else \
             self.rng.choice((5.0, 7.5, 10.0, 15.0, 30.0, 45.0))
         self._set(self.ed.step, value)
 
     def sigma(self) -> None:
+        """Set the edge-wrapping sigma (or negative, NaN)."""
         value = self.rng.choice((-1.0, float("nan"))) if self._bad() else \
             round(self.rng.uniform(0.0, 0.5), 2)
         self._set(self.ed.sigma, value)
 
     def preference(self) -> None:
+        """Set the footprint preference (or -1, 50)."""
         value = self.rng.choice((-1.0, 50.0)) if self._bad() else round(self.rng.uniform(0, 1), 2)
         self._set(self.ed.preference, value)
 
     def scale(self) -> None:
+        """Set a hand scale (or 0, negative, 1e6, 100 px/mm where kernels are too large)."""
         if self.ed.auto_scale.value:
             self._set(self.ed.auto_scale, False)
         value = self.rng.choice((0.0, -1.0, 1e6, 100.0)) if self._bad() else \
@@ -256,22 +269,27 @@ class _Editor:
         self._set(self.ed.scale, value)
 
     def top_k(self) -> None:
+        """Set the number of grasps shown (or 0, negative)."""
         value = self.rng.choice((0, -3)) if self._bad() else self.rng.randint(1, 50)
         self._set(self.app.scene_panel.top_k, value)
 
     def scene(self) -> None:
+        """Switch to a random scene."""
         labels = [s.label for s in self.app.state.scenes]
         self._set(self.app.scene_panel.scene, self.rng.choice(labels))
 
     def rank(self) -> None:
+        """Inspect a random grasp."""
         good = self.app.state.good
         n = len(good.grasps) if good is not None else 1
         self._set(self.app.inspector.rank, self.rng.randint(1, max(n, 1)))
 
     def preview_group(self) -> None:
+        """Show another activation group in the preview."""
         self._set(self.ed.preview_group, self.rng.choice(list(self.ed.preview_group.options)))
 
     def save(self) -> None:
+        """Save the edited gripper, sometimes under a new or hostile name."""
         name = self.rng.choice(SAVE_NAMES)
         if len(self.app.state.library) >= MAX_LIBRARY:
             name = ""  # the current name: no new file
@@ -279,6 +297,7 @@ class _Editor:
         self._set(self.ed.save, True)
 
     def duplicate(self) -> None:
+        """Duplicate the edited gripper (up to MAX_LIBRARY grippers)."""
         if len(self.app.state.library) < MAX_LIBRARY:
             self._set(self.ed.duplicate, True)
 
