@@ -24,7 +24,7 @@ import viser
 
 from ..errors import StudioError
 from ..footprints import scan_library
-from ..matching import MatchParams, backend_override
+from ..matching import backend_override
 from ..pipeline import DetectParams, Prepared
 from ..quality import available_sources
 from .editor import EditorPanel
@@ -296,9 +296,11 @@ class StudioApp(EditorActions):
                               actual=mode)
         with self.state.lock, self.syncing():
             self.state.color_mode = mode
-            good = self.state.good
-            if good is not None:
-                self.view.set_colors(mode, good.prepared, good)
+            shown = self._shown_prepared  # the cloud on screen: may be newer than state.good
+            if shown is not None:
+                good = self.state.good
+                self.view.set_colors(mode, shown, good if good is not None
+                                     and good.prepared is shown else None)
 
     def set_normals(self, visible: bool) -> None:
         """Show or hide the normals (no recompute)."""
@@ -404,7 +406,4 @@ def _validate_params(p: DetectParams) -> None:
     if p.quality not in available_sources():
         raise StudioError("unknown quality source", field="Q source",
                           expected=available_sources(), actual=p.quality)
-    MatchParams(px_per_mm=p.px_per_mm if p.px_per_mm is not None else 1.0,
-                rotation_step_deg=p.rotation_step_deg, edge_sigma=p.edge_sigma,
-                footprint_preference=p.footprint_preference, per_cup=p.per_cup).validate()
-    p.poses.validate()
+    p.validate()
