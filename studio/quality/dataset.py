@@ -1,0 +1,176 @@
+"""Network inputs and training samples (paper Sec. IV-A/B).
+
+The input image I = (S_Gray, S_Depth, S_Std), (3, H, W) float32, each channel scaled to about
+[-1, 1] (the model does no normalisation of its own):
+
+- gray:  2 * gray - 1 (gray in [0, 1]); depth-only scenes get 0, i.e. a constant mid-gray 0.5.
+  Training drops the gray channel to 0 for a fraction of samples so that the network learns to
+  work without colour.
+- depth: (z_med - z) / ``DEPTH_SCALE_M``, clipped to +-``DEPTH_CLIP``; z the pre-processed (hole
+  filled) depth in metres, z_med the median measured depth of the image. Nearer is positive; the
+  offset removes the camera distance, the fixed scale keeps metric heights (10 cm = 1).
+- S_Std: 2 * S_Std - 1.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from ..errors import StudioError
+from ..geometry import GeometryParams, compute_geometry
+from ..preprocessing import PreprocessParams, preprocess_depth
+from ..scene_io import Scene, load_scene
+from .labels import LabelParams, make_labels
+
+__all__ = ["DEPTH_SCALE_M", "DEPTH_CLIP", "network_input", "Sample", "make_sample",
+           "load_samples", "QualityDataset"]
+
+#: Depth channel: metres per unit.
+DEPTH_SCALE_M = 0.1
+#: Depth channel: clip to +- this (units), i.e. +-30 cm around the median depth.
+DEPTH_CLIP = 3.0
+
+
+def network_input(gray: np.ndarray | None, depth_m: np.ndarray, measured: np.ndarray,
+                  s_std: np.ndarray) -> np.ndarray:
+    """I (3, H, W) float32 from gray (H, W) in [0, 1] or None, filled depth (m), measured mask, S_Std."""
+    if depth_m.ndim != 2 or s_std.shape != depth_m.shape or measured.shape != depth_m.shape:
+        raise StudioError("input maps must share one (H, W) shape", field="network_input",
+                          expected=depth_m.shape, actual=(s_std.shape, measured.shape))
+    if gray is not None and gray.shape != depth_m.shape:
+        raise StudioError("gray image and depth differ in size", field="gray",
+                          expected=depth_m.shape, actual=gray.shape)
+    z = depth_m.astype(np.float32)
+    z_med = float(np.median(z[measured])) if measured.any() else float(np.median(z))
+    d = np.clip((z_med - z) / DEPTH_SCALE_M, -DEPTH_CLIP, DEPTH_CLIP)
+    g = np.zeros_like(z) if gray is None else 2.0 * gray.astype(np.float32) - 1.0
+    s = 2.0 * s_std.astype(np.float32) - 1.0
+    return np.stack([g, d, s]).astype(np.float32)
+
+
+@dataclass
+class Sample:
+    """One labelled scene: input I (3, H, W), label L (H, W), object mask M (H, W), float16/bool."""
+
+    name: str
+    image: np.ndarray
+    label: np.ndarray
+    mask: np.ndarray
+    px_per_mm: float
+    has_color: bool
+
+    def __post_init__(self) -> None:
+        h, w = self.label.shape
+        if self.image.shape != (3, h, w) or self.mask.shape != (h, w):
+            raise StudioError("sample arrays disagree in shape", field=self.name,
+                              expected=f"(3, {h}, {w}), ({h}, {w})",
+                              actual=(self.image.shape, self.mask.shape))
+
+
+def make_sample(scene: Scene, label_params: LabelParams = LabelParams(),
+                preprocess: PreprocessParams = PreprocessParams(),
+                geometry: GeometryParams = GeometryParams()) -> Sample:
+    """Pre-process, compute geometry and labels of a scene: a training :class:`Sample`."""
+    prep = preprocess_depth(scene.depth_m, preprocess)
+    geo = compute_geometry(prep.depth_m, scene.intrinsics, prep.working_depth_m, geometry)
+    labels = make_labels(scene, prep, geo, label_params)
+    image = network_input(scene.gray, prep.depth_m, prep.measured, geo.s_std)
+    return Sample(scene.name, image.astype(np.float16), labels.label.astype(np.float16),
+                  labels.object_mask, geo.px_per_mm, scene.color is not None)
+
+
+def _load_one(args: tuple[str, tuple[int, int] | None, LabelParams]) -> Sample:
+    """Worker: load a scene folder (resampled to ``size`` = (W, H) if given) and label it."""
+    path, size, params = args
+    scene = load_scene(path)
+    if size is not None:
+        scene = scene.resized(*size)
+    return make_sample(scene, params)
+
+
+def load_samples(paths: Sequence[str | os.PathLike[str]], size: tuple[int, int] | None = None,
+                 params: LabelParams = LabelParams(), workers: int = 1,
+                 progress: bool = False) -> list[Sample]:
+    """Samples for scene folders (in order), resampled to ``size`` = (W, H) when given."""
+    jobs = [(str(p), size, params) for p in paths]
+    if workers > 1 and len(jobs) > 1:
+        from multiprocessing import get_context
+
+        with get_context("spawn").Pool(workers) as pool:
+            it = pool.imap(_load_one, jobs, chunksize=4)
+            return list(_maybe_tqdm(it, len(jobs), progress, "labelling"))
+    return [_load_one(j) for j in _maybe_tqdm(jobs, len(jobs), progress, "labelling")]
+
+
+def _maybe_tqdm(it, total: int, enabled: bool, desc: str):
+    """Wrap an iterable in a tqdm bar when ``enabled``."""
+    if not enabled:
+        return it
+    from tqdm import tqdm
+
+    return tqdm(it, total=total, desc=desc, unit="scene", dynamic_ncols=True)
+
+
+class QualityDataset(Dataset):
+    """Training view of samples: random crop to ``crop_hw``, flips, gray dropout.
+
+    Items are (I (3, h, w), L (1, h, w), M (1, h, w)) float32 tensors. Without ``augment``
+    the crop is centred and nothing is flipped or dropped (validation).
+    """
+
+    def __init__(self, samples: Sequence[Sample], crop_hw: tuple[int, int], augment: bool,
+                 gray_dropout: float = 0.0, seed: int = 0) -> None:
+        if crop_hw[0] % 32 or crop_hw[1] % 32:
+            raise StudioError("crop size must be a multiple of 32", field="crop_hw",
+                              expected="multiples of 32", actual=crop_hw)
+        for s in samples:
+            if s.label.shape[0] < crop_hw[0] or s.label.shape[1] < crop_hw[1]:
+                raise StudioError("scene smaller than the training crop", field=s.name,
+                                  expected=f">= {crop_hw[1]}x{crop_hw[0]}",
+                                  actual=f"{s.label.shape[1]}x{s.label.shape[0]}")
+        self.samples = list(samples)
+        self.crop_hw = crop_hw
+        self.augment = augment
+        self.gray_dropout = float(gray_dropout)
+        self.seed = seed
+        self.epoch = 0
+
+    def set_epoch(self, epoch: int) -> None:
+        """Reseed the augmentation for ``epoch`` (reproducible across resumes)."""
+        self.epoch = int(epoch)
+
+    def __len__(self) -> int:
+        return len(self.samples)
+
+    def __getitem__(self, index: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        s = self.samples[index]
+        h, w = s.label.shape
+        ch, cw = self.crop_hw
+        if self.augment:
+            rng = np.random.default_rng((self.seed, self.epoch, index))
+            y0 = int(rng.integers(0, h - ch + 1))
+            x0 = int(rng.integers(0, w - cw + 1))
+        else:
+            rng = None
+            y0, x0 = (h - ch) // 2, (w - cw) // 2
+        sl = (slice(y0, y0 + ch), slice(x0, x0 + cw))
+        img = s.image[:, sl[0], sl[1]].astype(np.float32)
+        lab = s.label[sl].astype(np.float32)[None]
+        msk = s.mask[sl].astype(np.float32)[None]
+        if rng is not None:
+            if rng.random() < 0.5:
+                img, lab, msk = img[..., ::-1], lab[..., ::-1], msk[..., ::-1]
+            if rng.random() < 0.5:
+                img, lab, msk = img[:, ::-1], lab[:, ::-1], msk[:, ::-1]
+            if rng.random() < self.gray_dropout:
+                img = img.copy()
+                img[0] = 0.0
+        return (torch.from_numpy(np.ascontiguousarray(img)), torch.from_numpy(np.ascontiguousarray(lab)),
+                torch.from_numpy(np.ascontiguousarray(msk)))

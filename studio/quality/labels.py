@@ -1,0 +1,178 @@
+"""Automatic training labels for the quality network (paper Sec. IV-B, Eq. 1).
+
+    L_Std  = 1 - S_Std
+    M      = object pixels: instances.png > 0 where present, else depth background subtraction
+             against background_depth.png (the paper's M_bg > 0); never inside large depth holes
+    C_k    = clusters of graspable surface: connected parts of {M and L_Std >= graspable_l_std},
+             split at instance borders (instances) or at depth steps (background subtraction)
+    L_Dist = 1 - d / d_max(k) on cluster k, d = 3-D distance (mm) of the pixel's point from the
+             cluster's mean point, d_max(k) the largest such distance in the cluster; 0 elsewhere
+    L      = w_Std * L_Std + w_Dist * L_Dist  on M,  0 elsewhere           (Eq. 1)
+
+The paper calls its L_Dist "unnormalised" in contrast to the plane-fitting residual of Jiang et
+al.; it leaves open how a distance becomes a score. Here it is scaled per cluster so that every
+cluster scores 1 at its centre and 0 at its farthest pixel (an object's size does not change the
+label range), which keeps L in [0, 1] with the paper's equal weights.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ..errors import StudioError
+from ..geometry import Geometry
+from ..preprocessing import Preprocessed
+from ..scene_io import Scene
+from .analytic import foreground_from_background
+
+__all__ = ["LabelParams", "Labels", "object_mask", "graspable_clusters", "distance_score",
+           "make_labels"]
+
+
+@dataclass(frozen=True)
+class LabelParams:
+    """Parameters of the automatic labels (Eq. 1)."""
+
+    w_std: float = 0.5
+    """Weight of L_Std = 1 - S_Std (the paper uses equal weights)."""
+    w_dist: float = 0.5
+    """Weight of L_Dist, the closeness to the cluster centre."""
+    graspable_l_std: float = 0.5
+    """Pixels with L_Std at or above this are graspable surface and get clustered (0..1)."""
+    min_cluster_px: int = 4
+    """Clusters smaller than this (pixels) get no L_Dist."""
+    background_threshold_m: float = 0.015
+    """Background subtraction: object pixels are this much nearer than the empty bin (metres)."""
+    background_margin_px: int = 3
+    """Background subtraction: min-filter radius of the empty-bin depth (pixels)."""
+    depth_step_mm: float = 4.0
+    """Without instances, clusters are cut where neighbouring depths differ by more (mm)."""
+
+    def validate(self) -> None:
+        """Raise StudioError on out-of-range values."""
+        for name in ("w_std", "w_dist"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v >= 0):
+                raise StudioError("must be a non-negative number", field=name, actual=v)
+        if self.w_std + self.w_dist <= 0:
+            raise StudioError("label weights must not both be zero", field="w_std/w_dist",
+                              actual=(self.w_std, self.w_dist))
+        if not 0 <= self.graspable_l_std <= 1:
+            raise StudioError("out of range", field="graspable_l_std", expected="0..1",
+                              actual=self.graspable_l_std)
+
+
+@dataclass(frozen=True)
+class Labels:
+    """Labels of one scene; every array (H, W)."""
+
+    label: np.ndarray
+    """L of Eq. 1, float32 in [0, max(w)] (0 off objects)."""
+    object_mask: np.ndarray
+    """M: object pixels (bool), the loss's foreground."""
+    l_std: np.ndarray
+    """1 - S_Std (float32)."""
+    l_dist: np.ndarray
+    """Closeness to the cluster centre in [0, 1] (float32, 0 outside clusters)."""
+    clusters: np.ndarray
+    """Cluster id per pixel (int32, 0 = none)."""
+    mask_source: str
+    """"instances" or "background"."""
+
+
+def object_mask(scene: Scene, prep: Preprocessed, params: LabelParams = LabelParams()) -> tuple[np.ndarray, str]:
+    """M (H, W) bool: object pixels from instances.png (> 0), else background subtraction."""
+    if scene.instances is not None:
+        m = scene.instances > 0
+        source = "instances"
+    elif scene.background_depth_m is not None:
+        m = foreground_from_background(prep.depth_m, scene.background_depth_m,
+                                       params.background_threshold_m, params.background_margin_px)
+        source = "background"
+    else:
+        raise StudioError("labels need instances.png or background_depth.png to tell objects "
+                          "from the bin", file=scene.path, field="instances/background_depth",
+                          expected="instances.png or background_depth.png", actual="neither")
+    return m & ~prep.large_holes, source
+
+
+def _instance_borders(ids: np.ndarray) -> np.ndarray:
+    """Pixels with a 4-neighbour of another id (H, W) bool."""
+    out = np.zeros(ids.shape, bool)
+    dv = ids[1:, :] != ids[:-1, :]
+    dh = ids[:, 1:] != ids[:, :-1]
+    out[1:, :] |= dv
+    out[:-1, :] |= dv
+    out[:, 1:] |= dh
+    out[:, :-1] |= dh
+    return out
+
+
+def _depth_step_pixels(depth_m: np.ndarray, step_mm: float) -> np.ndarray:
+    """Pixels with a 4-neighbour whose depth differs by more than ``step_mm`` (H, W) bool."""
+    z = depth_m.astype(np.float32) * 1000.0
+    out = np.zeros(z.shape, bool)
+    dv = np.abs(z[1:, :] - z[:-1, :]) > step_mm
+    dh = np.abs(z[:, 1:] - z[:, :-1]) > step_mm
+    out[1:, :] |= dv
+    out[:-1, :] |= dv
+    out[:, 1:] |= dh
+    out[:, :-1] |= dh
+    return out
+
+
+def graspable_clusters(graspable: np.ndarray, cut: np.ndarray, min_px: int) -> np.ndarray:
+    """Connected (4-neighbour) parts of ``graspable & ~cut`` with >= ``min_px`` pixels: ids (H, W) int32."""
+    mask = (graspable & ~cut).astype(np.uint8)
+    n, ids, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=4)
+    keep = stats[:, cv2.CC_STAT_AREA] >= max(1, min_px)
+    keep[0] = False
+    remap = np.where(keep, np.cumsum(keep), 0).astype(np.int32)
+    return remap[ids]
+
+
+def distance_score(clusters: np.ndarray, points_m: np.ndarray) -> np.ndarray:
+    """L_Dist (H, W) float32: 1 - d / d_max per cluster, d = |p - mean p| in mm; 0 off clusters."""
+    if points_m.shape[:2] != clusters.shape or points_m.shape[-1] != 3:
+        raise StudioError("points and clusters disagree in shape", field="points_m",
+                          expected=clusters.shape + (3,), actual=points_m.shape)
+    n = int(clusters.max(initial=0)) + 1
+    out = np.zeros(clusters.shape, np.float32)
+    if n == 1:
+        return out
+    sel = clusters > 0
+    ids = clusters[sel]
+    pts = points_m[sel].astype(np.float64) * 1000.0
+    count = np.bincount(ids, minlength=n).astype(np.float64)
+    centre = np.stack([np.bincount(ids, pts[:, i], minlength=n) for i in range(3)], 1)
+    centre /= np.maximum(count, 1)[:, None]
+    d = np.linalg.norm(pts - centre[ids], axis=1)
+    d_max = np.zeros(n)
+    np.maximum.at(d_max, ids, d)
+    score = np.where(d_max[ids] > 0, 1.0 - d / np.maximum(d_max[ids], 1e-12), 1.0)
+    out[sel] = score.astype(np.float32)
+    return out
+
+
+def make_labels(scene: Scene, prep: Preprocessed, geometry: Geometry,
+                params: LabelParams = LabelParams()) -> Labels:
+    """The labels L of Eq. 1 for a scene with its pre-processed depth and geometry."""
+    params.validate()
+    if geometry.s_std.shape != scene.shape:
+        raise StudioError("geometry and scene sizes differ", field="s_std",
+                          expected=scene.shape, actual=geometry.s_std.shape)
+    m, source = object_mask(scene, prep, params)
+    l_std = (1.0 - geometry.s_std).astype(np.float32)
+    graspable = m & (l_std >= params.graspable_l_std)
+    if source == "instances":
+        ids = np.where(m, scene.instances, 0)
+        cut = _instance_borders(ids)
+    else:
+        cut = _depth_step_pixels(prep.depth_m, params.depth_step_mm)
+    clusters = graspable_clusters(graspable, cut, params.min_cluster_px)
+    l_dist = distance_score(clusters, geometry.points_m)
+    label = np.where(m, params.w_std * l_std + params.w_dist * l_dist, 0.0).astype(np.float32)
+    return Labels(label, m, l_std, l_dist, clusters, source)

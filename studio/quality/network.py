@@ -1,0 +1,292 @@
+"""The quality network at inference time, and its checkpoint file format.
+
+Checkpoint (``torch.save`` of plain data, loadable with ``torch.load(path, weights_only=True)``)::
+
+    {"format": "studio-quality-unet", "version": 1,
+     "meta":   {"model": UNetConfig.to_dict(), "train_px_per_mm": float, "training": {...}, ...},
+     "state":  {parameter/buffer name: tensor (float16 for floating point)},
+     "sha256": hex digest of meta (canonical JSON) and every tensor (name, dtype, shape, bytes)}
+
+Loading refuses, with a StudioError naming the file: files that are not PyTorch archives,
+truncated files, pickles holding anything but tensors and plain data, other formats or
+versions, and any change to the weights or metadata (digest mismatch).
+
+Inference (:class:`NetworkQuality`) resamples the scene's input image so that its scale matches
+the training data's (``train_px_per_mm``, bounded by :class:`InferenceParams`), pads it to a
+multiple of 32, runs the U-Net and resamples Q back to the scene size; Q is 0 in large holes,
+where the depth is an interpolation and not a measurement (as for the analytic Q).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import pickle
+import statistics
+import time
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+import cv2
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from ..errors import StudioError
+from .base import QualityInputs
+from .dataset import network_input
+from .unet import QualityUNet, UNetConfig
+
+__all__ = [
+    "CHECKPOINT_FORMAT",
+    "CHECKPOINT_VERSION",
+    "InferenceParams",
+    "NetworkQuality",
+    "default_checkpoint",
+    "save_checkpoint",
+    "load_checkpoint",
+    "state_digest",
+    "bench_inference",
+]
+
+CHECKPOINT_FORMAT = "studio-quality-unet"
+CHECKPOINT_VERSION = 1
+
+
+def default_checkpoint() -> Path:
+    """The checkpoint shipped with the package: ``studio/data/quality_unet.pt``."""
+    return Path(__file__).resolve().parent.parent / "data" / "quality_unet.pt"
+
+
+def state_digest(meta: Mapping[str, Any], state: Mapping[str, torch.Tensor]) -> str:
+    """SHA-256 (hex) of the metadata (canonical JSON) and every tensor's name, dtype, shape, bytes."""
+    h = hashlib.sha256()
+    h.update(json.dumps(meta, sort_keys=True, separators=(",", ":")).encode())
+    for name in sorted(state):
+        t = state[name].detach().cpu().contiguous()
+        h.update(f"\0{name}\0{t.dtype}\0{tuple(t.shape)}\0".encode())
+        h.update(t.reshape(-1).view(torch.uint8).numpy().tobytes() if t.numel() else b"")
+    return h.hexdigest()
+
+
+def save_checkpoint(path: str | Path, model: QualityUNet, meta: Mapping[str, Any],
+                    dtype: torch.dtype = torch.float16) -> Path:
+    """Write ``model`` with ``meta`` (JSON-able) as a checkpoint; floats stored as ``dtype``."""
+    meta = dict(meta)
+    meta["model"] = model.config.to_dict()
+    # JSON round trip: plain dict/list/str/number data only (tuples become lists, str subclasses
+    # such as torch.__version__ become str), which is what weights_only loading accepts.
+    meta = json.loads(json.dumps(meta))
+    state = {k: (v.detach().cpu().to(dtype) if v.is_floating_point() else v.detach().cpu()).clone()
+             for k, v in model.state_dict().items()}
+    payload = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "meta": meta,
+               "state": state, "sha256": state_digest(meta, state)}
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    tmp = p.with_name(p.name + ".tmp")
+    torch.save(payload, tmp)
+    tmp.replace(p)
+    return p
+
+
+def _read_payload(path: Path) -> dict[str, Any]:
+    """``torch.load(weights_only=True)`` with every failure turned into a StudioError."""
+    if not path.is_file():
+        raise StudioError("checkpoint file not found", file=path)
+    if path.stat().st_size == 0:
+        raise StudioError("checkpoint file is empty", file=path)
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as exc:
+        raise StudioError("refused: not a studio checkpoint (holds objects other than tensors "
+                          "and plain data, or is not a pickle at all)", file=path) from exc
+    except (RuntimeError, EOFError, zipfile.BadZipFile, OSError, ValueError, KeyError,
+            AttributeError, IndexError, UnicodeDecodeError) as exc:
+        raise StudioError("not a readable checkpoint (truncated, damaged or not a PyTorch file)",
+                          file=path, actual=type(exc).__name__) from exc
+    if not isinstance(payload, dict):
+        raise StudioError("not a studio checkpoint", file=path, expected="a dict",
+                          actual=type(payload).__name__)
+    return payload
+
+
+def load_checkpoint(path: str | Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
+    """(state, meta) of a checkpoint after checking format, version and SHA-256."""
+    p = Path(path)
+    payload = _read_payload(p)
+    fmt = payload.get("format")
+    if fmt != CHECKPOINT_FORMAT:
+        raise StudioError("not a studio quality-network checkpoint", file=p, field="format",
+                          expected=CHECKPOINT_FORMAT, actual=fmt)
+    version = payload.get("version")
+    if version != CHECKPOINT_VERSION:
+        raise StudioError("unsupported checkpoint version", file=p, field="version",
+                          expected=CHECKPOINT_VERSION, actual=version)
+    meta, state, digest = payload.get("meta"), payload.get("state"), payload.get("sha256")
+    if not isinstance(meta, dict) or not isinstance(state, dict) or not isinstance(digest, str):
+        raise StudioError("malformed checkpoint", file=p, field="meta/state/sha256",
+                          expected="dict, dict, str",
+                          actual=(type(meta).__name__, type(state).__name__, type(digest).__name__))
+    if not all(isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in state.items()):
+        raise StudioError("malformed checkpoint: state must map names to tensors", file=p,
+                          field="state")
+    actual = state_digest(meta, state)
+    if actual != digest:
+        raise StudioError("checkpoint contents do not match their SHA-256 (modified or damaged)",
+                          file=p, field="sha256", expected=digest[:16] + "...",
+                          actual=actual[:16] + "...")
+    return state, meta
+
+
+def model_from_checkpoint(path: str | Path) -> tuple[QualityUNet, dict[str, Any]]:
+    """A float32 :class:`QualityUNet` in eval mode and the checkpoint's metadata."""
+    p = Path(path)
+    state, meta = load_checkpoint(p)
+    try:
+        config = UNetConfig.from_dict(meta.get("model", {}))
+    except StudioError as exc:
+        raise exc.with_file(p) from exc
+    model = QualityUNet(config)
+    own = model.state_dict()
+    missing, unexpected = sorted(set(own) - set(state)), sorted(set(state) - set(own))
+    if missing or unexpected:
+        raise StudioError("checkpoint weights do not fit the model", file=p, field="state",
+                          actual=f"missing {missing[:3]}, unexpected {unexpected[:3]}")
+    for k, v in state.items():
+        if tuple(v.shape) != tuple(own[k].shape):
+            raise StudioError("checkpoint weight has the wrong shape", file=p, field=f"state.{k}",
+                              expected=tuple(own[k].shape), actual=tuple(v.shape))
+    model.load_state_dict({k: v.to(own[k].dtype) for k, v in state.items()})
+    model.eval()
+    return model, meta
+
+
+@dataclass(frozen=True)
+class InferenceParams:
+    """How a scene is resampled for the network."""
+
+    match_scale: bool = True
+    """Resample so that pixels per mm match the training data's (else run at the scene's size)."""
+    max_side_px: int = 1280
+    """Longest side of the working image (pixels)."""
+    min_side_px: int = 128
+    """Shortest side of the working image (pixels)."""
+    max_upscale: float = 2.0
+    """Largest enlargement of the scene image (factor)."""
+
+
+def _pad32(x: torch.Tensor) -> tuple[torch.Tensor, tuple[int, int]]:
+    """Pad (B, C, H, W) on the bottom/right by replication to multiples of 32; return (x, (H, W))."""
+    h, w = x.shape[-2:]
+    ph, pw = (-h) % 32, (-w) % 32
+    if ph or pw:
+        x = F.pad(x, (0, pw, 0, ph), mode="replicate")
+    return x, (h, w)
+
+
+class NetworkQuality:
+    """The trained U-Net as a quality source: ``predict(inputs) -> Q (H, W) float32 in [0, 1]``."""
+
+    name = "network"
+
+    def __init__(self, model: QualityUNet, meta: Mapping[str, Any] | None = None,
+                 path: Path | None = None, params: InferenceParams = InferenceParams(),
+                 device: str | torch.device | None = None) -> None:
+        self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
+        self.model = model.to(self.device).eval()
+        self.meta = dict(meta or {})
+        self.path = path
+        self.params = params
+
+    @classmethod
+    def load(cls, path: str | Path, params: InferenceParams = InferenceParams(),
+             device: str | torch.device | None = None) -> "NetworkQuality":
+        """Load a checkpoint written by :func:`save_checkpoint` (validated)."""
+        model, meta = model_from_checkpoint(path)
+        return cls(model, meta, Path(path), params, device)
+
+    @property
+    def train_px_per_mm(self) -> float | None:
+        """Median image scale of the training data (pixels per mm), if recorded."""
+        v = self.meta.get("train_px_per_mm")
+        return float(v) if isinstance(v, (int, float)) and v > 0 else None
+
+    def working_scale(self, shape_hw: tuple[int, int], px_per_mm: float) -> float:
+        """Resampling factor from the scene to the working image (1 = as captured)."""
+        h, w = shape_hw
+        p = self.params
+        f = 1.0
+        if p.match_scale and self.train_px_per_mm is not None and px_per_mm > 0:
+            f = min(self.train_px_per_mm / px_per_mm, p.max_upscale)
+        f = min(f, p.max_side_px / max(h, w))
+        f = max(f, min(p.min_side_px / min(h, w), 1.0))
+        return f
+
+    @torch.no_grad()
+    def predict_image(self, image: np.ndarray) -> np.ndarray:
+        """Q (H, W) float32 for an input image I (3, H, W) at its own size."""
+        if image.ndim != 3 or image.shape[0] != self.model.config.in_channels:
+            raise StudioError("network input must be (C, H, W)", field="image",
+                              expected=f"({self.model.config.in_channels}, H, W)", actual=image.shape)
+        x = torch.from_numpy(np.ascontiguousarray(image, np.float32))[None].to(self.device)
+        x, (h, w) = _pad32(x)
+        q = self.model(x)[0, 0, :h, :w]
+        return q.float().cpu().numpy()
+
+    def predict(self, inputs: QualityInputs) -> np.ndarray:
+        """Q (H, W) float32 in [0, 1] for a scene's inputs."""
+        scene, prep, geo = inputs.scene, inputs.prep, inputs.geometry
+        h, w = scene.shape
+        image = network_input(inputs.gray, prep.depth_m, prep.measured, geo.s_std)
+        f = self.working_scale((h, w), geo.px_per_mm)
+        if abs(f - 1.0) > 1e-3:
+            size = (max(32, round(w * f)), max(32, round(h * f)))
+            interp = cv2.INTER_AREA if f < 1 else cv2.INTER_LINEAR
+            image = np.stack([cv2.resize(c, size, interpolation=interp) for c in image])
+        q = self.predict_image(image)
+        if q.shape != (h, w):
+            q = cv2.resize(q, (w, h), interpolation=cv2.INTER_LINEAR)
+        q = np.where(prep.large_holes, 0.0, np.clip(q, 0.0, 1.0))
+        return q.astype(np.float32)
+
+
+def bench_inference(sizes: tuple[tuple[int, int], ...] = ((640, 480), (1280, 800)),
+                    repeats: int = 5, checkpoint: str | Path | None = None) -> dict[str, Any]:
+    """Median time (ms) of one network inference (pad, forward, crop) per (W, H) image size.
+
+    Uses ``checkpoint`` (default: the shipped one; random weights if there is none, which time
+    the same). Returns {"checkpoint", "device", "threads", "repeats", "sizes": {"WxH":
+    {"median_ms", "min_ms", "times_ms"}}}.
+    """
+    if repeats < 1:
+        raise StudioError("must be at least 1", field="repeats", actual=repeats)
+    path = Path(checkpoint) if checkpoint is not None else default_checkpoint()
+    if path.is_file():
+        net = NetworkQuality.load(path)
+        used = str(path)
+    else:
+        if checkpoint is not None:
+            raise StudioError("checkpoint file not found", file=path)
+        net = NetworkQuality(QualityUNet())
+        used = None
+    rng = np.random.default_rng(0)
+    out: dict[str, Any] = {"checkpoint": used, "device": str(net.device),
+                           "threads": torch.get_num_threads(), "repeats": repeats, "sizes": {}}
+    for w, h in sizes:
+        image = rng.uniform(-1, 1, (3, h, w)).astype(np.float32)
+        net.predict_image(image)  # warm-up (allocations, kernel selection)
+        times = []
+        for _ in range(repeats):
+            if net.device.type == "cuda":
+                torch.cuda.synchronize()
+            t0 = time.perf_counter()
+            net.predict_image(image)
+            if net.device.type == "cuda":
+                torch.cuda.synchronize()
+            times.append((time.perf_counter() - t0) * 1e3)
+        out["sizes"][f"{w}x{h}"] = {"median_ms": statistics.median(times), "min_ms": min(times),
+                                    "times_ms": [round(t, 2) for t in times]}
+    return out

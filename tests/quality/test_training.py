@@ -1,0 +1,127 @@
+"""Training: the weighted loss by hand, one and a few steps lower the loss, resume, split."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from studio.errors import StudioError
+from studio.quality.dataset import QualityDataset, make_sample
+from studio.quality.network import NetworkQuality
+from studio.quality.training import (TrainConfig, split_scenes, train_on_samples, weighted_mse)
+from studio.quality.unet import QualityUNet, UNetConfig
+
+from conftest import box_scene
+
+TINY = UNetConfig(decoder_channels=(32, 16, 16, 8, 8))
+
+
+class TestWeightedMSE:
+    def test_hand_computed(self):
+        # One 1x4 image: M = [1, 0, 0, 0], L = [1, 0, 0, 0], Q = [0.5, 0.2, 0.0, 0.4]
+        # E^2 = [.25, .04, 0, .16]; f = 1/4; MSE(M E) = .25/4; MSE((1-M) E) = .20/4
+        # loss = 0.5/f * .0625 + 0.5/(1-f) * .05 = .125 + .0333.. = .158333..
+        q = torch.tensor([[[[0.5, 0.2, 0.0, 0.4]]]])
+        lab = torch.tensor([[[[1.0, 0.0, 0.0, 0.0]]]])
+        m = torch.tensor([[[[1.0, 0.0, 0.0, 0.0]]]])
+        assert float(weighted_mse(q, lab, m)) == pytest.approx(0.125 + 0.05 / 1.5, abs=1e-6)
+        # fg_share 0.8: .8 * .25 + .2 * (.2 / 3)
+        assert float(weighted_mse(q, lab, m, 0.8)) == pytest.approx(0.2 + 0.2 * 0.2 / 3, abs=1e-6)
+
+    def test_batch_mean_of_per_image_weights(self):
+        q = torch.zeros(2, 1, 2, 2)
+        lab = torch.zeros(2, 1, 2, 2)
+        lab[0, 0, 0, 0] = 1.0  # image 0: one object pixel with E = 1 -> 0.5 * 1
+        m = torch.zeros(2, 1, 2, 2)
+        m[0, 0, 0, 0] = 1.0
+        lab[1, 0, 1, 1] = 0.5  # image 1: no objects, E^2 = .25 on one of 4 bg px -> .5 * .0625 / 1
+        assert float(weighted_mse(q, lab, m)) == pytest.approx((0.5 + 0.5 * 0.0625) / 2, abs=1e-6)
+
+    def test_shape_mismatch(self):
+        with pytest.raises(StudioError, match="shape"):
+            weighted_mse(torch.zeros(1, 1, 2, 2), torch.zeros(1, 1, 2, 3), torch.zeros(1, 1, 2, 2))
+
+
+def _samples(n: int, seed: int = 0) -> list:
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(n):
+        x0, y0 = int(rng.integers(5, 50)), int(rng.integers(5, 25))
+        w, h = int(rng.integers(20, 40)), int(rng.integers(15, 30))
+        sc = box_scene(w=96, h=64, boxes=((x0, y0, x0 + w, y0 + h, 0.9 - 0.05 * rng.random()),), seed=i)
+        s = make_sample(sc)
+        s.name = f"box{i}"
+        out.append(s)
+    return out
+
+
+class TestSteps:
+    def test_one_step_lowers_loss_on_the_batch(self):
+        torch.manual_seed(0)
+        ds = QualityDataset(_samples(4), (64, 96), augment=False)
+        x, lab, m = (torch.stack(t) for t in zip(*[ds[i] for i in range(4)]))
+        model = QualityUNet(TINY)
+        opt = torch.optim.SGD(model.parameters(), lr=0.05, momentum=0.0)
+        model.train()
+        before = weighted_mse(model(x), lab, m)
+        opt.zero_grad()
+        before.backward()
+        opt.step()
+        with torch.no_grad():  # still train mode: batch statistics of the same batch
+            after = weighted_mse(model(x), lab, m)
+        assert after.item() < before.item()
+
+    def test_few_steps_lower_loss_and_files_written(self, tmp_path):
+        samples = _samples(6)  # 4 train, 2 val
+        cfg = TrainConfig(out_dir=str(tmp_path / "run"), epochs=4, batch_size=2, optimizer="adamw",
+                          lr=3e-3, crop_hw=(64, 96), model=TINY, progress=False, gray_dropout=0.0)
+        res = train_on_samples(samples[:4], samples[4:], cfg)
+        hist = res["history"]
+        assert len(hist) == 4 and res["steps"] == 8
+        assert hist[-1]["train_loss"] < hist[0]["train_loss"]
+        assert hist[-1]["val_loss"] < hist[0]["val_loss"]
+        run = tmp_path / "run"
+        for f in ("model_best.pt", "model_last.pt", "train_state.pt", "log.jsonl"):
+            assert (run / f).is_file(), f
+        lines = [json.loads(s) for s in (run / "log.jsonl").read_text().splitlines()]
+        assert [r["epoch"] for r in lines] == [1, 2, 3, 4]
+        assert all(np.isfinite(r["val_loss"]) for r in lines)
+        net = NetworkQuality.load(run / "model_best.pt")
+        assert net.meta["training"]["n_train"] == 4 and net.meta["epoch"] >= 1
+        assert net.train_px_per_mm == pytest.approx(0.4, rel=0.01)
+
+    def test_resume_continues_where_it_stopped(self, tmp_path):
+        samples = _samples(4)
+        common = dict(out_dir=str(tmp_path / "run"), epochs=3, batch_size=2, lr=1e-3,
+                      optimizer="adamw", crop_hw=(64, 96), model=TINY, progress=False)
+        full = train_on_samples(samples[:2], samples[2:],
+                                TrainConfig(**{**common, "out_dir": str(tmp_path / "full")}))
+        part = train_on_samples(samples[:2], samples[2:], TrainConfig(**common, max_steps=1))
+        assert part["steps"] == 1
+        rest = train_on_samples(samples[:2], samples[2:], TrainConfig(**common))
+        assert rest["steps"] == 3
+        # Same data order, augmentation and schedule: resumed weights equal the uninterrupted run.
+        for (k, a), b in zip(full["model"].state_dict().items(), rest["model"].state_dict().values()):
+            if a.is_floating_point():
+                torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-5, msg=k)
+
+    def test_bad_batch_and_settings(self, tmp_path):
+        samples = _samples(3)
+        with pytest.raises(StudioError, match="fewer training scenes than one batch"):
+            train_on_samples(samples[:2], samples[2:], TrainConfig(
+                out_dir=str(tmp_path), batch_size=4, crop_hw=(64, 96), model=TINY, progress=False))
+        with pytest.raises(StudioError, match="optimizer"):
+            TrainConfig(optimizer="rmsprop").validate()
+
+
+def test_split_is_disjoint_seeded_and_complete():
+    paths = [Path(f"s{i:03d}") for i in range(20)]
+    tr, va = split_scenes(paths, 0.2, seed=3)
+    assert len(va) == 4 and len(tr) == 16 and not set(tr) & set(va)
+    assert sorted(tr + va) == sorted(paths)
+    assert split_scenes(paths, 0.2, seed=3) == (tr, va)
+    assert split_scenes(paths, 0.2, seed=4)[1] != va
