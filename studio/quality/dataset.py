@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Sequence
 
 import numpy as np
@@ -119,7 +118,7 @@ def _maybe_tqdm(it, total: int, enabled: bool, desc: str):
 
 
 class QualityDataset(Dataset):
-    """Training view of samples: random crop to ``crop_hw``, flips, gray dropout.
+    """Training view of samples: random crop to ``crop_hw`` (around a random object pixel), flips, gray dropout.
 
     Items are (I (3, h, w), L (1, h, w), M (1, h, w)) float32 tensors. Without ``augment``
     the crop is centred and nothing is flipped or dropped (validation).
@@ -141,6 +140,13 @@ class QualityDataset(Dataset):
         self.gray_dropout = float(gray_dropout)
         self.seed = seed
         self.epoch = 0
+        self._objects: dict[int, np.ndarray] = {}
+
+    def _object_pixels(self, index: int) -> np.ndarray:
+        """Flat indices of the sample's object pixels (cached)."""
+        if index not in self._objects:
+            self._objects[index] = np.flatnonzero(self.samples[index].mask)
+        return self._objects[index]
 
     def set_epoch(self, epoch: int) -> None:
         """Reseed the augmentation for ``epoch`` (reproducible across resumes)."""
@@ -155,8 +161,14 @@ class QualityDataset(Dataset):
         ch, cw = self.crop_hw
         if self.augment:
             rng = np.random.default_rng((self.seed, self.epoch, index))
-            y0 = int(rng.integers(0, h - ch + 1))
-            x0 = int(rng.integers(0, w - cw + 1))
+            obj = self._object_pixels(index)
+            if obj.size:  # a random object pixel lands at a random place in the crop
+                py, px = divmod(int(obj[rng.integers(obj.size)]), w)
+                y0 = int(np.clip(py - rng.integers(0, ch), 0, h - ch))
+                x0 = int(np.clip(px - rng.integers(0, cw), 0, w - cw))
+            else:
+                y0 = int(rng.integers(0, h - ch + 1))
+                x0 = int(rng.integers(0, w - cw + 1))
         else:
             rng = None
             y0, x0 = (h - ch) // 2, (w - cw) // 2

@@ -2,7 +2,11 @@
 
     L_Std  = 1 - S_Std
     M      = object pixels: instances.png > 0 where present, else depth background subtraction
-             against background_depth.png (the paper's M_bg > 0); never inside large depth holes
+             against background_depth.png (the paper's M_bg > 0); never inside large depth holes.
+             With instances, two rules beyond the paper leave out objects that cannot be picked
+             freely: objects lying partly under a neighbour (a nearer instance across the mask
+             border) and objects whose depth is mostly unmeasured (transparent, black); their
+             pixels get L = 0 and count as background in the loss
     C_k    = clusters of graspable surface: connected parts of {M and L_Std >= graspable_l_std},
              split at instance borders (instances) or at depth steps (background subtraction)
     L_Dist = 1 - d / d_max(k) on cluster k, d = 3-D distance (mm) of the pixel's point from the
@@ -28,8 +32,8 @@ from ..preprocessing import Preprocessed
 from ..scene_io import Scene
 from .analytic import foreground_from_background
 
-__all__ = ["LabelParams", "Labels", "object_mask", "graspable_clusters", "distance_score",
-           "make_labels"]
+__all__ = ["LabelParams", "Labels", "object_mask", "occluded_instances", "graspable_clusters",
+           "distance_score", "make_labels"]
 
 
 @dataclass(frozen=True)
@@ -50,6 +54,16 @@ class LabelParams:
     """Background subtraction: min-filter radius of the empty-bin depth (pixels)."""
     depth_step_mm: float = 4.0
     """Without instances, clusters are cut where neighbouring depths differ by more (mm)."""
+    exclude_occluded: bool = True
+    """With instances: objects partly under a neighbour are not pickable (M = 0 on them).
+    Beyond the paper; see :func:`occluded_instances`."""
+    occlusion_step_mm: float = 5.0
+    """A neighbouring instance this much nearer across the mask border lies on top (mm)."""
+    occluded_border_fraction: float = 0.03
+    """An object is occluded when more than this fraction of its border pixels has one (0..1)."""
+    max_unmeasured_fraction: float = 0.3
+    """With instances: objects with more unmeasured pixels than this (transparent, black) are
+    not pickable; 1 disables the test. Beyond the paper."""
 
     def validate(self) -> None:
         """Raise StudioError on out-of-range values."""
@@ -83,10 +97,54 @@ class Labels:
     """"instances" or "background"."""
 
 
+def occluded_instances(ids: np.ndarray, depth_m: np.ndarray, step_mm: float,
+                       border_fraction: float, reach_px: int = 2) -> np.ndarray:
+    """Bool per instance id (index = id): the object lies partly under a neighbour.
+
+    A border pixel of instance i is covered when, within ``reach_px`` along a row or column, a
+    pixel of another instance is nearer by more than ``step_mm``; i is occluded when more than
+    ``border_fraction`` of its border pixels are covered. (A taller object standing beside a
+    lower one looks the same from above: both count, erring on the side of the top layer.)
+    """
+    n = int(ids.max(initial=0)) + 1
+    z = depth_m.astype(np.float32) * 1000.0
+    border = np.zeros(ids.shape, bool)
+    covered = np.zeros(ids.shape, bool)
+    h, w = ids.shape
+    for dy, dx in [(d * sy, d * sx) for d in range(1, reach_px + 1)
+                   for sy, sx in ((0, 1), (0, -1), (1, 0), (-1, 0))]:
+        ys, yd = (slice(0, h - dy), slice(dy, h)) if dy >= 0 else (slice(-dy, h), slice(0, h + dy))
+        xs, xd = (slice(0, w - dx), slice(dx, w)) if dx >= 0 else (slice(-dx, w), slice(0, w + dx))
+        a, b = ids[ys, xs], ids[yd, xd]
+        other = (a > 0) & (b != a)
+        border[ys, xs] |= other
+        covered[ys, xs] |= other & (b > 0) & (z[yd, xd] < z[ys, xs] - step_mm)
+    n_border = np.bincount(ids[border], minlength=n)
+    n_covered = np.bincount(ids[covered], minlength=n)
+    out = n_covered > border_fraction * np.maximum(n_border, 1)
+    out[0] = False
+    return out
+
+
 def object_mask(scene: Scene, prep: Preprocessed, params: LabelParams = LabelParams()) -> tuple[np.ndarray, str]:
-    """M (H, W) bool: object pixels from instances.png (> 0), else background subtraction."""
+    """M (H, W) bool: object pixels from instances.png (> 0), else background subtraction.
+
+    With instances, objects lying partly under others (``exclude_occluded``) and objects whose
+    depth is mostly unmeasured (``max_unmeasured_fraction``) are left out: they are not pickable.
+    """
     if scene.instances is not None:
-        m = scene.instances > 0
+        ids = np.asarray(scene.instances)
+        n = int(ids.max(initial=0)) + 1
+        bad = np.zeros(n, bool)
+        if params.max_unmeasured_fraction < 1:
+            total = np.bincount(ids.ravel(), minlength=n)
+            unmeasured = np.bincount(ids[~prep.measured], minlength=n)
+            bad |= unmeasured > params.max_unmeasured_fraction * np.maximum(total, 1)
+        if params.exclude_occluded:
+            bad |= occluded_instances(ids, prep.depth_m, params.occlusion_step_mm,
+                                      params.occluded_border_fraction)
+        bad[0] = True
+        m = ~bad[ids]
         source = "instances"
     elif scene.background_depth_m is not None:
         m = foreground_from_background(prep.depth_m, scene.background_depth_m,

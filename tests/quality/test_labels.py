@@ -158,3 +158,36 @@ class TestObjectMask:
         prep, _ = _inputs(sc)
         with pytest.raises(StudioError, match="instances.png or background_depth.png"):
             object_mask(sc, prep)
+
+
+class TestPickableObjects:
+    def test_box_lying_partly_under_another_is_left_out(self):
+        # Box 2 (z 0.85) overlaps box 1 (z 0.9) from the right: box 1 lies partly under box 2.
+        sc = box_scene(boxes=((20, 40, 80, 90, 0.9), (70, 50, 130, 80, 0.85)))
+        prep, geo = _inputs(sc)
+        lab = make_labels(sc, prep, geo)
+        assert not lab.object_mask[sc.instances == 1].any()
+        assert lab.object_mask[sc.instances == 2].all()
+        assert np.all(lab.label[sc.instances == 1] == 0) and lab.label[65, 100] > 0.9
+        keep = make_labels(sc, prep, geo, LabelParams(exclude_occluded=False))
+        assert keep.object_mask[sc.instances == 1].all()
+
+    def test_equal_height_neighbours_are_not_occluded(self, two_boxes):
+        prep, geo = _inputs(two_boxes)
+        lab = make_labels(two_boxes, prep, geo)
+        np.testing.assert_array_equal(lab.object_mask, two_boxes.instances > 0)
+
+    def test_mostly_unmeasured_object_is_left_out(self):
+        sc = box_scene(boxes=((20, 40, 60, 90, 0.9), (80, 40, 130, 90, 0.9)))
+        depth = sc.depth_m.copy()
+        holes = np.zeros_like(depth, bool)
+        holes[40:90:2, 80:130] = True  # every other row of box 2: 50 % unmeasured, small holes
+        depth[holes] = 0
+        sc = replace(sc, depth_m=depth)
+        prep, geo = _inputs(sc)
+        assert not prep.large_holes[holes].any()  # the holes alone would not clear the label
+        lab = make_labels(sc, prep, geo)
+        assert not lab.object_mask[sc.instances == 2].any()
+        assert lab.object_mask[sc.instances == 1].all()
+        lab = make_labels(sc, prep, geo, LabelParams(max_unmeasured_fraction=1.0))
+        assert lab.object_mask[sc.instances == 2].all()

@@ -1,0 +1,110 @@
+"""``studio train``: train the grasp quality network on scene folders (one process or torchrun)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``train`` subcommand."""
+    p = sub.add_parser(
+        "train",
+        help="train the grasp quality network (U-Net / ResNet-34) on labelled scenes",
+        description="Label the scenes automatically (paper Eq. 1; see `studio label`), split them "
+        "into training and validation, and train with the paper's weighted foreground/background "
+        "MSE. Defaults are the paper's (SGD, lr 1e-4, cosine annealing, batch 16, 30 epochs); "
+        "--preset cpu is sized to finish in about an hour on two CPU cores. Checkpoints go to "
+        "--out (train_state.pt resumes automatically; model_best.pt is the inference "
+        "checkpoint). Several processes: torchrun --nproc_per_node N -m studio train ... "
+        "(DistributedDataParallel; gloo on CPU, NCCL on GPUs).",
+    )
+    p.add_argument("scenes", nargs="+", help="scene folders or folders of scene folders")
+    p.add_argument("--preset", choices=["paper", "cpu"], default="paper",
+                   help="named settings that the options below override (default: paper)")
+    p.add_argument("--out", default=None, help="run folder (default runs/quality-<preset>)")
+    p.add_argument("--epochs", type=int, default=None, help="passes over the training split")
+    p.add_argument("--batch-size", type=int, default=None,
+                   help="global batch size, split over the processes")
+    p.add_argument("--lr", type=float, default=None, help="initial learning rate")
+    p.add_argument("--lr-min", type=float, default=None, help="final learning rate (cosine)")
+    p.add_argument("--optimizer", choices=["sgd", "adamw"], default=None)
+    p.add_argument("--momentum", type=float, default=None, help="SGD momentum")
+    p.add_argument("--weight-decay", type=float, default=None)
+    p.add_argument("--size", metavar="WxH", default=None,
+                   help="resample scenes to this size before labelling")
+    p.add_argument("--crop", metavar="WxH", default=None,
+                   help="training crop, multiples of 32 (default: largest that fits)")
+    p.add_argument("--val-fraction", type=float, default=None,
+                   help="fraction of scenes held out for validation (default 0.1)")
+    p.add_argument("--seed", type=int, default=None, help="seed of split, weights, augmentation")
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads per process")
+    p.add_argument("--label-workers", type=int, default=None,
+                   help="processes that label scenes before training")
+    p.add_argument("--max-steps", type=int, default=None,
+                   help="stop after this many optimiser steps (smoke runs)")
+    p.add_argument("--no-resume", action="store_true",
+                   help="start afresh even if the run folder holds a training state")
+    p.add_argument("--notes", default=None, help="free text stored in the checkpoint metadata")
+    p.add_argument("--export", metavar="PT", default=None,
+                   help="copy the best checkpoint here at the end (e.g. studio/data/quality_unet.pt)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def build_config(args: argparse.Namespace):
+    """The :class:`TrainConfig` of a preset with the command-line overrides applied."""
+    from ..quality.training import PRESETS, TrainConfig
+    from .label import parse_size
+
+    kw = dict(PRESETS[args.preset])
+    overrides = {
+        "epochs": args.epochs, "batch_size": args.batch_size, "lr": args.lr, "lr_min": args.lr_min,
+        "optimizer": args.optimizer, "momentum": args.momentum, "weight_decay": args.weight_decay,
+        "val_fraction": args.val_fraction, "seed": args.seed, "num_threads": args.threads,
+        "label_workers": args.label_workers, "max_steps": args.max_steps, "notes": args.notes,
+    }
+    kw.update({k: v for k, v in overrides.items() if v is not None})
+    if args.size is not None:
+        kw["size"] = parse_size(args.size)
+    if args.crop is not None:
+        w, h = parse_size(args.crop)
+        kw["crop_hw"] = (h, w)
+    if kw.get("lr_min", 0.0) > kw.get("lr", 1e-4):
+        kw["lr_min"] = 0.0
+    kw["scenes"] = tuple(args.scenes)
+    kw["out_dir"] = args.out or f"runs/quality-{args.preset}"
+    kw["resume"] = not args.no_resume
+    kw["progress"] = not args.quiet
+    cfg = TrainConfig(**kw)
+    cfg.validate()
+    return cfg
+
+
+def run(args: argparse.Namespace) -> int:
+    """Execute ``studio train``."""
+    import shutil
+
+    import torch.distributed as dist
+
+    from ..quality.network import load_checkpoint
+    from ..quality.training import train
+
+    cfg = build_config(args)
+    try:
+        res = train(cfg)
+        main = not dist.is_initialized() or dist.get_rank() == 0
+        if main:
+            h = res["history"]
+            if h:
+                print(f"trained {res['steps']} steps in {res['elapsed_s'] / 60:.1f} min; "
+                      f"val loss {h[0]['val_loss']:.4f} -> {h[-1]['val_loss']:.4f} "
+                      f"(best {res['best_val']:.4f}); best checkpoint {res['best']}", file=sys.stderr)
+            if args.export:
+                load_checkpoint(res["best"])  # validate before shipping
+                shutil.copyfile(res["best"], args.export)
+                print(f"exported {res['best']} -> {args.export}", file=sys.stderr)
+    finally:
+        if dist.is_initialized():
+            dist.destroy_process_group()
+    return 0

@@ -1,0 +1,203 @@
+"""Checkpoints (round trip, refusal of foreign/tampered files) and network inference on scenes."""
+
+from __future__ import annotations
+
+import pickle
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from studio.errors import StudioError
+from studio.geometry import compute_geometry
+from studio.preprocessing import preprocess_depth
+from studio.quality import QualityInputs, get_quality_source
+from studio.quality.network import (CHECKPOINT_FORMAT, InferenceParams, NetworkQuality,
+                                    bench_inference, default_checkpoint, load_checkpoint,
+                                    save_checkpoint)
+from studio.quality.unet import QualityUNet, UNetConfig
+
+from conftest import box_scene
+
+TINY = UNetConfig(decoder_channels=(32, 16, 16, 8, 8))
+
+
+@pytest.fixture(scope="module")
+def ckpt(tmp_path_factory) -> Path:
+    """A checkpoint of a randomly initialised tiny-decoder model with non-trivial BN stats."""
+    torch.manual_seed(0)
+    m = QualityUNet(TINY)
+    m.train()
+    with torch.no_grad():
+        m(torch.randn(2, 3, 64, 64) * 2 + 0.5)  # move the running statistics off their defaults
+    path = tmp_path_factory.mktemp("ck") / "model.pt"
+    save_checkpoint(path, m, {"train_px_per_mm": 0.4, "training": {"notes": "test"}})
+    return path
+
+
+def _inputs(scene):
+    prep = preprocess_depth(scene.depth_m)
+    return QualityInputs(scene, prep, compute_geometry(prep.depth_m, scene.intrinsics,
+                                                       prep.working_depth_m))
+
+
+class TestRoundTrip:
+    def test_weights_only_load_and_same_outputs(self, ckpt):
+        raw = torch.load(ckpt, weights_only=True)
+        assert raw["format"] == CHECKPOINT_FORMAT and raw["version"] == 1
+        assert raw["state"]["encoder.conv1.weight"].dtype == torch.float16
+        net = NetworkQuality.load(ckpt, device="cpu")
+        # The same fp16 weights in a fresh float32 model give identical outputs.
+        state, meta = load_checkpoint(ckpt)
+        m2 = QualityUNet(UNetConfig.from_dict(meta["model"]))
+        m2.load_state_dict({k: v.to(m2.state_dict()[k].dtype) for k, v in state.items()})
+        m2.eval()
+        x = torch.randn(1, 3, 64, 96)
+        with torch.no_grad():
+            torch.testing.assert_close(net.model(x), m2(x))
+        assert meta["train_px_per_mm"] == 0.4 and meta["model"]["decoder_channels"] == [32, 16, 16, 8, 8]
+
+    def test_fp16_storage_close_to_fp32_model(self, tmp_path):
+        torch.manual_seed(2)
+        m = QualityUNet(TINY).eval()
+        p = save_checkpoint(tmp_path / "a.pt", m, {})
+        net = NetworkQuality.load(p, device="cpu")
+        x = torch.randn(1, 3, 64, 64)
+        with torch.no_grad():
+            assert float((net.model(x) - m(x)).abs().max()) < 5e-3
+        p32 = save_checkpoint(tmp_path / "b.pt", m, {}, dtype=torch.float32)
+        with torch.no_grad():
+            torch.testing.assert_close(NetworkQuality.load(p32, device="cpu").model(x), m(x))
+
+    def test_predict_on_scene_shape_range_and_holes(self, ckpt):
+        depth = box_scene().depth_m.copy()
+        depth[10:30, 100:130] = 0  # a large hole on the floor
+        sc = box_scene()
+        sc.depth_m = depth
+        net = NetworkQuality.load(ckpt, device="cpu")
+        q = net.predict(_inputs(sc))
+        assert q.shape == sc.shape and q.dtype == np.float32
+        assert q.min() >= 0 and q.max() <= 1
+        assert np.all(q[12:28, 102:128] == 0)
+        assert q[60, 60] > 0  # a random model is not all zero elsewhere
+        # Depth-only scenes work too.
+        q2 = net.predict(_inputs(box_scene(color=False)))
+        assert q2.shape == sc.shape
+
+    def test_working_scale_follows_training_scale(self, ckpt):
+        net = NetworkQuality.load(ckpt, device="cpu")
+        assert net.working_scale((480, 640), 0.8) == pytest.approx(0.5)
+        assert net.working_scale((800, 1280), 0.4) == pytest.approx(1.0)
+        assert net.working_scale((800, 1280), 0.1) == pytest.approx(1.0)  # max_side bound
+        assert net.working_scale((200, 320), 0.1) == pytest.approx(2.0)  # max_upscale
+        net.params = InferenceParams(match_scale=False)
+        assert net.working_scale((480, 640), 0.8) == pytest.approx(1.0)
+
+    def test_quality_registry_loads_network(self, ckpt):
+        src, msg = get_quality_source("network", ckpt)
+        assert src.name == "network" and "network" in msg
+        src, msg = get_quality_source("auto", ckpt.parent / "missing.pt")
+        assert src.name == "analytic" and "no network checkpoint" in msg
+
+    def test_default_checkpoint_is_package_data(self):
+        p = default_checkpoint()
+        assert p.name == "quality_unet.pt" and p.parent.name == "data"
+        assert p.parent.parent.name == "studio"
+
+
+class TestRefusal:
+    def _expect(self, path: Path, pattern: str) -> None:
+        with pytest.raises(StudioError) as err:
+            NetworkQuality.load(path)
+        assert str(path) in str(err.value)
+        assert pattern in str(err.value)
+
+    def test_random_bytes(self, tmp_path):
+        p = tmp_path / "random.pt"
+        p.write_bytes(np.random.default_rng(0).bytes(4096))
+        self._expect(p, "not")
+
+    def test_truncated(self, ckpt, tmp_path):
+        data = ckpt.read_bytes()
+        for frac in (0.5, 0.99):
+            p = tmp_path / f"trunc{frac}.pt"
+            p.write_bytes(data[: int(len(data) * frac)])
+            self._expect(p, "not a readable checkpoint")
+
+    def test_empty_and_missing(self, tmp_path):
+        p = tmp_path / "empty.pt"
+        p.write_bytes(b"")
+        self._expect(p, "empty")
+        self._expect(tmp_path / "none.pt", "not found")
+
+    def test_foreign_pickle_is_not_executed(self, tmp_path):
+        marker = tmp_path / "pwned"
+
+        class Evil:
+            def __reduce__(self):
+                return (Path.touch, (marker,))
+
+        p = tmp_path / "evil.pt"
+        p.write_bytes(pickle.dumps({"format": CHECKPOINT_FORMAT, "x": Evil()}))
+        self._expect(p, "refused")
+        torch.save({"format": CHECKPOINT_FORMAT, "x": Evil()}, tmp_path / "evil2.pt")
+        marker.unlink(missing_ok=True)
+        self._expect(tmp_path / "evil2.pt", "refused")
+        assert not marker.exists()
+
+    def test_plain_torch_file_of_another_kind(self, tmp_path):
+        p = tmp_path / "sd.pt"
+        torch.save(QualityUNet(TINY).state_dict(), p)
+        self._expect(p, "not a studio quality-network checkpoint")
+
+    def test_wrong_version(self, ckpt, tmp_path):
+        raw = torch.load(ckpt, weights_only=True)
+        raw["version"] = 99
+        p = tmp_path / "v99.pt"
+        torch.save(raw, p)
+        self._expect(p, "unsupported checkpoint version")
+
+    def test_tampered_weight(self, ckpt, tmp_path):
+        raw = torch.load(ckpt, weights_only=True)
+        raw["state"]["head.weight"][0, 0, 0, 0] += 1.0
+        p = tmp_path / "tampered.pt"
+        torch.save(raw, p)
+        self._expect(p, "do not match their SHA-256")
+
+    def test_tampered_metadata(self, ckpt, tmp_path):
+        raw = torch.load(ckpt, weights_only=True)
+        raw["meta"]["train_px_per_mm"] = 3.0
+        p = tmp_path / "meta.pt"
+        torch.save(raw, p)
+        self._expect(p, "do not match their SHA-256")
+
+    def test_flipped_byte_inside_the_archive(self, ckpt, tmp_path):
+        # Change one byte of a weight's storage inside the zip (a damaged download).
+        src = zipfile.ZipFile(ckpt)
+        names = [n for n in src.namelist() if "/data/" in n]
+        big = max(names, key=lambda n: src.getinfo(n).file_size)
+        p = tmp_path / "flipped.pt"
+        with zipfile.ZipFile(p, "w", zipfile.ZIP_STORED) as dst:
+            for n in src.namelist():
+                b = bytearray(src.read(n))
+                if n == big:
+                    b[len(b) // 2] ^= 0xFF
+                dst.writestr(src.getinfo(n), bytes(b))
+        with pytest.raises(StudioError) as err:
+            NetworkQuality.load(p)
+        assert str(p) in str(err.value)
+
+    def test_network_source_without_checkpoint_raises(self, tmp_path):
+        with pytest.raises(StudioError, match="no network checkpoint"):
+            get_quality_source("network", tmp_path / "missing.pt")
+
+
+def test_bench_inference_reports_each_size(ckpt):
+    res = bench_inference(sizes=((64, 48), (96, 64)), repeats=2, checkpoint=ckpt)
+    assert res["checkpoint"] == str(ckpt) and set(res["sizes"]) == {"64x48", "96x64"}
+    for v in res["sizes"].values():
+        assert len(v["times_ms"]) == 2 and v["median_ms"] > 0 and v["min_ms"] <= v["median_ms"]
+    with pytest.raises(StudioError, match="not found"):
+        bench_inference(sizes=((64, 48),), repeats=1, checkpoint=ckpt.parent / "missing.pt")
