@@ -371,7 +371,7 @@ def train_on_samples(train_samples: Sequence[Sample], val_samples: Sequence[Samp
             sched.step()
             step += 1
             step_in_epoch += 1
-            losses.append(float(loss))
+            losses.append(loss.item())
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(epoch=epoch + 1, loss=f"{losses[-1]:.4f}", lr=f"{sched.get_last_lr()[0]:.2e}")

@@ -1,0 +1,67 @@
+"""``studio train``: every preset runs a step on tiny data; torchrun with 2 gloo processes."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from studio.cli import build_parser, main
+from studio.commands.train import build_config
+from studio.quality.network import NetworkQuality
+from studio.quality.training import PRESETS
+from studio.scene_io import save_scene
+
+from conftest import box_scene
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def scenes(tmp_path_factory) -> Path:
+    d = tmp_path_factory.mktemp("scenes")
+    for i in range(5):
+        save_scene(box_scene(w=96, h=64, boxes=((10 + 8 * i, 10, 50 + 8 * i, 40, 0.9),), seed=i),
+                   d / f"s{i}")
+    return d
+
+
+def test_cli_overrides_preset():
+    args = build_parser().parse_args(["train", "x", "--preset", "cpu", "--epochs", "3", "--crop", "96x64"])
+    cfg = build_config(args)
+    assert cfg.epochs == 3 and cfg.crop_hw == (64, 96)
+    assert cfg.optimizer == PRESETS["cpu"]["optimizer"] and cfg.batch_size == PRESETS["cpu"]["batch_size"]
+    paper = build_config(build_parser().parse_args(["train", "x"]))
+    assert (paper.optimizer, paper.lr, paper.batch_size, paper.epochs) == ("sgd", 1e-4, 16, 30)
+
+
+@pytest.mark.parametrize("preset", sorted(PRESETS))
+def test_every_preset_runs_a_step(preset, scenes, tmp_path):
+    out, export = tmp_path / "run", tmp_path / "exported.pt"
+    argv = ["train", str(scenes), "--preset", preset, "--out", str(out), "--batch-size", "2",
+            "--max-steps", "1", "--quiet", "--export", str(export)]
+    if preset == "cpu":  # keep the preset's optimiser and schedule, not its 640x400 frames
+        argv += ["--size", "96x64", "--crop", "96x64"]
+    assert main(argv) == 0
+    net = NetworkQuality.load(export)
+    cfg = net.meta["training"]["config"]
+    assert cfg["optimizer"] == (PRESETS[preset].get("optimizer", "sgd"))
+    assert net.meta["training"]["n_train"] == 4 and net.meta["training"]["n_val"] == 1
+
+
+def test_torchrun_two_gloo_processes(scenes, tmp_path):
+    out = tmp_path / "ddp"
+    env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=str(ROOT))
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
+           "-m", "studio", "train", str(scenes), "--out", str(out), "--batch-size", "4",
+           "--epochs", "2", "--optimizer", "adamw", "--lr", "1e-3", "--threads", "1", "--quiet"]
+    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=240)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "1 process" not in proc.stderr and "2 process(es) on cpu" in proc.stderr
+    net = NetworkQuality.load(out / "model_best.pt")
+    assert net.meta["training"]["world_size"] == 2 and net.meta["step"] >= 1
+    log = (out / "log.jsonl").read_text().splitlines()
+    assert len(log) == 2  # one line per epoch, written by rank 0 only
