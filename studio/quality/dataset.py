@@ -18,6 +18,7 @@ import os
 from dataclasses import dataclass
 from typing import Sequence
 
+import cv2
 import numpy as np
 import torch
 from torch.utils.data import Dataset
@@ -120,12 +121,14 @@ def _maybe_tqdm(it, total: int, enabled: bool, desc: str):
 class QualityDataset(Dataset):
     """Training view of samples: random crop to ``crop_hw`` (around a random object pixel), flips, gray dropout.
 
-    Items are (I (3, h, w), L (1, h, w), M (1, h, w)) float32 tensors. Without ``augment``
+    ``scale_jitter`` s resamples the crop by a random factor in [1/(1+s), 1+s] (log-uniform);
+    ``gray_jitter`` j scales the gray channel by 1 +- j and shifts it by +- j. Items are (I (3, h, w), L (1, h, w), M (1, h, w)) float32 tensors. Without ``augment``
     the crop is centred and nothing is flipped or dropped (validation).
     """
 
     def __init__(self, samples: Sequence[Sample], crop_hw: tuple[int, int], augment: bool,
-                 gray_dropout: float = 0.0, seed: int = 0) -> None:
+                 gray_dropout: float = 0.0, seed: int = 0, scale_jitter: float = 0.0,
+                 gray_jitter: float = 0.0) -> None:
         if crop_hw[0] % 32 or crop_hw[1] % 32:
             raise StudioError("crop size must be a multiple of 32", field="crop_hw",
                               expected="multiples of 32", actual=crop_hw)
@@ -138,6 +141,8 @@ class QualityDataset(Dataset):
         self.crop_hw = crop_hw
         self.augment = augment
         self.gray_dropout = float(gray_dropout)
+        self.scale_jitter = float(scale_jitter)
+        self.gray_jitter = float(gray_jitter)
         self.seed = seed
         self.epoch = 0
         self._objects: dict[int, np.ndarray] = {}
@@ -155,34 +160,49 @@ class QualityDataset(Dataset):
     def __len__(self) -> int:
         return len(self.samples)
 
-    def __getitem__(self, index: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def _window(self, index: int, rng: np.random.Generator | None) -> tuple[int, int, int, int]:
+        """(y0, x0, height, width) of the source window of item ``index``."""
         s = self.samples[index]
         h, w = s.label.shape
         ch, cw = self.crop_hw
-        if self.augment:
-            rng = np.random.default_rng((self.seed, self.epoch, index))
-            obj = self._object_pixels(index)
-            if obj.size:  # a random object pixel lands at a random place in the crop
-                py, px = divmod(int(obj[rng.integers(obj.size)]), w)
-                y0 = int(np.clip(py - rng.integers(0, ch), 0, h - ch))
-                x0 = int(np.clip(px - rng.integers(0, cw), 0, w - cw))
-            else:
-                y0 = int(rng.integers(0, h - ch + 1))
-                x0 = int(rng.integers(0, w - cw + 1))
+        if rng is None:
+            return (h - ch) // 2, (w - cw) // 2, ch, cw
+        f = float(np.exp(rng.uniform(-1, 1) * np.log1p(self.scale_jitter)))  # output / source px
+        sh, sw = min(h, max(8, round(ch / f))), min(w, max(8, round(cw / f)))
+        obj = self._object_pixels(index)
+        if obj.size:  # a random object pixel lands at a random place in the window
+            py, px = divmod(int(obj[rng.integers(obj.size)]), w)
+            y0 = int(np.clip(py - rng.integers(0, sh), 0, h - sh))
+            x0 = int(np.clip(px - rng.integers(0, sw), 0, w - sw))
         else:
-            rng = None
-            y0, x0 = (h - ch) // 2, (w - cw) // 2
-        sl = (slice(y0, y0 + ch), slice(x0, x0 + cw))
+            y0, x0 = int(rng.integers(0, h - sh + 1)), int(rng.integers(0, w - sw + 1))
+        return y0, x0, sh, sw
+
+    def __getitem__(self, index: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        s = self.samples[index]
+        ch, cw = self.crop_hw
+        rng = np.random.default_rng((self.seed, self.epoch, index)) if self.augment else None
+        y0, x0, sh, sw = self._window(index, rng)
+        sl = (slice(y0, y0 + sh), slice(x0, x0 + sw))
         img = s.image[:, sl[0], sl[1]].astype(np.float32)
-        lab = s.label[sl].astype(np.float32)[None]
-        msk = s.mask[sl].astype(np.float32)[None]
+        lab = s.label[sl].astype(np.float32)
+        msk = s.mask[sl].astype(np.uint8)
+        if (sh, sw) != (ch, cw):  # scale jitter: resample the window to the crop size
+            img = np.stack([cv2.resize(c, (cw, ch), interpolation=cv2.INTER_LINEAR) for c in img])
+            lab = cv2.resize(lab, (cw, ch), interpolation=cv2.INTER_LINEAR)
+            msk = cv2.resize(msk, (cw, ch), interpolation=cv2.INTER_NEAREST)
+        lab, msk = lab[None], msk.astype(np.float32)[None]
         if rng is not None:
             if rng.random() < 0.5:
                 img, lab, msk = img[..., ::-1], lab[..., ::-1], msk[..., ::-1]
             if rng.random() < 0.5:
                 img, lab, msk = img[:, ::-1], lab[:, ::-1], msk[:, ::-1]
+            img = img.copy()
             if rng.random() < self.gray_dropout:
-                img = img.copy()
                 img[0] = 0.0
+            elif self.gray_jitter > 0:  # contrast and brightness of the gray channel
+                a = 1.0 + rng.uniform(-1, 1) * self.gray_jitter
+                b = rng.uniform(-1, 1) * self.gray_jitter
+                img[0] = np.clip(a * img[0] + b, -1.0, 1.0)
         return (torch.from_numpy(np.ascontiguousarray(img)), torch.from_numpy(np.ascontiguousarray(lab)),
                 torch.from_numpy(np.ascontiguousarray(msk)))

@@ -83,6 +83,10 @@ class TrainConfig:
     """Fraction of scenes held out for the validation loss (at least one when > 0)."""
     gray_dropout: float = 0.25
     """Probability that a training sample's gray channel is blanked (depth-only robustness)."""
+    scale_jitter: float = 0.2
+    """Training crops are resampled by a random factor in [1/(1+s), 1+s] (scale robustness)."""
+    gray_jitter: float = 0.2
+    """Random contrast (1 +- j) and brightness (+- j) of the gray channel (units of [-1, 1])."""
     seed: int = 0
     """Seed of the split, the initial weights and the augmentation."""
     num_threads: int | None = None
@@ -113,6 +117,8 @@ class TrainConfig:
             ("fg_share", 0 < self.fg_share < 1, "0 < fg_share < 1"),
             ("val_fraction", 0 <= self.val_fraction < 1, "0..1 (exclusive)"),
             ("gray_dropout", 0 <= self.gray_dropout <= 1, "0..1"),
+            ("scale_jitter", 0 <= self.scale_jitter <= 1, "0..1"),
+            ("gray_jitter", 0 <= self.gray_jitter <= 1, "0..1"),
         ]
         for name, ok, expected in checks:
             if not ok:
@@ -288,7 +294,8 @@ def train_on_samples(train_samples: Sequence[Sample], val_samples: Sequence[Samp
                           actual=cfg.batch_size)
     per_rank = cfg.batch_size // info.world_size
     crop = cfg.crop_hw or _default_crop(list(train_samples) + list(val_samples))
-    train_ds = QualityDataset(train_samples, crop, True, cfg.gray_dropout, cfg.seed)
+    train_ds = QualityDataset(train_samples, crop, True, cfg.gray_dropout, cfg.seed,
+                              cfg.scale_jitter, cfg.gray_jitter)
     val_ds = QualityDataset(val_samples, crop, False)
     steps_per_epoch = len(train_ds) // cfg.batch_size
     if steps_per_epoch < 1:

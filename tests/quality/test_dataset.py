@@ -1,0 +1,88 @@
+"""Network input channels and the training dataset's crops and augmentation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from studio.errors import StudioError
+from studio.quality.dataset import DEPTH_CLIP, QualityDataset, make_sample, network_input
+
+from conftest import box_scene
+
+
+class TestNetworkInput:
+    def test_channels_by_hand(self):
+        depth = np.full((4, 6), 1.0, np.float32)
+        depth[1, 1] = 0.9  # 10 cm nearer than the median -> +1
+        depth[2, 2] = 2.0  # 1 m farther -> clipped to -DEPTH_CLIP
+        measured = np.ones_like(depth, bool)
+        gray = np.full((4, 6), 0.75, np.float32)
+        s_std = np.zeros_like(depth)
+        s_std[0, 0] = 1.0
+        x = network_input(gray, depth, measured, s_std)
+        assert x.shape == (3, 4, 6) and x.dtype == np.float32
+        np.testing.assert_allclose(x[0], 0.5)
+        assert x[1, 1, 1] == pytest.approx(1.0) and x[1, 0, 0] == pytest.approx(0.0)
+        assert x[1, 2, 2] == pytest.approx(-DEPTH_CLIP)
+        assert x[2, 0, 0] == 1.0 and x[2, 3, 5] == -1.0
+
+    def test_depth_only_gray_is_mid_gray(self):
+        depth = np.ones((4, 6), np.float32)
+        x = network_input(None, depth, np.ones_like(depth, bool), np.zeros_like(depth))
+        assert np.all(x[0] == 0)
+
+    def test_median_over_measured_pixels_only(self):
+        depth = np.full((2, 4), 1.0, np.float32)
+        depth[0] = 0.5  # filled-in hole values must not move the median
+        measured = np.ones_like(depth, bool)
+        measured[0] = False
+        x = network_input(None, depth, measured, np.zeros_like(depth))
+        assert x[1, 1, 0] == pytest.approx(0.0) and x[1, 0, 0] == pytest.approx(3.0)
+
+    def test_shape_mismatch(self):
+        with pytest.raises(StudioError, match="share one"):
+            network_input(None, np.ones((2, 2)), np.ones((2, 3), bool), np.ones((2, 2)))
+
+
+@pytest.fixture(scope="module")
+def sample():
+    s = make_sample(box_scene(w=160, h=128, boxes=((100, 80, 140, 110, 0.9),)))
+    return s
+
+
+class TestDataset:
+    def test_centre_crop_without_augmentation(self, sample):
+        ds = QualityDataset([sample], (64, 96), augment=False)
+        x, lab, m = ds[0]
+        assert x.shape == (3, 64, 96) and lab.shape == (1, 64, 96) and m.shape == (1, 64, 96)
+        np.testing.assert_allclose(x.numpy(), sample.image[:, 32:96, 32:128].astype(np.float32))
+
+    def test_augmented_crops_hold_objects_and_are_reproducible(self, sample):
+        ds = QualityDataset([sample], (32, 32), augment=True, seed=1, scale_jitter=0.2)
+        hits = 0
+        for epoch in range(20):
+            ds.set_epoch(epoch)
+            x, lab, m = ds[0]
+            assert x.shape == (3, 32, 32) and set(np.unique(m.numpy())) <= {0.0, 1.0}
+            hits += bool(m.sum() > 0)
+            again = ds[0]
+            assert torch.equal(x, again[0]) and torch.equal(lab, again[1])
+        assert hits == 20  # the crop always contains the (small, off-centre) box
+        ds.set_epoch(0)
+        a = ds[0][0]
+        ds.set_epoch(1)
+        assert not torch.equal(a, ds[0][0])
+
+    def test_gray_dropout(self, sample):
+        ds = QualityDataset([sample], (64, 96), augment=True, gray_dropout=1.0)
+        assert torch.all(ds[0][0][0] == 0)
+        ds = QualityDataset([sample], (64, 96), augment=True, gray_dropout=0.0)
+        assert torch.any(ds[0][0][0] != 0)
+
+    def test_crop_must_fit_and_be_multiple_of_32(self, sample):
+        with pytest.raises(StudioError, match="multiple of 32"):
+            QualityDataset([sample], (50, 64), augment=False)
+        with pytest.raises(StudioError, match="smaller than the training crop"):
+            QualityDataset([sample], (160, 192), augment=False)
