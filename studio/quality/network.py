@@ -195,7 +195,7 @@ class NetworkQuality:
                  path: Path | None = None, params: InferenceParams = InferenceParams(),
                  device: str | torch.device | None = None) -> None:
         self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
-        self.model = model.to(self.device).eval()
+        self.model = model.to(self.device, memory_format=torch.channels_last).eval()
         self.meta = dict(meta or {})
         self.path = path
         self.params = params
@@ -232,7 +232,7 @@ class NetworkQuality:
                               expected=f"({self.model.config.in_channels}, H, W)", actual=image.shape)
         x = torch.from_numpy(np.ascontiguousarray(image, np.float32))[None].to(self.device)
         x, (h, w) = _pad32(x)
-        q = self.model(x)[0, 0, :h, :w]
+        q = self.model(x.contiguous(memory_format=torch.channels_last))[0, 0, :h, :w]
         return q.float().cpu().numpy()
 
     def predict(self, inputs: QualityInputs) -> np.ndarray:

@@ -91,6 +91,8 @@ class TrainConfig:
     """Seed of the split, the initial weights and the augmentation."""
     num_threads: int | None = None
     """Torch CPU threads per process (None = torch's default)."""
+    channels_last: bool = True
+    """Use the channels-last memory layout (faster convolutions on CPU and recent GPUs)."""
     label_workers: int = 1
     """Processes that label the scenes before training."""
     max_steps: int | None = None
@@ -308,6 +310,8 @@ def train_on_samples(train_samples: Sequence[Sample], val_samples: Sequence[Samp
 
     torch.manual_seed(cfg.seed)
     model = QualityUNet(cfg.model).to(info.device)
+    layout = torch.channels_last if cfg.channels_last else torch.contiguous_format
+    model = model.to(memory_format=layout)
     opt = _make_optimizer(model, cfg)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(schedule_steps, 1),
                                                        eta_min=cfg.lr_min)
@@ -371,7 +375,7 @@ def train_on_samples(train_samples: Sequence[Sample], val_samples: Sequence[Samp
         t_epoch = time.perf_counter()
         losses = []
         for x, lab, msk in _batches(train_ds, order, per_rank, info, step_in_epoch):
-            loss = weighted_mse(ddp(x), lab, msk, cfg.fg_share)
+            loss = weighted_mse(ddp(x.contiguous(memory_format=layout)), lab, msk, cfg.fg_share)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()

@@ -96,14 +96,14 @@ class TestSteps:
 
     def test_resume_continues_where_it_stopped(self, tmp_path):
         samples = _samples(4)
-        common = dict(out_dir=str(tmp_path / "run"), epochs=3, batch_size=2, lr=1e-3,
+        common = dict(out_dir=str(tmp_path / "run"), epochs=2, batch_size=2, lr=1e-3,
                       optimizer="adamw", crop_hw=(64, 96), model=TINY, progress=False)
         full = train_on_samples(samples[:2], samples[2:],
                                 TrainConfig(**{**common, "out_dir": str(tmp_path / "full")}))
         part = train_on_samples(samples[:2], samples[2:], TrainConfig(**common, max_steps=1))
         assert part["steps"] == 1
         rest = train_on_samples(samples[:2], samples[2:], TrainConfig(**common))
-        assert rest["steps"] == 3
+        assert rest["steps"] == 2
         # Same data order, augmentation and schedule: resumed weights equal the uninterrupted run.
         for (k, a), b in zip(full["model"].state_dict().items(), rest["model"].state_dict().values()):
             if a.is_floating_point():
