@@ -138,13 +138,14 @@ class TrainConfig:
         return d
 
 
-#: Named settings. "paper": Sec. IV-B as published. "cpu": what trains a useful model on ~300
-#: synthetic 320x200 scenes in about an hour on two CPU cores: AdamW with a larger learning rate
-#: (SGD at 1e-4 from random weights barely moves in that few steps), batch 8, 12 epochs.
+#: Named settings. "paper": Sec. IV-B as published. "cpu": sized to train a useful model on ~330
+#: synthetic 640x400 scenes in about an hour on two CPU cores: 320x192 crops (around objects) of
+#: the 640x400 frames, batch 8, 12 epochs (~450 steps), and AdamW at 1e-3 instead of SGD at 1e-4,
+#: which barely moves randomly initialised weights in that few steps.
 PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},
-    "cpu": {"epochs": 12, "batch_size": 8, "optimizer": "adamw", "lr": 2e-3, "lr_min": 2e-5,
-            "weight_decay": 1e-4, "size": (320, 200), "crop_hw": (192, 320)},
+    "cpu": {"epochs": 12, "batch_size": 8, "optimizer": "adamw", "lr": 1e-3, "lr_min": 1e-5,
+            "weight_decay": 1e-4, "size": (640, 400), "crop_hw": (192, 320)},
 }
 
 
