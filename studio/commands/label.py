@@ -58,7 +58,8 @@ def run(args: argparse.Namespace) -> int:
     from ..preprocessing import preprocess_depth
     from ..quality.labels import LabelParams, make_labels
     from ..quality.preview import label_preview
-    from ..scene_io import _atomic_write_bytes, find_scenes, load_scene
+    from ..fileio import atomic_write_bytes
+    from ..scene_io import find_scenes, load_scene
 
     params = LabelParams(w_std=args.w_std, w_dist=args.w_dist, graspable_l_std=args.graspable)
     params.validate()
@@ -87,14 +88,14 @@ def run(args: argparse.Namespace) -> int:
             ok, buf = cv2.imencode(".png", img)
             if not ok:
                 raise StudioError("cannot encode image", file=d / name)
-            _atomic_write_bytes(d / name, buf.tobytes())
+            atomic_write_bytes(d / name, buf.tobytes())
         info = {"scene": str(path), "size": [scene.shape[1], scene.shape[0]],
                 "mask_source": lab.mask_source, "object_fraction": float(lab.object_mask.mean()),
                 "clusters": int(lab.clusters.max()), "mean_label_on_objects":
                 float(lab.label[lab.object_mask].mean()) if lab.object_mask.any() else 0.0,
                 "params": {"w_std": params.w_std, "w_dist": params.w_dist,
                            "graspable_l_std": params.graspable_l_std}}
-        _atomic_write_bytes(d / "labels.json", (json.dumps(info, indent=2) + "\n").encode())
+        atomic_write_bytes(d / "labels.json", (json.dumps(info, indent=2) + "\n").encode())
         summary.append(info)
     if not args.quiet:
         print(f"labelled {len(summary)} scene(s) into {out}", file=sys.stderr)

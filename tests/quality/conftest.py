@@ -11,7 +11,7 @@ FLOOR_M = 1.0
 INTR = Intrinsics(fx=400.0, fy=400.0, cx=79.5, cy=63.5)
 
 
-def box_scene(w: int = 160, h: int = 128, boxes=((30, 40, 90, 80, 0.9),), color: bool = True,
+def boxes_scene(w: int = 160, h: int = 128, boxes=((30, 40, 90, 80, 0.9),), color: bool = True,
               instances: bool = True, background: bool = True, seed: int = 0) -> Scene:
     """Floor at 1 m with fronto-parallel box tops; ``boxes`` = (x0, y0, x1, y1, z_m), ids 1..n."""
     depth = np.full((h, w), FLOOR_M, np.float32)
@@ -34,10 +34,10 @@ def box_scene(w: int = 160, h: int = 128, boxes=((30, 40, 90, 80, 0.9),), color:
 @pytest.fixture
 def one_box() -> Scene:
     """One 60x40 px box, 10 cm tall, on the floor."""
-    return box_scene()
+    return boxes_scene()
 
 
 @pytest.fixture
 def two_boxes() -> Scene:
     """Two touching boxes of equal height (ids 1 and 2)."""
-    return box_scene(boxes=((20, 40, 70, 90, 0.9), (70, 40, 130, 90, 0.9)))
+    return boxes_scene(boxes=((20, 40, 70, 90, 0.9), (70, 40, 130, 90, 0.9)))

@@ -9,7 +9,7 @@ import torch
 from studio.errors import StudioError
 from studio.quality.dataset import DEPTH_CLIP, QualityDataset, make_sample, network_input
 
-from conftest import box_scene
+from .conftest import boxes_scene
 
 
 class TestNetworkInput:
@@ -48,7 +48,7 @@ class TestNetworkInput:
 
 @pytest.fixture(scope="module")
 def sample():
-    s = make_sample(box_scene(w=160, h=128, boxes=((100, 80, 140, 110, 0.9),)))
+    s = make_sample(boxes_scene(w=160, h=128, boxes=((100, 80, 140, 110, 0.9),)))
     return s
 
 

@@ -27,7 +27,7 @@ def _worker(rank: int, world: int, port: int, out: str) -> None:
     os.environ.update({"RANK": str(rank), "WORLD_SIZE": str(world), "LOCAL_RANK": str(rank),
                        "MASTER_ADDR": "127.0.0.1", "MASTER_PORT": str(port)})
     torch.set_num_threads(1)
-    from test_training import _samples  # same tiny box scenes as the training tests
+    from tests.quality.test_training import _samples  # same tiny box scenes as the training tests
 
     samples = _samples(5)
     info = init_distributed()

@@ -14,13 +14,13 @@ from studio.preprocessing import preprocess_depth
 from studio.quality.labels import make_labels
 from studio.scene_io import load_scene, save_scene
 
-from conftest import box_scene
+from .conftest import boxes_scene
 
 
 def test_label_folder_of_scenes(tmp_path):
     scenes = tmp_path / "scenes"
-    save_scene(box_scene(), scenes / "a")
-    save_scene(box_scene(boxes=((20, 40, 70, 90, 0.9),), instances=False, color=False), scenes / "b")
+    save_scene(boxes_scene(), scenes / "a")
+    save_scene(boxes_scene(boxes=((20, 40, 70, 90, 0.9),), instances=False, color=False), scenes / "b")
     out = tmp_path / "labels"
     assert main(["label", str(scenes), str(out), "--quiet"]) == 0
     for name, source in (("a", "instances"), ("b", "background")):
@@ -43,10 +43,10 @@ def test_label_folder_of_scenes(tmp_path):
 
 
 def test_label_resizes_and_refuses_unlabelable(tmp_path, capsys):
-    save_scene(box_scene(), tmp_path / "s" / "a")
+    save_scene(boxes_scene(), tmp_path / "s" / "a")
     assert main(["label", str(tmp_path / "s"), str(tmp_path / "o"), "--size", "80x64", "--quiet"]) == 0
     assert cv2.imread(str(tmp_path / "o" / "a" / "label.png"), cv2.IMREAD_UNCHANGED).shape == (64, 80)
-    save_scene(box_scene(instances=False, background=False), tmp_path / "bare")
+    save_scene(boxes_scene(instances=False, background=False), tmp_path / "bare")
     assert main(["label", str(tmp_path / "bare"), str(tmp_path / "o2"), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "instances.png or background_depth.png" in err and "bare" in err

@@ -13,7 +13,7 @@ from studio.preprocessing import preprocess_depth
 from studio.quality.labels import (LabelParams, distance_score, graspable_clusters, make_labels,
                                    object_mask)
 
-from conftest import box_scene
+from .conftest import boxes_scene
 
 
 def _inputs(scene):
@@ -121,7 +121,7 @@ class TestMakeLabels:
         assert lab_bg.label[65, 45] < 0.85
 
     def test_depth_step_splits_clusters_without_instances(self):
-        sc = box_scene(boxes=((20, 40, 70, 90, 0.9), (70, 40, 130, 90, 0.85)), instances=False)
+        sc = boxes_scene(boxes=((20, 40, 70, 90, 0.9), (70, 40, 130, 90, 0.85)), instances=False)
         prep, geo = _inputs(sc)
         lab = make_labels(sc, prep, geo)
         assert lab.clusters.max() == 2
@@ -137,7 +137,7 @@ class TestObjectMask:
         np.testing.assert_array_equal(m_bg, m_inst)
 
     def test_low_objects_below_threshold_are_background(self):
-        sc = box_scene(boxes=((30, 40, 90, 80, 0.99),), instances=False)  # 1 cm < 1.5 cm
+        sc = boxes_scene(boxes=((30, 40, 90, 80, 0.99),), instances=False)  # 1 cm < 1.5 cm
         prep, _ = _inputs(sc)
         m, _ = object_mask(sc, prep)
         assert not m.any()
@@ -163,7 +163,7 @@ class TestObjectMask:
 class TestPickableObjects:
     def test_box_lying_partly_under_another_is_left_out(self):
         # Box 2 (z 0.85) overlaps box 1 (z 0.9) from the right: box 1 lies partly under box 2.
-        sc = box_scene(boxes=((20, 40, 80, 90, 0.9), (70, 50, 130, 80, 0.85)))
+        sc = boxes_scene(boxes=((20, 40, 80, 90, 0.9), (70, 50, 130, 80, 0.85)))
         prep, geo = _inputs(sc)
         lab = make_labels(sc, prep, geo)
         assert not lab.object_mask[sc.instances == 1].any()
@@ -178,7 +178,7 @@ class TestPickableObjects:
         np.testing.assert_array_equal(lab.object_mask, two_boxes.instances > 0)
 
     def test_mostly_unmeasured_object_is_left_out(self):
-        sc = box_scene(boxes=((20, 40, 60, 90, 0.9), (80, 40, 130, 90, 0.9)))
+        sc = boxes_scene(boxes=((20, 40, 60, 90, 0.9), (80, 40, 130, 90, 0.9)))
         depth = sc.depth_m.copy()
         holes = np.zeros_like(depth, bool)
         holes[40:90:2, 80:130] = True  # every other row of box 2: 50 % unmeasured, small holes

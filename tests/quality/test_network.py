@@ -19,7 +19,7 @@ from studio.quality.network import (CHECKPOINT_FORMAT, InferenceParams, NetworkQ
                                     save_checkpoint)
 from studio.quality.unet import QualityUNet, UNetConfig
 
-from conftest import box_scene
+from .conftest import boxes_scene
 
 TINY = UNetConfig(decoder_channels=(32, 16, 16, 8, 8))
 
@@ -72,9 +72,9 @@ class TestRoundTrip:
             torch.testing.assert_close(NetworkQuality.load(p32, device="cpu").model(x), m(x))
 
     def test_predict_on_scene_shape_range_and_holes(self, ckpt):
-        depth = box_scene().depth_m.copy()
+        depth = boxes_scene().depth_m.copy()
         depth[10:30, 100:130] = 0  # a large hole on the floor
-        sc = box_scene()
+        sc = boxes_scene()
         sc.depth_m = depth
         net = NetworkQuality.load(ckpt, device="cpu")
         q = net.predict(_inputs(sc))
@@ -83,7 +83,7 @@ class TestRoundTrip:
         assert np.all(q[12:28, 102:128] == 0)
         assert q[60, 60] > 0  # a random model is not all zero elsewhere
         # Depth-only scenes work too.
-        q2 = net.predict(_inputs(box_scene(color=False)))
+        q2 = net.predict(_inputs(boxes_scene(color=False)))
         assert q2.shape == sc.shape
 
     def test_working_scale_follows_training_scale(self, ckpt):

@@ -15,7 +15,7 @@ from studio.quality.network import NetworkQuality
 from studio.quality.training import PRESETS
 from studio.scene_io import save_scene
 
-from conftest import box_scene
+from .conftest import boxes_scene
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parents[2]
 def scenes(tmp_path_factory) -> Path:
     d = tmp_path_factory.mktemp("scenes")
     for i in range(5):
-        save_scene(box_scene(w=96, h=64, boxes=((10 + 8 * i, 10, 50 + 8 * i, 40, 0.9),), seed=i),
+        save_scene(boxes_scene(w=96, h=64, boxes=((10 + 8 * i, 10, 50 + 8 * i, 40, 0.9),), seed=i),
                    d / f"s{i}")
     return d
 

@@ -15,7 +15,7 @@ from studio.quality.network import NetworkQuality
 from studio.quality.training import (TrainConfig, split_scenes, train_on_samples, weighted_mse)
 from studio.quality.unet import QualityUNet, UNetConfig
 
-from conftest import box_scene
+from .conftest import boxes_scene
 
 TINY = UNetConfig(decoder_channels=(32, 16, 16, 8, 8))
 
@@ -52,7 +52,7 @@ def _samples(n: int, seed: int = 0) -> list:
     for i in range(n):
         x0, y0 = int(rng.integers(5, 50)), int(rng.integers(5, 25))
         w, h = int(rng.integers(20, 40)), int(rng.integers(15, 30))
-        sc = box_scene(w=96, h=64, boxes=((x0, y0, x0 + w, y0 + h, 0.9 - 0.05 * rng.random()),), seed=i)
+        sc = boxes_scene(w=96, h=64, boxes=((x0, y0, x0 + w, y0 + h, 0.9 - 0.05 * rng.random()),), seed=i)
         s = make_sample(sc)
         s.name = f"box{i}"
         out.append(s)
