@@ -6,9 +6,13 @@ The input image I = (S_Gray, S_Depth, S_Std), (3, H, W) float32, each channel sc
 - gray:  2 * gray - 1 (gray in [0, 1]); depth-only scenes get 0, i.e. a constant mid-gray 0.5.
   Training drops the gray channel to 0 for a fraction of samples so that the network learns to
   work without colour.
-- depth: (z_med - z) / ``DEPTH_SCALE_M``, clipped to +-``DEPTH_CLIP``; z the pre-processed (hole
-  filled) depth in metres, z_med the median measured depth of the image. Nearer is positive; the
-  offset removes the camera distance, the fixed scale keeps metric heights (10 cm = 1).
+- depth: (z_ref - z) / ``DEPTH_SCALE_M``, clipped to +-``DEPTH_CLIP``; z the pre-processed (hole
+  filled) depth in metres, z_ref the depth of the image's dominant plane (the bin floor or the
+  ground around the bin; :func:`reference_plane_depth`). Nearer than the plane is positive. The
+  plane removes the camera's distance *and tilt*: in an oblique view (the ARC totes) the depth
+  of the floor itself changes by tens of cm across the image, which a median offset would
+  leave in and the network would read as height. Where no plane holds enough pixels, z_ref is
+  the median measured depth. The fixed scale keeps metric heights (10 cm = 1).
 - S_Std: 2 * S_Std - 1.
 """
 
@@ -29,13 +33,63 @@ from ..preprocessing import PreprocessParams, preprocess_depth
 from ..scene_io import Scene, load_scene
 from .labels import LabelParams, make_labels
 
-__all__ = ["DEPTH_SCALE_M", "DEPTH_CLIP", "network_input", "Sample", "make_sample",
-           "load_samples", "QualityDataset"]
+__all__ = ["DEPTH_SCALE_M", "DEPTH_CLIP", "INPUT_VERSION", "reference_plane_depth",
+           "network_input", "Sample", "make_sample", "load_samples", "QualityDataset"]
 
 #: Depth channel: metres per unit.
 DEPTH_SCALE_M = 0.1
-#: Depth channel: clip to +- this (units), i.e. +-30 cm around the median depth.
+#: Depth channel: clip to +- this (units), i.e. +-30 cm around the reference plane.
 DEPTH_CLIP = 3.0
+
+
+#: Version of the input encoding; stored in checkpoints, which must match it.
+INPUT_VERSION = 2
+
+
+def reference_plane_depth(depth_m: np.ndarray, measured: np.ndarray, tol_m: float = 0.01,
+                          iterations: int = 200, n_points: int = 4000,
+                          min_fraction: float = 0.1, seed: int = 0) -> np.ndarray:
+    """Depth (H, W) metres of the dominant plane: RANSAC on 1/z = a u + b v + c (a 3-D plane).
+
+    A plane n . X = d seen through a pinhole camera has 1/z affine in the pixel (u, v), so the
+    fit needs no intrinsics. Inliers are within ``tol_m`` in depth; the best of ``iterations``
+    three-pixel hypotheses on ``n_points`` sampled measured pixels is refined by least squares.
+    With fewer than ``min_fraction`` inliers the median measured depth is returned (flat).
+    """
+    h, w = depth_m.shape
+    z = depth_m.astype(np.float64)
+    valid = measured & np.isfinite(z) & (z > 0)
+    if not valid.any():
+        return np.full((h, w), float(np.median(z)), np.float32)
+    z_med = float(np.median(z[valid]))
+    rng = np.random.default_rng(seed)
+    idx = np.flatnonzero(valid)
+    pts = idx if idx.size <= n_points else rng.choice(idx, n_points, replace=False)
+    v, u = np.divmod(pts, w)
+    uu, vv = u / max(w, 1), v / max(h, 1)  # scaled to ~[0, 1]: well-conditioned systems
+    A = np.stack([uu, vv, np.ones_like(uu)], 1)
+    inv = 1.0 / z.ravel()[pts]
+    zs = z.ravel()[pts]
+    if pts.size < 3:
+        return np.full((h, w), z_med, np.float32)
+    pick = rng.integers(0, pts.size, (iterations, 3))
+    M, y = A[pick], inv[pick]
+    ok = np.abs(np.linalg.det(M)) > 1e-9
+    best, best_count = None, 0
+    if ok.any():
+        coef = np.linalg.solve(M[ok], y[ok][..., None])[..., 0]  # (k, 3)
+        pred = np.clip(coef @ A.T, 1e-3, None)  # 1/z of each hypothesis at the sample points
+        inl = np.abs(1.0 / pred - zs[None]) < tol_m
+        counts = inl.sum(1)
+        k = int(np.argmax(counts))
+        best_count = int(counts[k])
+        best = inl[k]
+    if best is None or best_count < min_fraction * pts.size:
+        return np.full((h, w), z_med, np.float32)
+    coef, *_ = np.linalg.lstsq(A[best], inv[best], rcond=None)
+    gu, gv = np.meshgrid(np.arange(w) / max(w, 1), np.arange(h) / max(h, 1))
+    plane_inv = coef[0] * gu + coef[1] * gv + coef[2]
+    return (1.0 / np.clip(plane_inv, 1.0 / (10.0 * z_med), None)).astype(np.float32)
 
 
 def network_input(gray: np.ndarray | None, depth_m: np.ndarray, measured: np.ndarray,
@@ -48,8 +102,8 @@ def network_input(gray: np.ndarray | None, depth_m: np.ndarray, measured: np.nda
         raise StudioError("gray image and depth differ in size", field="gray",
                           expected=depth_m.shape, actual=gray.shape)
     z = depth_m.astype(np.float32)
-    z_med = float(np.median(z[measured])) if measured.any() else float(np.median(z))
-    d = np.clip((z_med - z) / DEPTH_SCALE_M, -DEPTH_CLIP, DEPTH_CLIP)
+    z_ref = reference_plane_depth(z, measured)
+    d = np.clip((z_ref - z) / DEPTH_SCALE_M, -DEPTH_CLIP, DEPTH_CLIP)
     g = np.zeros_like(z) if gray is None else 2.0 * gray.astype(np.float32) - 1.0
     s = 2.0 * s_std.astype(np.float32) - 1.0
     return np.stack([g, d, s]).astype(np.float32)
@@ -122,13 +176,14 @@ class QualityDataset(Dataset):
     """Training view of samples: random crop to ``crop_hw`` (around a random object pixel), flips, gray dropout.
 
     ``scale_jitter`` s resamples the crop by a random factor in [1/(1+s), 1+s] (log-uniform);
-    ``gray_jitter`` j scales the gray channel by 1 +- j and shifts it by +- j. Items are (I (3, h, w), L (1, h, w), M (1, h, w)) float32 tensors. Without ``augment``
+    ``gray_jitter`` j scales the gray channel by 1 +- j and shifts it by +- j; ``depth_ramp`` r
+    adds a linear ramp of up to +-r (depth units) from the centre to each crop edge. Items are (I (3, h, w), L (1, h, w), M (1, h, w)) float32 tensors. Without ``augment``
     the crop is centred and nothing is flipped or dropped (validation).
     """
 
     def __init__(self, samples: Sequence[Sample], crop_hw: tuple[int, int], augment: bool,
                  gray_dropout: float = 0.0, seed: int = 0, scale_jitter: float = 0.0,
-                 gray_jitter: float = 0.0) -> None:
+                 gray_jitter: float = 0.0, depth_ramp: float = 0.0) -> None:
         if crop_hw[0] % 32 or crop_hw[1] % 32:
             raise StudioError("crop size must be a multiple of 32", field="crop_hw",
                               expected="multiples of 32", actual=crop_hw)
@@ -143,6 +198,7 @@ class QualityDataset(Dataset):
         self.gray_dropout = float(gray_dropout)
         self.scale_jitter = float(scale_jitter)
         self.gray_jitter = float(gray_jitter)
+        self.depth_ramp = float(depth_ramp)
         self.seed = seed
         self.epoch = 0
         self._objects: dict[int, np.ndarray] = {}
@@ -198,6 +254,10 @@ class QualityDataset(Dataset):
             if rng.random() < 0.5:
                 img, lab, msk = img[:, ::-1], lab[:, ::-1], msk[:, ::-1]
             img = img.copy()
+            if self.depth_ramp > 0:  # residual camera tilt: a random linear ramp in depth
+                gy, gx = np.linspace(-1, 1, ch, dtype=np.float32), np.linspace(-1, 1, cw, dtype=np.float32)
+                a, b = rng.uniform(-1, 1, 2) * self.depth_ramp
+                img[1] = np.clip(img[1] + a * gx[None, :] + b * gy[:, None], -DEPTH_CLIP, DEPTH_CLIP)
             if rng.random() < self.gray_dropout:
                 img[0] = 0.0
             elif self.gray_jitter > 0:  # contrast and brightness of the gray channel

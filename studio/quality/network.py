@@ -3,7 +3,8 @@
 Checkpoint (``torch.save`` of plain data, loadable with ``torch.load(path, weights_only=True)``)::
 
     {"format": "studio-quality-unet", "version": 1,
-     "meta":   {"model": UNetConfig.to_dict(), "train_px_per_mm": float, "training": {...}, ...},
+     "meta":   {"model": UNetConfig.to_dict(), "input_version": 2, "train_px_per_mm": float,
+                "training": {...}, ...},
      "state":  {parameter/buffer name: tensor (float16 for floating point)},
      "sha256": hex digest of meta (canonical JSON) and every tensor (name, dtype, shape, bytes)}
 
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import pickle
 import statistics
 import time
@@ -36,7 +38,7 @@ import torch.nn.functional as F
 
 from ..errors import StudioError
 from .base import QualityInputs
-from .dataset import network_input
+from .dataset import INPUT_VERSION, network_input
 from .unet import QualityUNet, UNetConfig
 
 __all__ = [
@@ -76,6 +78,7 @@ def save_checkpoint(path: str | Path, model: QualityUNet, meta: Mapping[str, Any
     """Write ``model`` with ``meta`` (JSON-able) as a checkpoint; floats stored as ``dtype``."""
     meta = dict(meta)
     meta["model"] = model.config.to_dict()
+    meta.setdefault("input_version", INPUT_VERSION)
     # JSON round trip: plain dict/list/str/number data only (tuples become lists, str subclasses
     # such as torch.__version__ become str), which is what weights_only loading accepts.
     meta = json.loads(json.dumps(meta))
@@ -148,6 +151,10 @@ def model_from_checkpoint(path: str | Path) -> tuple[QualityUNet, dict[str, Any]
         config = UNetConfig.from_dict(meta.get("model", {}))
     except StudioError as exc:
         raise exc.with_file(p) from exc
+    version = meta.get("input_version")
+    if version != INPUT_VERSION:
+        raise StudioError("checkpoint was trained on another input encoding", file=p,
+                          field="meta.input_version", expected=INPUT_VERSION, actual=version)
     model = QualityUNet(config)
     own = model.state_dict()
     missing, unexpected = sorted(set(own) - set(state)), sorted(set(state) - set(own))
@@ -257,8 +264,8 @@ def bench_inference(sizes: tuple[tuple[int, int], ...] = ((640, 480), (1280, 800
     """Median time (ms) of one network inference (pad, forward, crop) per (W, H) image size.
 
     Uses ``checkpoint`` (default: the shipped one; random weights if there is none, which time
-    the same). Returns {"checkpoint", "device", "threads", "repeats", "sizes": {"WxH":
-    {"median_ms", "min_ms", "times_ms"}}}.
+    the same). Returns {"checkpoint", "device", "threads", "repeats", "machine", "sizes": {"WxH":
+    {"median_ms", "min_ms", "times_ms"}}, "load_avg_1min"}.
     """
     if repeats < 1:
         raise StudioError("must be at least 1", field="repeats", actual=repeats)
@@ -271,9 +278,12 @@ def bench_inference(sizes: tuple[tuple[int, int], ...] = ((640, 480), (1280, 800
             raise StudioError("checkpoint file not found", file=path)
         net = NetworkQuality(QualityUNet())
         used = None
+    from ..benchmarks import machine_info
+
     rng = np.random.default_rng(0)
     out: dict[str, Any] = {"checkpoint": used, "device": str(net.device),
-                           "threads": torch.get_num_threads(), "repeats": repeats, "sizes": {}}
+                           "threads": torch.get_num_threads(), "repeats": repeats,
+                           "machine": machine_info(), "sizes": {}}
     for w, h in sizes:
         image = rng.uniform(-1, 1, (3, h, w)).astype(np.float32)
         net.predict_image(image)  # warm-up (allocations, kernel selection)
@@ -288,4 +298,8 @@ def bench_inference(sizes: tuple[tuple[int, int], ...] = ((640, 480), (1280, 800
             times.append((time.perf_counter() - t0) * 1e3)
         out["sizes"][f"{w}x{h}"] = {"median_ms": statistics.median(times), "min_ms": min(times),
                                     "times_ms": [round(t, 2) for t in times]}
+    try:  # other work on a shared machine slows every figure: record how busy it was
+        out["load_avg_1min"] = round(os.getloadavg()[0], 2)
+    except OSError:
+        pass
     return out

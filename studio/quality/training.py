@@ -40,7 +40,7 @@ from torch import Tensor, nn
 
 from ..errors import StudioError
 from ..scene_io import find_scenes
-from .dataset import QualityDataset, Sample, load_samples
+from .dataset import DEPTH_CLIP, INPUT_VERSION, QualityDataset, Sample, load_samples
 from .labels import LabelParams
 from .network import save_checkpoint
 from .unet import QualityUNet, UNetConfig
@@ -87,6 +87,8 @@ class TrainConfig:
     """Training crops are resampled by a random factor in [1/(1+s), 1+s] (scale robustness)."""
     gray_jitter: float = 0.2
     """Random contrast (1 +- j) and brightness (+- j) of the gray channel (units of [-1, 1])."""
+    depth_ramp: float = 0.3
+    """Random linear depth ramp, up to +- this (units of 0.1 m) at the crop edges (camera tilt)."""
     seed: int = 0
     """Seed of the split, the initial weights and the augmentation."""
     num_threads: int | None = None
@@ -121,6 +123,7 @@ class TrainConfig:
             ("gray_dropout", 0 <= self.gray_dropout <= 1, "0..1"),
             ("scale_jitter", 0 <= self.scale_jitter <= 1, "0..1"),
             ("gray_jitter", 0 <= self.gray_jitter <= 1, "0..1"),
+            ("depth_ramp", 0 <= self.depth_ramp <= DEPTH_CLIP, f"0..{DEPTH_CLIP}"),
         ]
         for name, ok, expected in checks:
             if not ok:
@@ -298,7 +301,7 @@ def train_on_samples(train_samples: Sequence[Sample], val_samples: Sequence[Samp
     per_rank = cfg.batch_size // info.world_size
     crop = cfg.crop_hw or _default_crop(list(train_samples) + list(val_samples))
     train_ds = QualityDataset(train_samples, crop, True, cfg.gray_dropout, cfg.seed,
-                              cfg.scale_jitter, cfg.gray_jitter)
+                              cfg.scale_jitter, cfg.gray_jitter, cfg.depth_ramp)
     val_ds = QualityDataset(val_samples, crop, False)
     steps_per_epoch = len(train_ds) // cfg.batch_size
     if steps_per_epoch < 1:
@@ -336,6 +339,7 @@ def train_on_samples(train_samples: Sequence[Sample], val_samples: Sequence[Samp
     train_px_per_mm = float(statistics.median(s.px_per_mm for s in train_samples))
     meta_base = {
         "train_px_per_mm": train_px_per_mm,
+        "input_version": INPUT_VERSION,
         "training": {
             "config": {k: v for k, v in cfg.to_dict().items() if k != "scenes"},
             "scene_sources": list(cfg.scenes),

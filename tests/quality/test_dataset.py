@@ -7,7 +7,8 @@ import pytest
 import torch
 
 from studio.errors import StudioError
-from studio.quality.dataset import DEPTH_CLIP, QualityDataset, make_sample, network_input
+from studio.quality.dataset import (DEPTH_CLIP, QualityDataset, make_sample, network_input,
+                                    reference_plane_depth)
 
 from .conftest import boxes_scene
 
@@ -33,13 +34,34 @@ class TestNetworkInput:
         x = network_input(None, depth, np.ones_like(depth, bool), np.zeros_like(depth))
         assert np.all(x[0] == 0)
 
-    def test_median_over_measured_pixels_only(self):
+    def test_reference_plane_from_measured_pixels_only(self):
         depth = np.full((2, 4), 1.0, np.float32)
         depth[0] = 0.5  # filled-in hole values must not move the median
         measured = np.ones_like(depth, bool)
         measured[0] = False
         x = network_input(None, depth, measured, np.zeros_like(depth))
         assert x[1, 1, 0] == pytest.approx(0.0) and x[1, 0, 0] == pytest.approx(3.0)
+
+    def test_tilted_floor_is_removed(self):
+        # A floor tilted by ~30 degrees (1/z affine in u, v) with a box 5 cm nearer than it:
+        # the depth channel is 0 on the floor and +0.5 on the box, not a ramp over the image.
+        h, w = 60, 80
+        v, u = np.mgrid[0:h, 0:w]
+        z_floor = 1.0 / (1.0 + 0.5 * (v / h) + 0.1 * (u / w))
+        depth = z_floor.astype(np.float32).copy()
+        depth[20:40, 30:50] -= 0.05
+        x = network_input(None, depth, np.ones_like(depth, bool), np.zeros_like(depth))
+        assert float(np.ptp(z_floor)) > 0.3  # the floor spans more than 30 cm of depth
+        floor = np.ones_like(depth, bool)
+        floor[18:42, 28:52] = False
+        np.testing.assert_allclose(x[1][floor], 0.0, atol=1e-3)
+        np.testing.assert_allclose(x[1][22:38, 32:48], 0.5, atol=1e-3)
+
+    def test_reference_plane_falls_back_to_median(self):
+        rng = np.random.default_rng(0)
+        depth = rng.uniform(0.5, 2.0, (40, 40)).astype(np.float32)  # no plane anywhere
+        ref = reference_plane_depth(depth, np.ones_like(depth, bool))
+        np.testing.assert_allclose(ref, np.median(depth), rtol=1e-6)
 
     def test_shape_mismatch(self):
         with pytest.raises(StudioError, match="share one"):
