@@ -176,14 +176,17 @@ class QualityDataset(Dataset):
     """Training view of samples: random crop to ``crop_hw`` (around a random object pixel), flips, gray dropout.
 
     ``scale_jitter`` s resamples the crop by a random factor in [1/(1+s), 1+s] (log-uniform);
-    ``gray_jitter`` j scales the gray channel by 1 +- j and shifts it by +- j; ``depth_ramp`` r
-    adds a linear ramp of up to +-r (depth units) from the centre to each crop edge. Items are (I (3, h, w), L (1, h, w), M (1, h, w)) float32 tensors. Without ``augment``
+    ``gray_jitter`` j scales the gray channel by 1 +- j and shifts it by +- j; ``height_scale``
+    h < 1 multiplies the depth channel (height above the reference plane) by a log-uniform factor
+    in [h, h^-0.25]; ``depth_ramp`` r adds a linear ramp of up to +-r (depth units) at the crop
+    edges and smooth bumps of up to +-r. Items are (I (3, h, w), L (1, h, w), M (1, h, w)) float32 tensors. Without ``augment``
     the crop is centred and nothing is flipped or dropped (validation).
     """
 
     def __init__(self, samples: Sequence[Sample], crop_hw: tuple[int, int], augment: bool,
                  gray_dropout: float = 0.0, seed: int = 0, scale_jitter: float = 0.0,
-                 gray_jitter: float = 0.0, depth_ramp: float = 0.0) -> None:
+                 gray_jitter: float = 0.0, depth_ramp: float = 0.0,
+                 height_scale: float = 1.0) -> None:
         if crop_hw[0] % 32 or crop_hw[1] % 32:
             raise StudioError("crop size must be a multiple of 32", field="crop_hw",
                               expected="multiples of 32", actual=crop_hw)
@@ -199,6 +202,7 @@ class QualityDataset(Dataset):
         self.scale_jitter = float(scale_jitter)
         self.gray_jitter = float(gray_jitter)
         self.depth_ramp = float(depth_ramp)
+        self.height_scale = float(height_scale)
         self.seed = seed
         self.epoch = 0
         self._objects: dict[int, np.ndarray] = {}
@@ -254,10 +258,16 @@ class QualityDataset(Dataset):
             if rng.random() < 0.5:
                 img, lab, msk = img[:, ::-1], lab[:, ::-1], msk[:, ::-1]
             img = img.copy()
-            if self.depth_ramp > 0:  # residual camera tilt: a random linear ramp in depth
+            if self.height_scale < 1:  # thinner or taller objects: the reference plane stays 0
+                lo = np.log(self.height_scale)
+                img[1] *= np.float32(np.exp(rng.uniform(lo, -0.25 * lo)))
+            if self.depth_ramp > 0:  # residual camera tilt and a warped floor (sensor distortion)
                 gy, gx = np.linspace(-1, 1, ch, dtype=np.float32), np.linspace(-1, 1, cw, dtype=np.float32)
                 a, b = rng.uniform(-1, 1, 2) * self.depth_ramp
-                img[1] = np.clip(img[1] + a * gx[None, :] + b * gy[:, None], -DEPTH_CLIP, DEPTH_CLIP)
+                bumps = rng.uniform(-1, 1, (4, 6)).astype(np.float32) * self.depth_ramp
+                warp = cv2.resize(bumps, (cw, ch), interpolation=cv2.INTER_CUBIC)
+                img[1] = img[1] + a * gx[None, :] + b * gy[:, None] + warp
+            img[1] = np.clip(img[1], -DEPTH_CLIP, DEPTH_CLIP)
             if rng.random() < self.gray_dropout:
                 img[0] = 0.0
             elif self.gray_jitter > 0:  # contrast and brightness of the gray channel

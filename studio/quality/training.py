@@ -87,8 +87,12 @@ class TrainConfig:
     """Training crops are resampled by a random factor in [1/(1+s), 1+s] (scale robustness)."""
     gray_jitter: float = 0.2
     """Random contrast (1 +- j) and brightness (+- j) of the gray channel (units of [-1, 1])."""
-    depth_ramp: float = 0.3
-    """Random linear depth ramp, up to +- this (units of 0.1 m) at the crop edges (camera tilt)."""
+    depth_ramp: float = 0.1
+    """Random linear depth ramp and smooth bumps, each up to +- this (units of 0.1 m): residual
+    camera tilt and floor warp after the reference plane is removed."""
+    height_scale: float = 0.3
+    """Heights above the reference plane are scaled by a random factor in [h, h^-0.25]: thin
+    objects (real ones are often 2-4 cm) as well as tall ones; 1 = off."""
     seed: int = 0
     """Seed of the split, the initial weights and the augmentation."""
     num_threads: int | None = None
@@ -124,6 +128,7 @@ class TrainConfig:
             ("scale_jitter", 0 <= self.scale_jitter <= 1, "0..1"),
             ("gray_jitter", 0 <= self.gray_jitter <= 1, "0..1"),
             ("depth_ramp", 0 <= self.depth_ramp <= DEPTH_CLIP, f"0..{DEPTH_CLIP}"),
+            ("height_scale", 0 < self.height_scale <= 1, "0 < h <= 1"),
         ]
         for name, ok, expected in checks:
             if not ok:
@@ -143,11 +148,11 @@ class TrainConfig:
 
 #: Named settings. "paper": Sec. IV-B as published. "cpu": sized to train a useful model on ~330
 #: synthetic 640x400 scenes in about an hour on two CPU cores: 320x192 crops (around objects) of
-#: the 640x400 frames, batch 8, 12 epochs (~450 steps), and AdamW at 1e-3 instead of SGD at 1e-4,
+#: the 640x400 frames, batch 8, 16 epochs (~590 steps), and AdamW at 1e-3 instead of SGD at 1e-4,
 #: which barely moves randomly initialised weights in that few steps.
 PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},
-    "cpu": {"epochs": 12, "batch_size": 8, "optimizer": "adamw", "lr": 1e-3, "lr_min": 1e-5,
+    "cpu": {"epochs": 16, "batch_size": 8, "optimizer": "adamw", "lr": 1e-3, "lr_min": 1e-5,
             "weight_decay": 1e-4, "size": (640, 400), "crop_hw": (192, 320)},
 }
 
@@ -301,7 +306,8 @@ def train_on_samples(train_samples: Sequence[Sample], val_samples: Sequence[Samp
     per_rank = cfg.batch_size // info.world_size
     crop = cfg.crop_hw or _default_crop(list(train_samples) + list(val_samples))
     train_ds = QualityDataset(train_samples, crop, True, cfg.gray_dropout, cfg.seed,
-                              cfg.scale_jitter, cfg.gray_jitter, cfg.depth_ramp)
+                              cfg.scale_jitter, cfg.gray_jitter, cfg.depth_ramp,
+                              cfg.height_scale)
     val_ds = QualityDataset(val_samples, crop, False)
     steps_per_epoch = len(train_ds) // cfg.batch_size
     if steps_per_epoch < 1:

@@ -159,6 +159,11 @@ class TestRefusal:
         torch.save(raw, p)
         self._expect(p, "unsupported checkpoint version")
 
+    def test_other_input_encoding(self, tmp_path):
+        # A valid, untampered checkpoint whose network expects another input encoding.
+        p = save_checkpoint(tmp_path / "v1in.pt", QualityUNet(TINY), {"input_version": 1})
+        self._expect(p, "another input encoding")
+
     def test_tampered_weight(self, ckpt, tmp_path):
         raw = torch.load(ckpt, weights_only=True)
         raw["state"]["head.weight"][0, 0, 0, 0] += 1.0
