@@ -108,3 +108,26 @@ class TestDataset:
             QualityDataset([sample], (50, 64), augment=False)
         with pytest.raises(StudioError, match="smaller than the training crop"):
             QualityDataset([sample], (160, 192), augment=False)
+
+    def test_height_scale_keeps_the_reference_plane(self, sample):
+        # No flips matter here: compare the multiset of values. Heights scale by one factor,
+        # the floor (0) stays 0.
+        base = QualityDataset([sample], (128, 160), augment=False)[0][0][1].numpy()
+        ds = QualityDataset([sample], (128, 160), augment=True, height_scale=0.3)
+        for epoch in range(5):
+            ds.set_epoch(epoch)
+            d = ds[0][0][1].numpy()
+            assert np.isclose(d, 0, atol=1e-3).sum() == np.isclose(base, 0, atol=1e-3).sum()
+            f = d.max() / base.max()
+            assert 0.3 - 1e-6 <= f <= 0.3 ** -0.25 + 1e-6
+            np.testing.assert_allclose(np.sort(d.ravel()), np.sort(base.ravel()) * f, atol=1e-4)
+
+    def test_depth_ramp_is_bounded(self):
+        flat = make_sample(boxes_scene(w=160, h=128, boxes=()))
+        ds = QualityDataset([flat], (128, 160), augment=True, depth_ramp=0.1)
+        assert np.all(ds.samples[0].image[1] == 0)
+        for epoch in range(5):
+            ds.set_epoch(epoch)
+            d = ds[0][0][1].numpy()
+            # ramps <= 0.1 along each axis (0.2 in a corner) plus bumps <= 0.1 (bicubic overshoot)
+            assert 0.01 < np.abs(d).max() <= 0.35
