@@ -179,14 +179,15 @@ class QualityDataset(Dataset):
     ``gray_jitter`` j scales the gray channel by 1 +- j and shifts it by +- j; ``height_scale``
     h < 1 multiplies the depth channel (height above the reference plane) by a log-uniform factor
     in [h, h^-0.25]; ``depth_ramp`` r adds a linear ramp of up to +-r (depth units) at the crop
-    edges and smooth bumps of up to +-r. Items are (I (3, h, w), L (1, h, w), M (1, h, w)) float32 tensors. Without ``augment``
+    edges and smooth bumps of up to +-r; ``gray_field`` g adds a smooth brightness field of up
+    to +-g to the gray channel. Items are (I (3, h, w), L (1, h, w), M (1, h, w)) float32 tensors. Without ``augment``
     the crop is centred and nothing is flipped or dropped (validation).
     """
 
     def __init__(self, samples: Sequence[Sample], crop_hw: tuple[int, int], augment: bool,
                  gray_dropout: float = 0.0, seed: int = 0, scale_jitter: float = 0.0,
                  gray_jitter: float = 0.0, depth_ramp: float = 0.0,
-                 height_scale: float = 1.0) -> None:
+                 height_scale: float = 1.0, gray_field: float = 0.0) -> None:
         if crop_hw[0] % 32 or crop_hw[1] % 32:
             raise StudioError("crop size must be a multiple of 32", field="crop_hw",
                               expected="multiples of 32", actual=crop_hw)
@@ -203,6 +204,7 @@ class QualityDataset(Dataset):
         self.gray_jitter = float(gray_jitter)
         self.depth_ramp = float(depth_ramp)
         self.height_scale = float(height_scale)
+        self.gray_field = float(gray_field)
         self.seed = seed
         self.epoch = 0
         self._objects: dict[int, np.ndarray] = {}
@@ -270,9 +272,14 @@ class QualityDataset(Dataset):
             img[1] = np.clip(img[1], -DEPTH_CLIP, DEPTH_CLIP)
             if rng.random() < self.gray_dropout:
                 img[0] = 0.0
-            elif self.gray_jitter > 0:  # contrast and brightness of the gray channel
-                a = 1.0 + rng.uniform(-1, 1) * self.gray_jitter
-                b = rng.uniform(-1, 1) * self.gray_jitter
-                img[0] = np.clip(a * img[0] + b, -1.0, 1.0)
+            else:
+                if self.gray_jitter > 0:  # contrast and brightness of the gray channel
+                    a = 1.0 + rng.uniform(-1, 1) * self.gray_jitter
+                    b = rng.uniform(-1, 1) * self.gray_jitter
+                    img[0] = a * img[0] + b
+                if self.gray_field > 0:  # uneven light, sheen: a smooth random brightness field
+                    bumps = rng.uniform(-1, 1, (3, 4)).astype(np.float32) * self.gray_field
+                    img[0] += cv2.resize(bumps, (cw, ch), interpolation=cv2.INTER_CUBIC)
+                img[0] = np.clip(img[0], -1.0, 1.0)
         return (torch.from_numpy(np.ascontiguousarray(img)), torch.from_numpy(np.ascontiguousarray(lab)),
                 torch.from_numpy(np.ascontiguousarray(msk)))

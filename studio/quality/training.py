@@ -87,6 +87,9 @@ class TrainConfig:
     """Training crops are resampled by a random factor in [1/(1+s), 1+s] (scale robustness)."""
     gray_jitter: float = 0.2
     """Random contrast (1 +- j) and brightness (+- j) of the gray channel (units of [-1, 1])."""
+    gray_field: float = 0.3
+    """A smooth random brightness field of up to +- this on the gray channel (uneven light,
+    sheen on a tote floor): brightness alone must not say "object"."""
     depth_ramp: float = 0.1
     """Random linear depth ramp and smooth bumps, each up to +- this (units of 0.1 m): residual
     camera tilt and floor warp after the reference plane is removed."""
@@ -127,6 +130,7 @@ class TrainConfig:
             ("gray_dropout", 0 <= self.gray_dropout <= 1, "0..1"),
             ("scale_jitter", 0 <= self.scale_jitter <= 1, "0..1"),
             ("gray_jitter", 0 <= self.gray_jitter <= 1, "0..1"),
+            ("gray_field", 0 <= self.gray_field <= 1, "0..1"),
             ("depth_ramp", 0 <= self.depth_ramp <= DEPTH_CLIP, f"0..{DEPTH_CLIP}"),
             ("height_scale", 0 < self.height_scale <= 1, "0 < h <= 1"),
         ]
@@ -307,7 +311,7 @@ def train_on_samples(train_samples: Sequence[Sample], val_samples: Sequence[Samp
     crop = cfg.crop_hw or _default_crop(list(train_samples) + list(val_samples))
     train_ds = QualityDataset(train_samples, crop, True, cfg.gray_dropout, cfg.seed,
                               cfg.scale_jitter, cfg.gray_jitter, cfg.depth_ramp,
-                              cfg.height_scale)
+                              cfg.height_scale, cfg.gray_field)
     val_ds = QualityDataset(val_samples, crop, False)
     steps_per_epoch = len(train_ds) // cfg.batch_size
     if steps_per_epoch < 1:
