@@ -1,0 +1,285 @@
+"""Network inputs and training samples (paper Sec. IV-A/B).
+
+The input image I = (S_Gray, S_Depth, S_Std), (3, H, W) float32, each channel scaled to about
+[-1, 1] (the model does no normalisation of its own):
+
+- gray:  2 * gray - 1 (gray in [0, 1]); depth-only scenes get 0, i.e. a constant mid-gray 0.5.
+  Training drops the gray channel to 0 for a fraction of samples so that the network learns to
+  work without colour.
+- depth: (z_ref - z) / ``DEPTH_SCALE_M``, clipped to +-``DEPTH_CLIP``; z the pre-processed (hole
+  filled) depth in metres, z_ref the depth of the image's dominant plane (the bin floor or the
+  ground around the bin; :func:`reference_plane_depth`). Nearer than the plane is positive. The
+  plane removes the camera's distance *and tilt*: in an oblique view (the ARC totes) the depth
+  of the floor itself changes by tens of cm across the image, which a median offset would
+  leave in and the network would read as height. Where no plane holds enough pixels, z_ref is
+  the median measured depth. The fixed scale keeps metric heights (10 cm = 1).
+- S_Std: 2 * S_Std - 1.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from typing import Sequence
+
+import cv2
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from ..errors import StudioError
+from ..geometry import GeometryParams, compute_geometry
+from ..preprocessing import PreprocessParams, preprocess_depth
+from ..scene_io import Scene, load_scene
+from .labels import LabelParams, make_labels
+
+__all__ = ["DEPTH_SCALE_M", "DEPTH_CLIP", "INPUT_VERSION", "reference_plane_depth",
+           "network_input", "Sample", "make_sample", "load_samples", "QualityDataset"]
+
+#: Depth channel: metres per unit.
+DEPTH_SCALE_M = 0.1
+#: Depth channel: clip to +- this (units), i.e. +-30 cm around the reference plane.
+DEPTH_CLIP = 3.0
+
+
+#: Version of the input encoding; stored in checkpoints, which must match it.
+INPUT_VERSION = 2
+
+
+def reference_plane_depth(depth_m: np.ndarray, measured: np.ndarray, tol_m: float = 0.01,
+                          iterations: int = 200, n_points: int = 4000,
+                          min_fraction: float = 0.1, seed: int = 0) -> np.ndarray:
+    """Depth (H, W) metres of the dominant plane: RANSAC on 1/z = a u + b v + c (a 3-D plane).
+
+    A plane n . X = d seen through a pinhole camera has 1/z affine in the pixel (u, v), so the
+    fit needs no intrinsics. Inliers are within ``tol_m`` in depth; the best of ``iterations``
+    three-pixel hypotheses on ``n_points`` sampled measured pixels is refined by least squares.
+    With fewer than ``min_fraction`` inliers the median measured depth is returned (flat).
+    """
+    h, w = depth_m.shape
+    z = depth_m.astype(np.float64)
+    valid = measured & np.isfinite(z) & (z > 0)
+    if not valid.any():
+        return np.full((h, w), float(np.median(z)), np.float32)
+    z_med = float(np.median(z[valid]))
+    rng = np.random.default_rng(seed)
+    idx = np.flatnonzero(valid)
+    pts = idx if idx.size <= n_points else rng.choice(idx, n_points, replace=False)
+    v, u = np.divmod(pts, w)
+    uu, vv = u / max(w, 1), v / max(h, 1)  # scaled to ~[0, 1]: well-conditioned systems
+    A = np.stack([uu, vv, np.ones_like(uu)], 1)
+    inv = 1.0 / z.ravel()[pts]
+    zs = z.ravel()[pts]
+    if pts.size < 3:
+        return np.full((h, w), z_med, np.float32)
+    pick = rng.integers(0, pts.size, (iterations, 3))
+    M, y = A[pick], inv[pick]
+    ok = np.abs(np.linalg.det(M)) > 1e-9
+    best, best_count = None, 0
+    if ok.any():
+        coef = np.linalg.solve(M[ok], y[ok][..., None])[..., 0]  # (k, 3)
+        pred = np.clip(coef @ A.T, 1e-3, None)  # 1/z of each hypothesis at the sample points
+        inl = np.abs(1.0 / pred - zs[None]) < tol_m
+        counts = inl.sum(1)
+        k = int(np.argmax(counts))
+        best_count = int(counts[k])
+        best = inl[k]
+    if best is None or best_count < min_fraction * pts.size:
+        return np.full((h, w), z_med, np.float32)
+    coef, *_ = np.linalg.lstsq(A[best], inv[best], rcond=None)
+    gu, gv = np.meshgrid(np.arange(w) / max(w, 1), np.arange(h) / max(h, 1))
+    plane_inv = coef[0] * gu + coef[1] * gv + coef[2]
+    return (1.0 / np.clip(plane_inv, 1.0 / (10.0 * z_med), None)).astype(np.float32)
+
+
+def network_input(gray: np.ndarray | None, depth_m: np.ndarray, measured: np.ndarray,
+                  s_std: np.ndarray) -> np.ndarray:
+    """I (3, H, W) float32 from gray (H, W) in [0, 1] or None, filled depth (m), measured mask, S_Std."""
+    if depth_m.ndim != 2 or s_std.shape != depth_m.shape or measured.shape != depth_m.shape:
+        raise StudioError("input maps must share one (H, W) shape", field="network_input",
+                          expected=depth_m.shape, actual=(s_std.shape, measured.shape))
+    if gray is not None and gray.shape != depth_m.shape:
+        raise StudioError("gray image and depth differ in size", field="gray",
+                          expected=depth_m.shape, actual=gray.shape)
+    z = depth_m.astype(np.float32)
+    z_ref = reference_plane_depth(z, measured)
+    d = np.clip((z_ref - z) / DEPTH_SCALE_M, -DEPTH_CLIP, DEPTH_CLIP)
+    g = np.zeros_like(z) if gray is None else 2.0 * gray.astype(np.float32) - 1.0
+    s = 2.0 * s_std.astype(np.float32) - 1.0
+    return np.stack([g, d, s]).astype(np.float32)
+
+
+@dataclass
+class Sample:
+    """One labelled scene: input I (3, H, W), label L (H, W), object mask M (H, W), float16/bool."""
+
+    name: str
+    image: np.ndarray
+    label: np.ndarray
+    mask: np.ndarray
+    px_per_mm: float
+    has_color: bool
+
+    def __post_init__(self) -> None:
+        h, w = self.label.shape
+        if self.image.shape != (3, h, w) or self.mask.shape != (h, w):
+            raise StudioError("sample arrays disagree in shape", field=self.name,
+                              expected=f"(3, {h}, {w}), ({h}, {w})",
+                              actual=(self.image.shape, self.mask.shape))
+
+
+def make_sample(scene: Scene, label_params: LabelParams = LabelParams(),
+                preprocess: PreprocessParams = PreprocessParams(),
+                geometry: GeometryParams = GeometryParams()) -> Sample:
+    """Pre-process, compute geometry and labels of a scene: a training :class:`Sample`."""
+    prep = preprocess_depth(scene.depth_m, preprocess)
+    geo = compute_geometry(prep.depth_m, scene.intrinsics, prep.working_depth_m, geometry)
+    labels = make_labels(scene, prep, geo, label_params)
+    image = network_input(scene.gray, prep.depth_m, prep.measured, geo.s_std)
+    return Sample(scene.name, image.astype(np.float16), labels.label.astype(np.float16),
+                  labels.object_mask, geo.px_per_mm, scene.color is not None)
+
+
+def _load_one(args: tuple[str, tuple[int, int] | None, LabelParams]) -> Sample:
+    """Worker: load a scene folder (resampled to ``size`` = (W, H) if given) and label it."""
+    path, size, params = args
+    scene = load_scene(path)
+    if size is not None:
+        scene = scene.resized(*size)
+    return make_sample(scene, params)
+
+
+def load_samples(paths: Sequence[str | os.PathLike[str]], size: tuple[int, int] | None = None,
+                 params: LabelParams = LabelParams(), workers: int = 1,
+                 progress: bool = False) -> list[Sample]:
+    """Samples for scene folders (in order), resampled to ``size`` = (W, H) when given."""
+    jobs = [(str(p), size, params) for p in paths]
+    if workers > 1 and len(jobs) > 1:
+        from multiprocessing import get_context
+
+        with get_context("spawn").Pool(workers) as pool:
+            it = pool.imap(_load_one, jobs, chunksize=4)
+            return list(_maybe_tqdm(it, len(jobs), progress, "labelling"))
+    return [_load_one(j) for j in _maybe_tqdm(jobs, len(jobs), progress, "labelling")]
+
+
+def _maybe_tqdm(it, total: int, enabled: bool, desc: str):
+    """Wrap an iterable in a tqdm bar when ``enabled``."""
+    if not enabled:
+        return it
+    from tqdm import tqdm
+
+    return tqdm(it, total=total, desc=desc, unit="scene", dynamic_ncols=True)
+
+
+class QualityDataset(Dataset):
+    """Training view of samples: random crop to ``crop_hw`` (around a random object pixel), flips, gray dropout.
+
+    ``scale_jitter`` s resamples the crop by a random factor in [1/(1+s), 1+s] (log-uniform);
+    ``gray_jitter`` j scales the gray channel by 1 +- j and shifts it by +- j; ``height_scale``
+    h < 1 multiplies the depth channel (height above the reference plane) by a log-uniform factor
+    in [h, h^-0.25]; ``depth_ramp`` r adds a linear ramp of up to +-r (depth units) at the crop
+    edges and smooth bumps of up to +-r; ``gray_field`` g adds a smooth brightness field of up
+    to +-g to the gray channel. Items are (I (3, h, w), L (1, h, w), M (1, h, w)) float32 tensors. Without ``augment``
+    the crop is centred and nothing is flipped or dropped (validation).
+    """
+
+    def __init__(self, samples: Sequence[Sample], crop_hw: tuple[int, int], augment: bool,
+                 gray_dropout: float = 0.0, seed: int = 0, scale_jitter: float = 0.0,
+                 gray_jitter: float = 0.0, depth_ramp: float = 0.0,
+                 height_scale: float = 1.0, gray_field: float = 0.0) -> None:
+        if crop_hw[0] % 32 or crop_hw[1] % 32:
+            raise StudioError("crop size must be a multiple of 32", field="crop_hw",
+                              expected="multiples of 32", actual=crop_hw)
+        for s in samples:
+            if s.label.shape[0] < crop_hw[0] or s.label.shape[1] < crop_hw[1]:
+                raise StudioError("scene smaller than the training crop", field=s.name,
+                                  expected=f">= {crop_hw[1]}x{crop_hw[0]}",
+                                  actual=f"{s.label.shape[1]}x{s.label.shape[0]}")
+        self.samples = list(samples)
+        self.crop_hw = crop_hw
+        self.augment = augment
+        self.gray_dropout = float(gray_dropout)
+        self.scale_jitter = float(scale_jitter)
+        self.gray_jitter = float(gray_jitter)
+        self.depth_ramp = float(depth_ramp)
+        self.height_scale = float(height_scale)
+        self.gray_field = float(gray_field)
+        self.seed = seed
+        self.epoch = 0
+        self._objects: dict[int, np.ndarray] = {}
+
+    def _object_pixels(self, index: int) -> np.ndarray:
+        """Flat indices of the sample's object pixels (cached)."""
+        if index not in self._objects:
+            self._objects[index] = np.flatnonzero(self.samples[index].mask)
+        return self._objects[index]
+
+    def set_epoch(self, epoch: int) -> None:
+        """Reseed the augmentation for ``epoch`` (reproducible across resumes)."""
+        self.epoch = int(epoch)
+
+    def __len__(self) -> int:
+        return len(self.samples)
+
+    def _window(self, index: int, rng: np.random.Generator | None) -> tuple[int, int, int, int]:
+        """(y0, x0, height, width) of the source window of item ``index``."""
+        s = self.samples[index]
+        h, w = s.label.shape
+        ch, cw = self.crop_hw
+        if rng is None:
+            return (h - ch) // 2, (w - cw) // 2, ch, cw
+        f = float(np.exp(rng.uniform(-1, 1) * np.log1p(self.scale_jitter)))  # output / source px
+        sh, sw = min(h, max(8, round(ch / f))), min(w, max(8, round(cw / f)))
+        obj = self._object_pixels(index)
+        if obj.size:  # a random object pixel lands at a random place in the window
+            py, px = divmod(int(obj[rng.integers(obj.size)]), w)
+            y0 = int(np.clip(py - rng.integers(0, sh), 0, h - sh))
+            x0 = int(np.clip(px - rng.integers(0, sw), 0, w - sw))
+        else:
+            y0, x0 = int(rng.integers(0, h - sh + 1)), int(rng.integers(0, w - sw + 1))
+        return y0, x0, sh, sw
+
+    def __getitem__(self, index: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        s = self.samples[index]
+        ch, cw = self.crop_hw
+        rng = np.random.default_rng((self.seed, self.epoch, index)) if self.augment else None
+        y0, x0, sh, sw = self._window(index, rng)
+        sl = (slice(y0, y0 + sh), slice(x0, x0 + sw))
+        img = s.image[:, sl[0], sl[1]].astype(np.float32)
+        lab = s.label[sl].astype(np.float32)
+        msk = s.mask[sl].astype(np.uint8)
+        if (sh, sw) != (ch, cw):  # scale jitter: resample the window to the crop size
+            img = np.stack([cv2.resize(c, (cw, ch), interpolation=cv2.INTER_LINEAR) for c in img])
+            lab = cv2.resize(lab, (cw, ch), interpolation=cv2.INTER_LINEAR)
+            msk = cv2.resize(msk, (cw, ch), interpolation=cv2.INTER_NEAREST)
+        lab, msk = lab[None], msk.astype(np.float32)[None]
+        if rng is not None:
+            if rng.random() < 0.5:
+                img, lab, msk = img[..., ::-1], lab[..., ::-1], msk[..., ::-1]
+            if rng.random() < 0.5:
+                img, lab, msk = img[:, ::-1], lab[:, ::-1], msk[:, ::-1]
+            img = img.copy()
+            if self.height_scale < 1:  # thinner or taller objects: the reference plane stays 0
+                lo = np.log(self.height_scale)
+                img[1] *= np.float32(np.exp(rng.uniform(lo, -0.25 * lo)))
+            if self.depth_ramp > 0:  # residual camera tilt and a warped floor (sensor distortion)
+                gy, gx = np.linspace(-1, 1, ch, dtype=np.float32), np.linspace(-1, 1, cw, dtype=np.float32)
+                a, b = rng.uniform(-1, 1, 2) * self.depth_ramp
+                bumps = rng.uniform(-1, 1, (4, 6)).astype(np.float32) * self.depth_ramp
+                warp = cv2.resize(bumps, (cw, ch), interpolation=cv2.INTER_CUBIC)
+                img[1] = img[1] + a * gx[None, :] + b * gy[:, None] + warp
+            img[1] = np.clip(img[1], -DEPTH_CLIP, DEPTH_CLIP)
+            if rng.random() < self.gray_dropout:
+                img[0] = 0.0
+            else:
+                if self.gray_jitter > 0:  # contrast and brightness of the gray channel
+                    a = 1.0 + rng.uniform(-1, 1) * self.gray_jitter
+                    b = rng.uniform(-1, 1) * self.gray_jitter
+                    img[0] = a * img[0] + b
+                if self.gray_field > 0:  # uneven light, sheen: a smooth random brightness field
+                    bumps = rng.uniform(-1, 1, (3, 4)).astype(np.float32) * self.gray_field
+                    img[0] += cv2.resize(bumps, (cw, ch), interpolation=cv2.INTER_CUBIC)
+                img[0] = np.clip(img[0], -1.0, 1.0)
+        return (torch.from_numpy(np.ascontiguousarray(img)), torch.from_numpy(np.ascontiguousarray(lab)),
+                torch.from_numpy(np.ascontiguousarray(msk)))
