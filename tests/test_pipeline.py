@@ -59,10 +59,12 @@ def test_detect_every_sample_scene():
         assert on_objects >= 0.8 * len(det.grasps), d.name
 
 
+@pytest.mark.parametrize("quality", ["analytic", "network"])
 @pytest.mark.parametrize("name", ["arc_test-image", "arc_input-0", "arc_input-1"])
-def test_arc_grasps_lie_on_objects_not_on_the_tote(real_scenes, name):
+def test_arc_grasps_lie_on_objects_not_on_the_tote(real_scenes, name, quality):
+    """Issue 2 and 4: >= 80 % of grasps on objects (> 1 cm off the empty tote), none on it."""
     d = next(p for p in real_scenes if p.name == name)
-    det = detect(d, quality="analytic")
+    det = detect(d, quality=quality)  # "network" needs the shipped checkpoint: fails without it
     sc = det.prepared.scene
     on_object = on_tote = 0
     for g in det.grasps:

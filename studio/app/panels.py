@@ -42,6 +42,7 @@ def status_markdown(scene: str, outcome: Outcome | None, update_ms: float | None
             latency = f" · edit to update {update_ms:.0f} ms"
         parts.append(f"**{len(det.grasps)} grasps** · matching {det.timings_ms['matching']:.0f} ms"
                      f"{latency} · {w}x{h} px · update #{updates}")
+        parts.extend(f"_{m}_" for m in outcome.prepared.messages if m.startswith("quality:"))
     if not warm:
         parts.append("_warming up: compiling matching kernels in the background..._")
     if error:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol, runtime_checkable
@@ -73,4 +75,14 @@ def get_quality_source(
         if name == "network":
             raise StudioError("no network checkpoint found", file=path, field="quality")
         return AnalyticQuality(), f"quality: analytic (no network checkpoint at {path})"
-    return NetworkQuality.load(path), f"quality: network ({path.name})"
+    st = path.stat()
+    return _cached_network(str(path.resolve()), st.st_mtime_ns, st.st_size), \
+        f"quality: network ({path.name})"
+
+
+@functools.lru_cache(maxsize=2)
+def _cached_network(path: str, mtime_ns: int, size: int) -> QualitySource:
+    """The network loaded from ``path`` once per file version (mtime and size are the key)."""
+    from .network import NetworkQuality
+
+    return NetworkQuality.load(path)
