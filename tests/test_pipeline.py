@@ -59,12 +59,13 @@ def test_detect_every_sample_scene():
         assert on_objects >= 0.8 * len(det.grasps), d.name
 
 
-@pytest.mark.parametrize("quality", ["analytic", "network"])
-@pytest.mark.parametrize("name", ["arc_test-image", "arc_input-0", "arc_input-1"])
-def test_arc_grasps_lie_on_objects_not_on_the_tote(real_scenes, name, quality):
-    """Issue 2 and 4: >= 80 % of grasps on objects (> 1 cm off the empty tote), none on it."""
-    d = next(p for p in real_scenes if p.name == name)
-    det = detect(d, quality=quality)  # "network" needs the shipped checkpoint: fails without it
+#: Grasps the analytic Q finds at least, per arc scene: arc_input-1 holds only a whisk, scissors,
+#: a narrow flashlight and a wine glass, where no cup of the library seals.
+ARC_MIN_GRASPS = {"arc_test-image": 5, "arc_input-0": 1, "arc_input-1": 0}
+
+
+def arc_counts(det) -> tuple[int, int]:
+    """(grasps on objects, grasps on the tote): depth differs from the empty tote by > 1 cm."""
     sc = det.prepared.scene
     on_object = on_tote = 0
     for g in det.grasps:
@@ -75,8 +76,40 @@ def test_arc_grasps_lie_on_objects_not_on_the_tote(real_scenes, name, quality):
                 on_object += 1
             else:
                 on_tote += 1
+    return on_object, on_tote
+
+
+@pytest.mark.parametrize("name", sorted(ARC_MIN_GRASPS))
+def test_arc_grasps_lie_on_objects_not_on_the_tote(real_scenes, name):
+    """Issue 2: >= 80 % of grasps on objects (> 1 cm off the empty tote), none on it."""
+    d = next(p for p in real_scenes if p.name == name)
+    det = detect(d, quality="analytic")
+    on_object, on_tote = arc_counts(det)
+    assert len(det.grasps) >= ARC_MIN_GRASPS[name]
     assert on_tote == 0, f"{on_tote} grasps on the tote rim or floor"
     assert on_object >= 0.8 * len(det.grasps)
+
+
+@pytest.mark.parametrize("name", sorted(ARC_MIN_GRASPS))
+def test_arc_network_never_grasps_the_tote(real_scenes, name):
+    """The shipped network with the empty-bin gate: no grasp on the tote (needs the checkpoint)."""
+    d = next(p for p in real_scenes if p.name == name)
+    det = detect(d, quality="network")
+    on_object, on_tote = arc_counts(det)
+    assert on_tote == 0 and on_object == len(det.grasps)
+
+
+@pytest.mark.xfail(strict=True, reason="known gap: the network, trained on synthetic bins only, "
+                   "finds few grasps on the real arc_* totes (README, Results)")
+def test_arc_network_finds_as_many_grasps_as_the_analytic_q(real_scenes):
+    """Issue 4's real-scene target: the network's grasps on objects reach the analytic minimum."""
+    short = {}
+    for d in real_scenes:
+        if d.name in ARC_MIN_GRASPS:
+            on_object, _ = arc_counts(detect(d, quality="network"))
+            if on_object < ARC_MIN_GRASPS[d.name]:
+                short[d.name] = on_object
+    assert not short, f"grasps on objects below the target: {short}"
 
 
 def test_detect_cli_writes_json_and_overlay(tmp_path, real_scenes):

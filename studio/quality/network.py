@@ -182,6 +182,14 @@ class InferenceParams:
     """Shortest side of the working image (pixels)."""
     max_upscale: float = 2.0
     """Largest enlargement of the scene image (factor)."""
+    background_gate: bool = True
+    """When the scene has ``background_depth.png`` (the empty bin), Q is 0 off the objects it
+    reveals (depth background subtraction, as the labels' mask M): the bin can then never be
+    graspable, whatever the network makes of an unfamiliar camera or bin. Beyond the paper."""
+    gate_threshold_m: float = 0.015
+    """Gate: object pixels are this much nearer than the empty bin (metres)."""
+    gate_margin_px: int = 5
+    """Gate: the empty-bin depth is min-filtered over this radius (pixels) against small shifts."""
 
 
 def _pad32(x: torch.Tensor) -> tuple[torch.Tensor, tuple[int, int]]:
@@ -256,7 +264,16 @@ class NetworkQuality:
         if q.shape != (h, w):
             q = cv2.resize(q, (w, h), interpolation=cv2.INTER_LINEAR)
         q = np.where(prep.large_holes, 0.0, np.clip(q, 0.0, 1.0))
+        if self.params.background_gate and scene.background_depth_m is not None:
+            q = q * self.foreground_gate(inputs)
         return q.astype(np.float32)
+
+    def foreground_gate(self, inputs: QualityInputs) -> np.ndarray:
+        """Object pixels (H, W) bool from depth background subtraction against the empty bin."""
+        from .analytic import foreground_from_background
+
+        return foreground_from_background(inputs.prep.depth_m, inputs.scene.background_depth_m,
+                                          self.params.gate_threshold_m, self.params.gate_margin_px)
 
 
 def bench_inference(sizes: tuple[tuple[int, int], ...] = ((640, 480), (1280, 800)),

@@ -86,6 +86,20 @@ class TestRoundTrip:
         q2 = net.predict(_inputs(boxes_scene(color=False)))
         assert q2.shape == sc.shape
 
+    def test_empty_bin_gate_zeroes_q_off_the_objects(self, ckpt):
+        sc = boxes_scene()  # box top rows 40:80, cols 30:90 at 0.9 m on a 1 m floor
+        gated = NetworkQuality.load(ckpt, device="cpu").predict(_inputs(sc))
+        raw = NetworkQuality.load(ckpt, device="cpu",
+                                  params=InferenceParams(background_gate=False)).predict(_inputs(sc))
+        floor = np.ones(sc.shape, bool)
+        floor[35:85, 25:95] = False
+        assert raw[floor].max() > 0 and np.all(gated[floor] == 0)
+        np.testing.assert_array_equal(gated[45:75, 35:85], raw[45:75, 35:85])
+        # Without an empty-bin image there is nothing to gate with: the network's Q as it is.
+        sc.background_depth_m = None
+        np.testing.assert_array_equal(
+            NetworkQuality.load(ckpt, device="cpu").predict(_inputs(sc)), raw)
+
     def test_working_scale_follows_training_scale(self, ckpt):
         net = NetworkQuality.load(ckpt, device="cpu")
         assert net.working_scale((480, 640), 0.8) == pytest.approx(0.5)
@@ -105,6 +119,9 @@ class TestRoundTrip:
         p = default_checkpoint()
         assert p.name == "quality_unet.pt" and p.parent.name == "data"
         assert p.parent.parent.name == "studio"
+        assert p.stat().st_size <= 50 * 2**20, "the shipped checkpoint must stay <= 50 MB"
+        net = NetworkQuality.load(p, device="cpu")  # shipped, and passes every check
+        assert net.train_px_per_mm and net.meta["training"]["n_train"] >= 100
 
 
 class TestRefusal:
