@@ -319,8 +319,24 @@ def _kernel(per_cup: bool) -> Callable:
             import torch._dynamo
 
             torch._dynamo.config.cache_size_limit = max(torch._dynamo.config.cache_size_limit, 64)
+            _no_duck_shapes()
             _compiled[per_cup] = torch.compile(fn, dynamic=True)
         return _compiled[per_cup]
+
+
+def _no_duck_shapes() -> None:
+    """Stop dynamo equating sizes that happen to coincide (view offsets, cup map sizes).
+
+    With duck shapes, the kernels compiled during warm-up carried guards such as "the storage
+    offsets of two views are equal", which real scenes break: the first edit after warm-up then
+    recompiled for 15-20 s. Without them one compiled graph per (cups, yaw-group) serves all.
+    """
+    try:
+        import torch.fx.experimental._config as fx_config
+
+        fx_config.use_duck_shape = False
+    except (ImportError, AttributeError):  # other torch versions: recompiles stay possible
+        pass
 
 
 def _run_update(per_cup: bool, *args) -> str:

@@ -222,3 +222,25 @@ def test_backend_override_is_per_thread():
     with pytest.raises(StudioError, match="unknown backend"):
         with backend_override("fast"):
             match_backend()
+
+
+def test_kernels_compiled_on_small_images_serve_real_scenes_without_recompiling():
+    """The dashboard's warm-up compiles on two tiny images; a real scene must not recompile.
+
+    With dynamo's duck shapes the warm-up kernels carried guards on view offsets that happened
+    to coincide, and the first edit after warm-up recompiled for 15-20 s.
+    """
+    from torch._dynamo.utils import counters
+
+    from studio.app.recompute import warm_up_steps
+
+    lib = [load_gripper(REPO / "footprints" / "linear-3cup.yaml")]
+    for step in warm_up_steps(lib, extra_arities=range(0)):  # mean and per-cup, 1-3 cups
+        step()
+    before = sum(counters["stats"].values()), dict(counters["frames"])
+    for (h, w), ppm in (((160, 256), 0.8), ((120, 200), 1.1)):
+        q, n = random_inputs(h, w, seed=w)
+        r = match_footprints(q, n, lib[0].footprints(), MatchParams(px_per_mm=ppm))
+        assert r.backend == "compiled"
+    assert (sum(counters["stats"].values()), dict(counters["frames"])) == before, \
+        "a real-sized scene recompiled the matching kernels"
