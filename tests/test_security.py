@@ -10,19 +10,15 @@ builtin ``eval``/``exec``/``compile``, unsafe YAML loading, ``torch.load`` witho
 from __future__ import annotations
 
 import ast
-import os
-import queue
-import re
 import socket
-import subprocess
-import sys
-import threading
 import time
 from pathlib import Path
+from urllib.parse import urlsplit
 
 import pytest
 
 from tests.conftest import REPO
+from tests.serving import ServeProcess
 
 PICKLE_MODULES = {"pickle", "cPickle", "_pickle", "dill", "cloudpickle", "shelve", "marshal",
                   "joblib"}
@@ -159,16 +155,6 @@ def test_package_source_has_no_unsafe_deserialisation_or_eval() -> None:
 # ----------------------------------------------------------------------------------------------
 # studio serve: where it listens
 
-URL_RE = re.compile(r"Suction Studio dashboard: http://\S+:(\d+)/")
-
-
-def _free_port() -> int:
-    """A TCP port that was free a moment ago."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def _listening(port: int) -> set[str]:
     """IPv4/IPv6 addresses with a listening TCP socket on ``port`` (from /proc/net/tcp*)."""
     out = set()
@@ -186,32 +172,10 @@ def _listening(port: int) -> set[str]:
     return out
 
 
-def _start_serve(scene: Path, lib: Path, extra: list[str]) -> tuple[subprocess.Popen, queue.Queue]:
-    """``studio serve`` in a subprocess; its output lines go to the returned queue."""
-    env = dict(os.environ, STUDIO_MATCH_BACKEND="eager",
-               PYTHONPATH=os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]))
-    proc = subprocess.Popen([sys.executable, "-m", "studio", "serve", str(scene), "--footprints",
-                             str(lib), "--max-side", "160", "--quality", "analytic",
-                             "--port", str(_free_port()), *extra],
-                            cwd=REPO, env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)
-    lines: queue.Queue[str] = queue.Queue()
-    threading.Thread(target=lambda: [lines.put(x) for x in proc.stdout], daemon=True).start()
-    return proc, lines
-
-
-def _port_of(proc: subprocess.Popen, lines: queue.Queue, seen: list[str]) -> int:
-    """Read output until the URL line; return its port."""
-    deadline = time.monotonic() + 90
-    while time.monotonic() < deadline and proc.poll() is None:
-        try:
-            seen.append(lines.get(timeout=0.5))
-        except queue.Empty:
-            continue
-        m = URL_RE.search(seen[-1])
-        if m:
-            return int(m.group(1))
-    pytest.fail("studio serve printed no URL:\n" + "".join(seen))
+def _start_serve(scene: Path, lib: Path, extra: list[str]) -> ServeProcess:
+    """``studio serve`` of one small scene with the analytic Q."""
+    return ServeProcess([str(scene), "--footprints", str(lib), "--max-side", "160",
+                         "--quality", "analytic", *extra])
 
 
 def test_serve_listens_on_loopback_by_default_and_warns_when_exposed(tmp_path: Path) -> None:
@@ -222,24 +186,15 @@ def test_serve_listens_on_loopback_by_default_and_warns_when_exposed(tmp_path: P
     procs = {"default": _start_serve(scene, default_library_dir(), []),
              "exposed": _start_serve(scene, default_library_dir(), ["--host", "0.0.0.0"])}
     try:
-        out: dict[str, list[str]] = {k: [] for k in procs}
-        ports = {k: _port_of(p, q, out[k]) for k, (p, q) in procs.items()}
+        ports = {k: urlsplit(p.wait_url(90)).port for k, p in procs.items()}
         addrs = {k: _listening(port) for k, port in ports.items()}
         time.sleep(0.5)
-        for k, (p, q) in procs.items():  # the rest of the start-up output
-            while not q.empty():
-                out[k].append(q.get())
+        out = {k: p.drain() for k, p in procs.items()}  # with the rest of the start-up output
         assert addrs["default"] == {"127.0.0.1"}, addrs
         assert addrs["exposed"] == {"0.0.0.0"}, addrs
         assert not any("warning" in line for line in out["default"]), out["default"]
         warning = [line for line in out["exposed"] if "warning: listening on 0.0.0.0" in line]
         assert warning and "upload files and overwrite footprint files" in warning[0]
     finally:
-        for p, _ in procs.values():
-            p.terminate()
-        for p, _ in procs.values():
-            try:
-                p.wait(10)
-            except subprocess.TimeoutExpired:  # pragma: no cover
-                p.kill()
-                p.wait(5)
+        for p in procs.values():
+            p.stop()

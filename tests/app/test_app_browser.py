@@ -10,13 +10,8 @@ Set STUDIO_DOCS_SCREENSHOT=1 to also write the screenshot to docs/dashboard.png.
 from __future__ import annotations
 
 import os
-import queue
 import re
 import shutil
-import socket
-import subprocess
-import sys
-import threading
 import time
 from pathlib import Path
 
@@ -26,79 +21,38 @@ import pytest
 
 from studio.app.demo_scene import write_demo_scene
 from studio.footprints import default_library_dir
+from tests import serving
 
 pytestmark = pytest.mark.browser
 
 REPO = Path(__file__).resolve().parents[2]
-CHROMIUM = Path(os.environ.get("STUDIO_CHROMIUM", "/usr/bin/chromium"))
-CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                 "--disable-component-update", "--disable-sync", "--no-first-run"]
 VIEWPORT = {"width": 1100, "height": 720}
-URL_RE = re.compile(r"Suction Studio dashboard: (http://\S+)")
 UPDATE_RE = re.compile(r"update #(\d+)")
-
-
-def _free_port() -> int:
-    """A TCP port that was free a moment ago on 127.0.0.1."""
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 @pytest.fixture(scope="module")
 def served(tmp_path_factory: pytest.TempPathFactory):
-    """``studio serve`` on a free port with a small scene; yields (url, output lines)."""
+    """``studio serve`` on a free port with a small scene; yields its URL."""
     root = tmp_path_factory.mktemp("served")
     scene = write_demo_scene(root / "scenes" / "demo-bin", 320, 240)
     lib = root / "footprints"
     shutil.copytree(default_library_dir(), lib)
-    env = dict(os.environ, STUDIO_MATCH_BACKEND="eager",
-               PYTHONPATH=os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]))
-    cmd = [sys.executable, "-m", "studio", "serve", str(scene), "--port", str(_free_port()),
-           "--footprints", str(lib), "--upload-dir", str(root / "uploads")]
-    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)
-    lines: queue.Queue[str] = queue.Queue()
-    seen: list[str] = []
-    threading.Thread(target=lambda: [lines.put(x) for x in proc.stdout], daemon=True).start()
-    url = None
-    deadline = time.monotonic() + 60
-    try:
-        while url is None and time.monotonic() < deadline and proc.poll() is None:
-            try:
-                line = lines.get(timeout=0.5)
-            except queue.Empty:
-                continue
-            seen.append(line)
-            m = URL_RE.search(line)
-            url = m.group(1) if m else None
-        assert url, "studio serve printed no URL:\n" + "".join(seen)
-        yield url, seen
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:  # pragma: no cover
-            proc.kill()
-            proc.wait(5)
+    with serving.served([str(scene), "--footprints", str(lib),
+                         "--upload-dir", str(root / "uploads")]) as url:
+        yield url
 
 
 @pytest.fixture(scope="module")
 def browser():
     """Headless Debian Chromium through playwright."""
-    from playwright.sync_api import sync_playwright
-
-    assert CHROMIUM.is_file(), f"{CHROMIUM} missing: .ci/run installs Debian's chromium"
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=CHROMIUM_ARGS)
+    with serving.chromium() as b:
         yield b
-        b.close()
 
 
 @pytest.fixture(scope="module")
 def page(served, browser):
     """One tab for the module: software WebGL compiles its shaders once (seconds) per tab."""
-    pg = open_dashboard(browser, served[0])
+    pg = open_dashboard(browser, served)
     yield pg
     pg.close()
 
@@ -125,7 +79,7 @@ def status_line(page) -> str:
 
 
 def test_page_connects_and_panels_are_there(served, page) -> None:
-    assert served[0].startswith("http://127.0.0.1:") and page.url == served[0]
+    assert served.startswith("http://127.0.0.1:") and page.url == served
     assert re.search(r"\d+ grasps · matching \d+ ms", status_line(page))
     for tab in ("Scene", "Gripper", "Grasps"):
         assert page.get_by_role("tab", name=tab).count() == 1

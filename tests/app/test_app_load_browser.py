@@ -8,24 +8,17 @@ server stays responsive. Times are printed per client. The scene is a small gene
 
 from __future__ import annotations
 
-import os
-import queue
 import shutil
-import subprocess
-import sys
-import threading
 import time
-from pathlib import Path
 
 import pytest
 
 from studio.app.demo_scene import write_demo_scene
 from studio.footprints import default_library_dir, load_gripper
-from tests.app.test_app_browser import CHROMIUM, CHROMIUM_ARGS, URL_RE, _free_port
+from tests import serving
 
 pytestmark = pytest.mark.browser
 
-REPO = Path(__file__).resolve().parents[2]
 CLIENTS = 4
 #: Smaller than the other browser tests: four pages render software WebGL at once on 2 cores.
 VIEWPORT = {"width": 760, "height": 480}
@@ -40,50 +33,18 @@ def served_small(tmp_path_factory: pytest.TempPathFactory):
     scene = write_demo_scene(root / "scenes" / "small-bin", 160, 120)
     lib = root / "footprints"
     shutil.copytree(default_library_dir(), lib)
-    env = dict(os.environ, STUDIO_MATCH_BACKEND="eager",
-               PYTHONPATH=os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]))
-    cmd = [sys.executable, "-m", "studio", "serve", str(scene), "--port", str(_free_port()),
-           "--footprints", str(lib), "--upload-dir", str(root / "uploads"), "--quality",
-           "analytic"]
-    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)
-    lines: queue.Queue[str] = queue.Queue()
-    threading.Thread(target=lambda: [lines.put(x) for x in proc.stdout], daemon=True).start()
-    seen: list[str] = []
-    url = None
-    deadline = time.monotonic() + 60
-    try:
-        while url is None and time.monotonic() < deadline and proc.poll() is None:
-            try:
-                seen.append(lines.get(timeout=0.5))
-            except queue.Empty:
-                continue
-            m = URL_RE.search(seen[-1])
-            url = m.group(1) if m else None
-        assert url, "studio serve printed no URL:\n" + "".join(seen)
-        yield url, lib, seen, lines
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:  # pragma: no cover
-            proc.kill()
-            proc.wait(5)
+    with serving.served([str(scene), "--footprints", str(lib), "--upload-dir",
+                         str(root / "uploads"), "--quality", "analytic"]) as url:
+        yield url, lib
 
 
 @pytest.fixture(scope="module")
 def browser():
     """Headless Chromium whose background pages are not throttled (all four are 'visible')."""
-    from playwright.sync_api import sync_playwright
-
-    assert CHROMIUM.is_file(), f"{CHROMIUM} missing: .ci/run installs Debian's chromium"
-    args = CHROMIUM_ARGS + ["--disable-background-timer-throttling",
-                            "--disable-renderer-backgrounding",
-                            "--disable-backgrounding-occluded-windows"]
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=args)
+    with serving.chromium(["--disable-background-timer-throttling",
+                           "--disable-renderer-backgrounding",
+                           "--disable-backgrounding-occluded-windows"]) as b:
         yield b
-        b.close()
 
 
 def _open(browser, url: str):
@@ -136,7 +97,7 @@ def _set_number(page, label: str, value: str) -> None:
 
 
 def test_four_clients_at_once(served_small, browser, capsys) -> None:
-    url, lib, _, _ = served_small
+    url, lib = served_small
     t0 = time.perf_counter()
     pages, connect_s = [], []
     for _ in range(CLIENTS):
