@@ -79,11 +79,24 @@ def arc_counts(det) -> tuple[int, int]:
     return on_object, on_tote
 
 
+@pytest.fixture(scope="module")
+def arc_detection(real_scenes):
+    """detect(arc scene ``name``, quality=...), each computed once for the module."""
+    cache = {}
+
+    def get(name: str, quality: str):
+        if (name, quality) not in cache:
+            d = next(p for p in real_scenes if p.name == name)
+            cache[name, quality] = detect(d, quality=quality)
+        return cache[name, quality]
+
+    return get
+
+
 @pytest.mark.parametrize("name", sorted(ARC_MIN_GRASPS))
-def test_arc_grasps_lie_on_objects_not_on_the_tote(real_scenes, name):
+def test_arc_grasps_lie_on_objects_not_on_the_tote(arc_detection, name):
     """Issue 2: >= 80 % of grasps on objects (> 1 cm off the empty tote), none on it."""
-    d = next(p for p in real_scenes if p.name == name)
-    det = detect(d, quality="analytic")
+    det = arc_detection(name, "analytic")
     on_object, on_tote = arc_counts(det)
     assert len(det.grasps) >= ARC_MIN_GRASPS[name]
     assert on_tote == 0, f"{on_tote} grasps on the tote rim or floor"
@@ -91,24 +104,22 @@ def test_arc_grasps_lie_on_objects_not_on_the_tote(real_scenes, name):
 
 
 @pytest.mark.parametrize("name", sorted(ARC_MIN_GRASPS))
-def test_arc_network_never_grasps_the_tote(real_scenes, name):
+def test_arc_network_never_grasps_the_tote(arc_detection, name):
     """The shipped network with the empty-bin gate: no grasp on the tote (needs the checkpoint)."""
-    d = next(p for p in real_scenes if p.name == name)
-    det = detect(d, quality="network")
+    det = arc_detection(name, "network")
     on_object, on_tote = arc_counts(det)
     assert on_tote == 0 and on_object == len(det.grasps)
 
 
 @pytest.mark.xfail(strict=True, reason="known gap: the network, trained on synthetic bins only, "
                    "finds few grasps on the real arc_* totes (README, Results)")
-def test_arc_network_finds_as_many_grasps_as_the_analytic_q(real_scenes):
+def test_arc_network_finds_as_many_grasps_as_the_analytic_q(arc_detection):
     """Issue 4's real-scene target: the network's grasps on objects reach the analytic minimum."""
     short = {}
-    for d in real_scenes:
-        if d.name in ARC_MIN_GRASPS:
-            on_object, _ = arc_counts(detect(d, quality="network"))
-            if on_object < ARC_MIN_GRASPS[d.name]:
-                short[d.name] = on_object
+    for name, least in ARC_MIN_GRASPS.items():
+        on_object, _ = arc_counts(arc_detection(name, "network"))
+        if on_object < least:
+            short[name] = on_object
     assert not short, f"grasps on objects below the target: {short}"
 
 
