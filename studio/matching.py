@@ -201,6 +201,14 @@ def _check_reach(channels: Sequence[Channel], shape: tuple[int, int]) -> int:
     return reach
 
 
+def _plan(quality: np.ndarray, normals: np.ndarray, footprints: Sequence[Footprint],
+          params: MatchParams) -> tuple[np.ndarray, np.ndarray, list[Channel], int]:
+    """Checked float32 Q and N, the channels to score, and their reach (pixels): both paths' start."""
+    q, n = _check_inputs(quality, normals)
+    channels = plan_channels(footprints, params, q.shape)
+    return q, n, channels, _check_reach(channels, q.shape)
+
+
 def _check_inputs(quality: np.ndarray, normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Validate shapes and values: Q (H, W) in [0, 1], N (H, W, 3) finite."""
     q = np.asarray(quality, dtype=np.float32)
@@ -380,10 +388,9 @@ def match_footprints(
 ) -> MatchResult:
     """Best footprint, yaw and score per pixel (the fast path; equal to :func:`match_reference`)."""
     t0 = time.perf_counter()
-    q, n = _check_inputs(quality, normals)
+    q, n, channels, reach = _plan(quality, normals, footprints, params)
     h, w = q.shape
-    channels = plan_channels(footprints, params, (h, w))
-    pad = _check_reach(channels, (h, w)) + 1
+    pad = reach + 1
     x = np.zeros((4, h + 2 * pad, w + 2 * pad), np.float32)
     x[0, pad : pad + h, pad : pad + w] = q
     x[1:, pad : pad + h, pad : pad + w] = np.moveaxis(n, -1, 0)
@@ -465,10 +472,8 @@ def match_reference(
 ) -> MatchResult:
     """The matching done the plain way: full kernel per channel, FFT correlation in float64."""
     t0 = time.perf_counter()
-    q, n = _check_inputs(quality, normals)
+    q, n, channels, reach = _plan(quality, normals, footprints, params)
     h, w = q.shape
-    channels = plan_channels(footprints, params, (h, w))
-    reach = _check_reach(channels, (h, w))
     size = (_fast_len(h + 2 * reach + 1), _fast_len(w + 2 * reach + 1))
     planes = torch.from_numpy(np.concatenate([q[None], np.moveaxis(n, -1, 0)]).astype(np.float64))
     qplane = planes[:1]
