@@ -37,6 +37,7 @@ import torch
 import torch.nn.functional as F
 
 from ..errors import StudioError
+from .analytic import ForegroundParams, foreground_from_background
 from .base import QualityInputs
 from .dataset import INPUT_VERSION, network_input
 from .unet import QualityUNet, UNetConfig
@@ -186,10 +187,8 @@ class InferenceParams:
     """When the scene has ``background_depth.png`` (the empty bin), Q is 0 off the objects it
     reveals (depth background subtraction, as the labels' mask M): the bin can then never be
     graspable, whatever the network makes of an unfamiliar camera or bin. Beyond the paper."""
-    gate_threshold_m: float = 0.015
-    """Gate: object pixels are this much nearer than the empty bin (metres)."""
-    gate_margin_px: int = 5
-    """Gate: the empty-bin depth is min-filtered over this radius (pixels) against small shifts."""
+    gate: ForegroundParams = ForegroundParams()
+    """Gate: the analytic Q's background subtraction (its threshold and margin)."""
 
 
 def _pad32(x: torch.Tensor) -> tuple[torch.Tensor, tuple[int, int]]:
@@ -270,10 +269,9 @@ class NetworkQuality:
 
     def foreground_gate(self, inputs: QualityInputs) -> np.ndarray:
         """Object pixels (H, W) bool from depth background subtraction against the empty bin."""
-        from .analytic import foreground_from_background
-
+        g = self.params.gate
         return foreground_from_background(inputs.prep.depth_m, inputs.scene.background_depth_m,
-                                          self.params.gate_threshold_m, self.params.gate_margin_px)
+                                          g.background_threshold_m, g.background_margin_px)
 
 
 def bench_inference(sizes: tuple[tuple[int, int], ...] = ((640, 480), (1280, 800)),
