@@ -65,7 +65,7 @@ def get_quality_source(
     if name == "analytic":
         return AnalyticQuality(), "quality: analytic (1 - S_Std on the foreground)"
     try:
-        from .network import NetworkQuality, default_checkpoint
+        from .network import default_checkpoint
     except ImportError as exc:  # network module not installed in this build
         if name == "network":
             raise StudioError(f"the quality network is unavailable: {exc}", field="quality") from exc
