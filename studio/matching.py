@@ -203,7 +203,7 @@ def _check_reach(channels: Sequence[Channel], shape: tuple[int, int]) -> int:
 
 def _plan(quality: np.ndarray, normals: np.ndarray, footprints: Sequence[Footprint],
           params: MatchParams) -> tuple[np.ndarray, np.ndarray, list[Channel], int]:
-    """Checked float32 Q and N, the channels to score, and their reach (pixels): both paths' start."""
+    """Both paths' first step: checked float32 Q and N, the channels, their reach (pixels)."""
     q, n = _check_inputs(quality, normals)
     channels = plan_channels(footprints, params, q.shape)
     return q, n, channels, _check_reach(channels, q.shape)

@@ -6,6 +6,7 @@ import contextlib
 import os
 import queue
 import re
+import shutil
 import socket
 import subprocess
 import sys
@@ -31,7 +32,7 @@ def free_port() -> int:
 
 
 class ServeProcess:
-    """``python -m studio serve ARGS --port <free>`` (eager matching); its output lines in a queue."""
+    """``python -m studio serve ARGS --port <free>``, eager matching; output lines in a queue."""
 
     def __init__(self, args: Sequence[str]) -> None:
         env = dict(os.environ, STUDIO_MATCH_BACKEND="eager",
@@ -94,3 +95,18 @@ def chromium(extra_args: Sequence[str] = ()) -> Iterator[object]:
                               args=[*CHROMIUM_ARGS, *extra_args])
         yield b
         b.close()
+
+
+@contextlib.contextmanager
+def served_demo(root: Path, name: str, size_wh: tuple[int, int],
+                extra: Sequence[str] = ()) -> Iterator[tuple[str, Path]]:
+    """Serve a generated bin of ``size_wh`` with a copy of the shipped library: (url, library)."""
+    from studio.app.demo_scene import write_demo_scene
+    from studio.footprints import default_library_dir
+
+    scene = write_demo_scene(root / "scenes" / name, *size_wh)
+    lib = root / "footprints"
+    shutil.copytree(default_library_dir(), lib)
+    with served([str(scene), "--footprints", str(lib), "--upload-dir", str(root / "uploads"),
+                 *extra]) as url:
+        yield url, lib

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import os
 import re
-import shutil
 import time
 from pathlib import Path
 
@@ -19,8 +18,6 @@ import cv2
 import numpy as np
 import pytest
 
-from studio.app.demo_scene import write_demo_scene
-from studio.footprints import default_library_dir
 from tests import serving
 
 pytestmark = pytest.mark.browser
@@ -34,11 +31,7 @@ UPDATE_RE = re.compile(r"update #(\d+)")
 def served(tmp_path_factory: pytest.TempPathFactory):
     """``studio serve`` on a free port with a small scene; yields its URL."""
     root = tmp_path_factory.mktemp("served")
-    scene = write_demo_scene(root / "scenes" / "demo-bin", 320, 240)
-    lib = root / "footprints"
-    shutil.copytree(default_library_dir(), lib)
-    with serving.served([str(scene), "--footprints", str(lib),
-                         "--upload-dir", str(root / "uploads")]) as url:
+    with serving.served_demo(root, "demo-bin", (320, 240)) as (url, _):
         yield url
 
 

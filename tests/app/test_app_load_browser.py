@@ -8,13 +8,11 @@ server stays responsive. Times are printed per client. The scene is a small gene
 
 from __future__ import annotations
 
-import shutil
 import time
 
 import pytest
 
-from studio.app.demo_scene import write_demo_scene
-from studio.footprints import default_library_dir, load_gripper
+from studio.footprints import load_gripper
 from tests import serving
 
 pytestmark = pytest.mark.browser
@@ -29,13 +27,9 @@ UPDATE_JS = "() => { const m = /update #(\\d+)/.exec(document.body.innerText); "
 @pytest.fixture(scope="module")
 def served_small(tmp_path_factory: pytest.TempPathFactory):
     """``studio serve`` on a free port with a 160x120 bin; yields (url, footprint folder)."""
-    root = tmp_path_factory.mktemp("load")
-    scene = write_demo_scene(root / "scenes" / "small-bin", 160, 120)
-    lib = root / "footprints"
-    shutil.copytree(default_library_dir(), lib)
-    with serving.served([str(scene), "--footprints", str(lib), "--upload-dir",
-                         str(root / "uploads"), "--quality", "analytic"]) as url:
-        yield url, lib
+    with serving.served_demo(tmp_path_factory.mktemp("load"), "small-bin", (160, 120),
+                             ["--quality", "analytic"]) as served:
+        yield served
 
 
 @pytest.fixture(scope="module")
