@@ -44,7 +44,7 @@ class StudioError(ValueError):
     ) -> None:
         self.problem = problem
         self.file = Path(file) if file is not None else None
-        self.field = field
+        self.field = None if field is None else str(field)  # YAML keys may be ints, None, ...
         self.expected = expected
         self.actual = actual
         super().__init__(self._format())

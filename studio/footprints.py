@@ -584,9 +584,13 @@ def gripper_to_dict(g: Gripper) -> dict[str, Any]:
 
 
 def _clean(v: float) -> float | int:
-    """Round-trip friendly number: ints stay ints, floats rounded to 1 um."""
-    r = round(float(v), 3)
-    return int(r) if r == int(r) else r
+    """Exactly round-tripping number for YAML: whole numbers as ints, other floats unrounded.
+
+    (Rounding to 1 um here lost what the parser had accepted: a 0.3125 mm radius came back
+    as 0.312, a 0.0625 degree symmetry as 0.062 or 0.)
+    """
+    r = float(v)
+    return int(r) if r.is_integer() else r
 
 
 class _FlowDumper(yaml.SafeDumper):

@@ -325,3 +325,28 @@ def test_python_tags_are_never_constructed(tmp_path, text, monkeypatch):
                                           r"constructor for the tag .*python"):
         load_gripper(f)
     assert not (tmp_path / "pwned").exists()
+
+
+@pytest.mark.parametrize("field, value", [(("cups", 0, "radius"), 0.3125),
+                                          (("cups", 1, "x"), 30.0004),
+                                          (("symmetry_deg",), 0.0625)])
+def test_saved_yaml_keeps_every_accepted_value_exactly(field, value):
+    """Found by the fuzz test: saving rounded to 1 um / 0.001 degree and changed the gripper."""
+    data = {"name": "g", "units": "mm", "symmetry_deg": 180,
+            "cups": [{"id": "a", "x": -30, "y": 0, "radius": 10},
+                     {"id": "b", "x": 30, "y": 0, "radius": 10}],
+            "activation_groups": {"all": ["a", "b"]}}
+    node = data
+    for key in field[:-1]:
+        node = node[key]
+    node[field[-1]] = value
+    g = parse_gripper(data, "g.yaml")
+    assert parse_gripper(yaml.safe_load(dump_gripper_yaml(g))).same_as(g)
+
+
+def test_non_text_yaml_key_is_a_clear_error(tmp_path):
+    """Found by the fuzz test: an int key (`1:`) broke the error message itself (TypeError)."""
+    p = tmp_path / "int-key.yaml"
+    p.write_text("1:\n")
+    with pytest.raises(StudioError, match=r"int-key\.yaml: 1: unknown key"):
+        load_gripper(p)
