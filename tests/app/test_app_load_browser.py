@@ -120,13 +120,15 @@ def test_four_clients_at_once(served_small, browser, capsys) -> None:
         xs = {p.get_by_label("Cup x (mm)").input_value() for p in pages}
         assert len(radii) == 1 and radii <= {"17", "19"} and xs == {"-55"}, (radii, xs)
         pages[3].get_by_text("Save to library", exact=True).click(force=True)
-        saved = lib / "linear-3cup.yaml"
+        saved, bak = lib / "linear-3cup.yaml", lib / "linear-3cup.yaml.bak"
         deadline = time.monotonic() + 15
-        while time.monotonic() < deadline and not (lib / "linear-3cup.yaml.bak").exists():
+        # the backup lands first, the new file after it: wait until the file differs from it
+        while time.monotonic() < deadline and not (
+                bak.exists() and saved.read_bytes() != bak.read_bytes()):
             time.sleep(0.1)
         cup = load_gripper(saved).cup("a")
         assert cup.radius_mm == float(radii.pop()) and cup.x_mm == -55.0  # file == every page
-        load_gripper(lib / "linear-3cup.yaml.bak")
+        load_gripper(bak)
 
         # 3. still responsive: an edit from the last page reaches all pages
         _set_number(pages[3], "Cup radius (mm)", "12")
