@@ -30,6 +30,8 @@ __all__ = [
     "Gripper",
     "Footprint",
     "RasterCup",
+    "PlacedCup",
+    "place_cups",
     "UNITS_TO_MM",
     "parse_gripper",
     "load_gripper",
@@ -764,6 +766,44 @@ def rasterise_cup(cup: Cup, px_per_mm: float, yaw_rad: float = 0.0) -> RasterCup
         raise StudioError("cup too large at this scale", field=f"cup {cup.id}",
                           expected=f"<= {MAX_KERNEL_PX} px", actual=f"{max(mask.shape)} px")
     return RasterCup(mask, dy, dx, key)
+
+
+@dataclass(frozen=True, eq=False)
+class PlacedCup:
+    """One cup of a footprint placed in an image: its contact pixels, clipped to the image."""
+
+    cup: Cup
+    rows: np.ndarray
+    """Image rows v of the contact pixels inside the image (int)."""
+    cols: np.ndarray
+    """Image columns u of the contact pixels inside the image (int)."""
+    centre: tuple[int, int]
+    """(u, v) of the cup centre (may lie outside the image)."""
+    area_px: int
+    """Contact pixels of the cup, inside the image or not."""
+    radius_px: int
+    """Half side of the cup's mask (pixels): its radius for a circle."""
+
+    @property
+    def inside(self) -> float:
+        """Share of the contact pixels that lie inside the image (0..1)."""
+        return len(self.rows) / self.area_px
+
+
+def place_cups(cups: Iterable[Cup], px_per_mm: float, yaw_deg: float, v: int, u: int,
+               shape: tuple[int, int]) -> list[PlacedCup]:
+    """Contact pixels of each cup with the tool origin at pixel (v, u) and the footprint turned
+    by ``yaw_deg`` (image frame), clipped to an image of ``shape`` (H, W)."""
+    h, w = shape[:2]
+    out = []
+    for cup in cups:
+        rc = rasterise_cup(cup, px_per_mm, math.radians(yaw_deg))
+        hy, hx = rc.half
+        ys, xs = np.nonzero(rc.mask)
+        ys, xs = ys - hy + v + rc.dy, xs - hx + u + rc.dx
+        ok = (ys >= 0) & (ys < h) & (xs >= 0) & (xs < w)
+        out.append(PlacedCup(cup, ys[ok], xs[ok], (u + rc.dx, v + rc.dy), rc.area_px, max(hy, hx)))
+    return out
 
 
 def footprint_kernel(

@@ -38,7 +38,7 @@ import numpy as np
 import torch
 
 from .errors import StudioError
-from .footprints import Footprint, RasterCup, footprint_kernel, rasterise_cup
+from .footprints import Footprint, RasterCup, footprint_kernel, place_cups, rasterise_cup
 
 __all__ = [
     "MatchParams",
@@ -49,7 +49,9 @@ __all__ = [
     "plan_channels",
     "match_footprints",
     "match_reference",
-    "evaluate_channel_at",
+    "CupTerms",
+    "ScoreTerms",
+    "score_terms",
     "match_backend",
     "backend_override",
 ]
@@ -528,38 +530,73 @@ def _fast_len(n: int) -> int:
 # inspection
 
 
-def evaluate_channel_at(
+@dataclass(frozen=True)
+class CupTerms:
+    """The quality under one cup of a footprint placed at a pixel."""
+
+    id: str
+    pixel: tuple[int, int]
+    """(u, v) of the cup centre."""
+    radius_px: int
+    quality: float
+    """Mean Q under the cup (pixels outside the image count as 0)."""
+    inside: float
+    """Share of the cup's contact pixels inside the image (0..1)."""
+
+
+@dataclass(frozen=True)
+class ScoreTerms:
+    """Every term of the score of one footprint at one yaw and pixel (matching's formula)."""
+
+    weight: float
+    """Footprint preference w_f."""
+    mean_quality: float
+    """Mean Q under all active cups."""
+    a: float
+    """A: the mean quality, or in per-cup mode the worst cup's mean quality."""
+    f_std: float
+    """Spread of the normals under the footprint, sqrt(1 - |mean normal|^2) (0..1)."""
+    penalty: float
+    """Edge-wrapping penalty g(F_Std) (0..1]."""
+    mean_normal: tuple[float, float, float]
+    """Mean of the normals under the footprint (camera frame, not normalised)."""
+    cups: tuple[CupTerms, ...]
+
+    @property
+    def score(self) -> float:
+        """O_Q of this channel: w_f * A * g(F_Std)."""
+        return self.weight * self.a * self.penalty
+
+    @property
+    def score_no_penalty(self) -> float:
+        """The score without the edge-wrapping penalty: w_f * A."""
+        return self.weight * self.a
+
+    def to_dict(self) -> dict[str, float]:
+        """The scalar terms, JSON-ready."""
+        return {"weight": self.weight, "a": self.a, "mean_quality": self.mean_quality,
+                "f_std": self.f_std, "penalty": self.penalty}
+
+
+def score_terms(
     quality: np.ndarray, normals: np.ndarray, footprint: Footprint, params: MatchParams,
     yaw_deg: float, v: int, u: int, weight: float = 1.0,
-) -> dict:
-    """Every term of the score of one footprint at one yaw and pixel (for the grasp inspector).
-
-    Returns mean quality A, per-cup mean quality and pixel position, mean normal, F_Std, the
-    penalty g, the score with and without the penalty. Pixels outside the image count as 0.
-    """
-    h, w = quality.shape
-    yaw = math.radians(yaw_deg)
+) -> ScoreTerms:
+    """Every term of the score of ``footprint`` at ``yaw_deg`` and pixel (v, u), by the matching's
+    own formula (pixels outside the image count as Q = 0, N = 0)."""
+    placed = place_cups(footprint.cups, params.px_per_mm, yaw_deg, v, u, quality.shape)
     cups = []
-    q_sum = 0.0
-    n_sum = np.zeros(3)
-    area = 0
-    for cup in footprint.cups:
-        rc = rasterise_cup(cup, params.px_per_mm, yaw)
-        hy, hx = rc.half
-        ys, xs = np.nonzero(rc.mask)
-        ys, xs = ys - hy + v + rc.dy, xs - hx + u + rc.dx
-        inside = (ys >= 0) & (ys < h) & (xs >= 0) & (xs < w)
-        qv = float(quality[ys[inside], xs[inside]].sum())
-        nv = normals[ys[inside], xs[inside]].sum(0).astype(np.float64)
-        cups.append({"id": cup.id, "pixel": [u + rc.dx, v + rc.dy], "radius_px": max(hy, hx),
-                     "quality": qv / rc.area_px, "inside": float(inside.mean())})
+    q_sum, n_sum, area = 0.0, np.zeros(3), 0
+    for pc in placed:
+        qv = float(quality[pc.rows, pc.cols].sum())
+        n_sum += normals[pc.rows, pc.cols].sum(0).astype(np.float64)
+        cups.append(CupTerms(pc.cup.id, pc.centre, pc.radius_px, qv / pc.area_px, pc.inside))
         q_sum += qv
-        n_sum += nv
-        area += rc.area_px
+        area += pc.area_px
     mean_q = q_sum / area
-    a = min(c["quality"] for c in cups) if params.per_cup else mean_q
+    a = min(c.quality for c in cups) if params.per_cup else mean_q
     m = n_sum / area
     f_std = math.sqrt(max(0.0, 1.0 - float(m @ m)))
     g = 1.0 / (1.0 + f_std * f_std * params.inv_sigma2)
-    return {"mean_quality": mean_q, "a": a, "cups": cups, "mean_normal": m.tolist(),
-            "f_std": f_std, "penalty": g, "score": weight * a * g, "score_no_penalty": weight * a}
+    return ScoreTerms(float(weight), mean_q, a, f_std, g, (float(m[0]), float(m[1]), float(m[2])),
+                      tuple(cups))

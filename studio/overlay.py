@@ -10,7 +10,7 @@ from typing import Sequence
 import cv2
 import numpy as np
 
-from .footprints import Footprint, rasterise_cup
+from .footprints import place_cups
 from .poses import Grasp
 
 __all__ = ["heatmap", "base_image", "draw_grasps", "score_color"]
@@ -44,28 +44,23 @@ def base_image(color: np.ndarray | None, depth_m: np.ndarray) -> np.ndarray:
 def draw_grasps(
     image: np.ndarray,
     grasps: Sequence[Grasp],
-    footprints: dict[str, Footprint],
     px_per_mm: float,
     *,
     alpha: float = 0.55,
     labels: bool = True,
 ) -> np.ndarray:
-    """Draw each grasp's active cups at their pixels (filled, score colour), axis and rank."""
+    """Draw each grasp's active cups at their pixels (filled, score colour), axis and rank.
+
+    Grasps without a footprint (read from JSON) get their axis and rank only.
+    """
     out = image.copy()
     layer = image.copy()
     for g in grasps:
-        fp = footprints.get(f"{g.gripper}/{g.activation_group}")
-        col = score_color(g.score)
-        u, v = g.pixel
-        if fp is not None:
-            yaw = math.radians(g.yaw_deg)
-            for cup in fp.cups:
-                rc = rasterise_cup(cup, px_per_mm, yaw)
-                hy, hx = rc.half
-                ys, xs = np.nonzero(rc.mask)
-                ys, xs = ys - hy + v + rc.dy, xs - hx + u + rc.dx
-                ok = (ys >= 0) & (ys < out.shape[0]) & (xs >= 0) & (xs < out.shape[1])
-                layer[ys[ok], xs[ok]] = col
+        if g.footprint is not None:
+            col = score_color(g.score)
+            for pc in place_cups(g.footprint.cups, px_per_mm, g.yaw_deg, g.pixel[1], g.pixel[0],
+                                 out.shape):
+                layer[pc.rows, pc.cols] = col
     out = cv2.addWeighted(layer, alpha, out, 1 - alpha, 0)
     for rank, g in enumerate(grasps, start=1):
         u, v = g.pixel

@@ -8,15 +8,15 @@ Camera frame = OpenCV (x right, y down, z forward), metres. Tool frame: z = appr
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
-from typing import Any, Sequence
+from dataclasses import dataclass, field, fields
+from typing import Any
 
 import cv2
 import numpy as np
 
 from .errors import StudioError
 from .footprints import Footprint, cup_offset_px
-from .matching import MatchResult
+from .matching import MatchResult, ScoreTerms, score_terms
 
 __all__ = [
     "PoseParams",
@@ -63,7 +63,7 @@ class PoseParams:
 
 @dataclass
 class Grasp:
-    """One grasp (DESIGN.md 'Grasp output'): pose in the camera frame plus what to activate."""
+    """One grasp: pose in the camera frame, what to activate, and the match that chose it."""
 
     position: list[float]
     """Tool origin P(u, v) in the camera frame (metres)."""
@@ -84,15 +84,32 @@ class Grasp:
     """Graspable-area label the grasp was chosen from."""
     cup_pixels: list[list[int]] = field(default_factory=list)
     """(u, v) of each active cup centre, in the order of ``cups``."""
+    footprint: Footprint | None = field(default=None, repr=False, compare=False)
+    """The matched footprint (gripper + activation group); None for a grasp read from JSON."""
+    footprint_index: int = -1
+    """Index of ``footprint`` in the matching's footprint list."""
+    channel: int = -1
+    """Index of the matching channel (footprint, yaw) that won at the pixel."""
+    terms: ScoreTerms | None = field(default=None, repr=False, compare=False)
+    """Every term of ``score`` (A, F_Std, penalty, weight, Q under each cup)."""
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready mapping."""
-        return asdict(self)
+        """JSON-ready mapping: the documented grasp keys plus ``score_terms``."""
+        out = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in _NOT_IN_JSON}
+        out = {k: (list(v) if isinstance(v, (list, tuple)) else v) for k, v in out.items()}
+        out["cup_pixels"] = [list(map(int, p)) for p in self.cup_pixels]
+        if self.terms is not None:
+            out["score_terms"] = self.terms.to_dict()
+        return out
 
     @property
     def rotation(self) -> np.ndarray:
         """3x3 rotation of the tool frame in the camera frame."""
         return quaternion_to_rotation(np.asarray(self.quaternion))
+
+
+#: Grasp fields that only mean something inside one run (objects, indices into its tables).
+_NOT_IN_JSON = frozenset({"footprint", "footprint_index", "channel", "terms"})
 
 
 _STEP_K = 3
@@ -255,10 +272,11 @@ def grasps_from_matches(
 
 def _grasp_at(match: MatchResult, quality: np.ndarray, points_m: np.ndarray, normals: np.ndarray,
               v: int, u: int, cluster: int) -> Grasp:
-    """The grasp of the best channel at pixel (v, u)."""
+    """The grasp of the best channel at pixel (v, u), with its footprint and score terms."""
     px_per_mm = match.params.px_per_mm
-    fp: Footprint = match.footprints[int(match.o_type[v, u])]
-    yaw = match.yaw_deg_at(v, u)
+    ch = match.channel_at(v, u)
+    fp: Footprint = match.footprints[ch.footprint]
+    yaw = ch.yaw_deg
     cup_px = []
     for c in fp.cups:
         dy, dx = cup_offset_px(c, px_per_mm, math.radians(yaw))
@@ -275,6 +293,10 @@ def _grasp_at(match: MatchResult, quality: np.ndarray, points_m: np.ndarray, nor
         quality=float(quality[v, u]),
         cluster=int(cluster),
         cup_pixels=cup_px,
+        footprint=fp,
+        footprint_index=int(ch.footprint),
+        channel=int(ch.index),
+        terms=score_terms(quality, normals, fp, match.params, yaw, v, u, ch.weight),
     )
 
 
@@ -291,8 +313,3 @@ def grasps_top_pixels(
     idx = idx[np.argsort(-o[idx], kind="stable")]
     w = match.o_q.shape[1]
     return [_grasp_at(match, quality, points_m, normals, int(i // w), int(i % w), -1) for i in idx]
-
-
-def grasps_to_json(grasps: Sequence[Grasp]) -> list[dict[str, Any]]:
-    """The grasp list as written by ``studio detect`` (sorted by score)."""
-    return [g.to_dict() for g in grasps]

@@ -12,7 +12,7 @@ import torch
 from studio.errors import StudioError
 from studio.footprints import footprint_kernel, gripper_from_image, load_gripper, load_library, parse_gripper
 from studio.matching import (
-    MatchParams, evaluate_channel_at, footprint_weights, match_footprints, match_reference,
+    MatchParams, score_terms, footprint_weights, match_footprints, match_reference,
     plan_channels, rotations_deg,
 )
 from tests.conftest import REPO
@@ -39,8 +39,8 @@ def assert_equal(fast, ref, q, n):
     differ = np.argwhere((fast.o_type != ref.o_type) | (fast.o_rot != ref.o_rot))
     for v, u in differ[:200]:
         ch = fast.channel_at(v, u)
-        got = evaluate_channel_at(q, n, fast.footprints[ch.footprint], fast.params, ch.yaw_deg,
-                                  int(v), int(u), ch.weight)["score"]
+        got = score_terms(q, n, fast.footprints[ch.footprint], fast.params, ch.yaw_deg,
+                                  int(v), int(u), ch.weight).score
         assert got == pytest.approx(float(ref.o_q[v, u]), abs=1e-5), (v, u)
 
 
@@ -121,10 +121,10 @@ def test_edge_wrapping_penalty_on_a_crease():
                                 {"id": "b", "x": 20, "y": 0, "radius": 8}]})
     fp = g.footprints()[0]
     p = MatchParams(px_per_mm=0.5, rotation_step_deg=90, edge_sigma=0.15, footprint_preference=0)
-    at = evaluate_channel_at(q, n, fp, p, 0.0, 30, 50)   # one cup per face
-    assert at["f_std"] == pytest.approx(s, abs=1e-6)
-    assert at["score"] == pytest.approx(1 / (1 + 0.5 / 0.15**2), abs=1e-6)
-    assert at["score_no_penalty"] == pytest.approx(1.0)
+    at = score_terms(q, n, fp, p, 0.0, 30, 50)   # one cup per face
+    assert at.f_std == pytest.approx(s, abs=1e-6)
+    assert at.score == pytest.approx(1 / (1 + 0.5 / 0.15**2), abs=1e-6)
+    assert at.score_no_penalty == pytest.approx(1.0)
     res = match_footprints(q, n, [fp], p)
     # at the crease the footprint turns to 90 deg (both cups on the crease line: F_Std 0.707 too
     # for the discs' halves) or stays; away from it, yaw 0 on one face scores 1
@@ -163,10 +163,10 @@ def test_per_cup_mode_rejects_a_leaking_cup():
     fp = g.footprints()
     p_mean = MatchParams(px_per_mm=0.5, rotation_step_deg=360)
     p_min = MatchParams(px_per_mm=0.5, rotation_step_deg=360, per_cup=True)
-    at_mean = evaluate_channel_at(q, n, fp[0], p_mean, 0.0, 25, 50)
-    at_min = evaluate_channel_at(q, n, fp[0], p_min, 0.0, 25, 50)
-    assert at_mean["score"] == pytest.approx(0.5, abs=1e-6)   # one of two cups fully off
-    assert at_min["score"] == pytest.approx(0.0, abs=1e-6)
+    at_mean = score_terms(q, n, fp[0], p_mean, 0.0, 25, 50)
+    at_min = score_terms(q, n, fp[0], p_min, 0.0, 25, 50)
+    assert at_mean.score == pytest.approx(0.5, abs=1e-6)   # one of two cups fully off
+    assert at_min.score == pytest.approx(0.0, abs=1e-6)
     assert match_footprints(q, n, fp, p_min).o_q[25, 50] == pytest.approx(0.0, abs=1e-6)
     assert match_footprints(q, n, fp, p_mean).o_q[25, 50] == pytest.approx(0.5, abs=1e-6)
 

@@ -114,3 +114,48 @@ def test_small_areas_are_ignored():
     g = grasps_from_matches(res, q, pts, n, np.ones(q.shape, bool),
                             PoseParams(min_cluster_area_mm2=60000))
     assert len(g) == 1
+
+
+def test_each_grasp_carries_its_footprint_channel_and_score_terms():
+    """The grasp record: footprint, channel and terms agree with the matching's own maps."""
+    h, w = 120, 160
+    q = np.zeros((h, w), np.float32)
+    q[20:100, 20:70] = 0.9
+    q[30:90, 100:150] = 0.6
+    n = np.zeros((h, w, 3), np.float32)
+    n[..., 2] = -1
+    pts = np.zeros((h, w, 3), np.float32)
+    pts[..., 2] = 1.0
+    fps = [f for g in (load_gripper(REPO / "footprints" / "linear-3cup.yaml"),
+                       load_gripper(REPO / "footprints" / "single-cup.yaml")) for f in g.footprints()]
+    match = match_footprints(q, n, fps, MatchParams(px_per_mm=0.5, rotation_step_deg=15))
+    grasps = grasps_from_matches(match, q, pts, n, np.ones((h, w), bool), PoseParams())
+    assert len(grasps) == 2
+    for g in grasps:
+        u, v = g.pixel
+        assert g.footprint is match.footprints[g.footprint_index]
+        assert g.footprint_index == int(match.o_type[v, u])
+        ch = match.channels[g.channel]
+        assert (ch.footprint, ch.yaw_deg) == (g.footprint_index, g.yaw_deg)
+        assert g.terms.score == pytest.approx(g.score, abs=1e-5)
+        assert g.terms.weight == pytest.approx(ch.weight)
+        assert [c.id for c in g.terms.cups] == g.cups
+        assert [list(c.pixel) for c in g.terms.cups] == g.cup_pixels
+        d = g.to_dict()
+        assert set(d["score_terms"]) == {"weight", "a", "mean_quality", "f_std", "penalty"}
+        assert "footprint" not in d and "terms" not in d
+    # the brighter area wins, and its Q shows in the terms
+    assert grasps[0].pixel[0] < 80 and grasps[0].terms.a == pytest.approx(0.9, abs=1e-6)
+
+
+def test_place_cups_clips_to_the_image_and_reports_the_share_inside():
+    from studio.footprints import place_cups
+
+    fp = load_gripper(REPO / "footprints" / "single-cup.yaml").footprints()[0]
+    r = fp.cups[0].radius_mm
+    (inside,) = place_cups(fp.cups, 1.0, 0.0, 50, 50, (100, 100))
+    (edge,) = place_cups(fp.cups, 1.0, 0.0, 50, 0, (100, 100))  # centre on the left border
+    (gone,) = place_cups(fp.cups, 1.0, 0.0, 50, -100, (100, 100))
+    assert inside.inside == 1.0 and inside.area_px == pytest.approx(math.pi * r * r, rel=0.05)
+    assert 0.45 < edge.inside < 0.6 and edge.cols.min() == 0
+    assert gone.inside == 0.0 and gone.centre == (-100, 50)

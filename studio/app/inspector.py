@@ -1,9 +1,8 @@
 """Grasp inspection: every term of a grasp's score, and the edge-wrapping debug summary.
 
-:func:`inspect_grasp` recomputes the score of the grasp's footprint at its pixel and yaw with
-:func:`evaluate_channel_at` (the matching's own formula): Q under each cup, the mean quality A,
-F_Std (spread of the normals under the footprint), the penalty g(F_Std), and the largest angle
-between the cups' mean normals. :class:`InspectorPanel` shows it in the GUI.
+:func:`inspect_grasp` reads the score terms the grasp carries from the matching (Q under each
+cup, the mean quality A, F_Std (spread of the normals under the footprint), the penalty
+g(F_Std), the footprint weight) and adds the largest angle between the cups' mean normals. :class:`InspectorPanel` shows it in the GUI.
 """
 
 from __future__ import annotations
@@ -13,8 +12,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..footprints import rasterise_cup
-from ..matching import evaluate_channel_at, footprint_weights
+from ..errors import StudioError
+from ..footprints import PlacedCup, place_cups
 from ..poses import Grasp
 from .recompute import Outcome
 
@@ -24,51 +23,45 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = ["inspect_grasp", "inspection_markdown", "debug_markdown", "InspectorPanel"]
 
 
-def _cup_normals(normals: np.ndarray, cups, px_per_mm: float, yaw_deg: float, v: int,
-                 u: int) -> list[np.ndarray]:
-    """Mean unit normal under each cup (camera frame); pixels outside the image are skipped."""
-    h, w = normals.shape[:2]
+def _cup_normals(normals: np.ndarray, placed: list[PlacedCup]) -> list[np.ndarray]:
+    """Mean unit normal under each placed cup (camera frame); a cup fully outside: -z."""
     out = []
-    for cup in cups:
-        rc = rasterise_cup(cup, px_per_mm, math.radians(yaw_deg))
-        hy, hx = rc.half
-        ys, xs = np.nonzero(rc.mask)
-        ys, xs = ys - hy + v + rc.dy, xs - hx + u + rc.dx
-        ok = (ys >= 0) & (ys < h) & (xs >= 0) & (xs < w)
-        m = normals[ys[ok], xs[ok]].sum(0) if ok.any() else np.array([0.0, 0.0, -1.0])
+    for pc in placed:
+        m = normals[pc.rows, pc.cols].sum(0) if len(pc.rows) else np.array([0.0, 0.0, -1.0])
         out.append(m / max(float(np.linalg.norm(m)), 1e-9))
     return out
 
 
+def _max_angle_deg(vectors: list[np.ndarray]) -> float:
+    """Largest angle between any two unit vectors (degrees; 0 for fewer than two)."""
+    spread = 0.0
+    for i in range(len(vectors)):
+        for j in range(i + 1, len(vectors)):
+            c = float(np.clip(vectors[i] @ vectors[j], -1.0, 1.0))
+            spread = max(spread, math.degrees(math.acos(c)))
+    return spread
+
+
 def inspect_grasp(outcome: Outcome, rank: int) -> dict[str, Any]:
     """Score terms of grasp ``rank`` (0-based): gripper, group, yaw, score, per-cup Q, F_Std..."""
-    det = outcome.detection
-    g: Grasp = det.grasps[rank]
-    match = det.match
-    labels = [f.label for f in match.footprints]
-    fi = labels.index(f"{g.gripper}/{g.activation_group}")
-    fp = match.footprints[fi]
-    weight = float(footprint_weights(match.footprints, match.params.footprint_preference)[fi])
+    g: Grasp = outcome.detection.grasps[rank]
+    t, fp = g.terms, g.footprint
+    if t is None or fp is None:
+        raise StudioError("grasp has no match record (read from JSON?)", field="grasp",
+                          actual=rank + 1)
     u, v = g.pixel
     prep = outcome.prepared
-    ev = evaluate_channel_at(prep.quality, prep.geometry.normals, fp, match.params, g.yaw_deg,
-                             v, u, weight)
-    cup_n = _cup_normals(prep.geometry.normals, fp.cups, match.params.px_per_mm, g.yaw_deg, v, u)
-    spread = 0.0
-    for i in range(len(cup_n)):
-        for j in range(i + 1, len(cup_n)):
-            c = float(np.clip(cup_n[i] @ cup_n[j], -1.0, 1.0))
-            spread = max(spread, math.degrees(math.acos(c)))
+    params = outcome.detection.match.params
+    placed = place_cups(fp.cups, params.px_per_mm, g.yaw_deg, v, u, prep.quality.shape)
     return {
         "rank": rank + 1, "gripper": g.gripper, "group": g.activation_group, "cups": g.cups,
         "yaw_deg": g.yaw_deg, "score": g.score, "pixel": g.pixel, "quality": g.quality,
-        "position_m": g.position, "weight": weight, "mean_quality": ev["mean_quality"],
-        "a": ev["a"], "f_std": ev["f_std"], "penalty": ev["penalty"],
-        "score_recomputed": ev["score"], "score_no_penalty": ev["score_no_penalty"],
-        "s_std": float(prep.geometry.s_std[v, u]), "cup_normal_spread_deg": spread,
-        "per_cup": [{"id": c["id"], "quality": c["quality"], "inside": c["inside"]}
-                    for c in ev["cups"]],
-        "per_cup_mode": match.params.per_cup,
+        "position_m": g.position, "weight": t.weight, "mean_quality": t.mean_quality,
+        "a": t.a, "f_std": t.f_std, "penalty": t.penalty, "score_no_penalty": t.score_no_penalty,
+        "s_std": float(prep.geometry.s_std[v, u]),
+        "cup_normal_spread_deg": _max_angle_deg(_cup_normals(prep.geometry.normals, placed)),
+        "per_cup": [{"id": c.id, "quality": c.quality, "inside": c.inside} for c in t.cups],
+        "per_cup_mode": params.per_cup,
     }
 
 

@@ -126,15 +126,12 @@ def overlay_image(prepared: "Prepared", outcome: Outcome,
                   alternatives: list[Grasp] | None = None) -> np.ndarray:
     """Footprints of the grasps on the colour image; debug alternatives as magenta outlines."""
     det = outcome.detection
-    fps = {f.label: f for f in det.match.footprints}
     scale = det.match.params.px_per_mm
-    img = draw_grasps(base_image(prepared.scene.color, prepared.prep.depth_m), det.grasps, fps,
-                      scale)
+    img = draw_grasps(base_image(prepared.scene.color, prepared.prep.depth_m), det.grasps, scale)
     for g in alternatives or []:
-        fp = fps.get(f"{g.gripper}/{g.activation_group}")
-        if fp is None:
+        if g.footprint is None:
             continue
-        for cup, (u, v) in zip(fp.cups, g.cup_pixels):
+        for cup, (u, v) in zip(g.footprint.cups, g.cup_pixels):
             r = cup.radius_mm if cup.shape == "circle" else 0.5 * math.hypot(cup.width_mm,
                                                                                cup.height_mm)
             cv2.circle(img, (int(u), int(v)), max(2, int(round(r * scale))), ALT_COLOR, 2,

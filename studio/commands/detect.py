@@ -70,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
     if args.overlay:
         prep = det.prepared
         img = draw_grasps(base_image(prep.scene.color, prep.prep.depth_m), det.grasps,
-                          {f.label: f for f in det.match.footprints}, det.match.params.px_per_mm)
+                          det.match.params.px_per_mm)
         Path(args.overlay).parent.mkdir(parents=True, exist_ok=True)
         if not cv2.imwrite(str(args.overlay), cv2.cvtColor(img, cv2.COLOR_RGB2BGR)):
             from ..errors import StudioError
