@@ -25,6 +25,7 @@ from .poses import Grasp, PoseParams, grasps_from_matches
 from .preprocessing import Preprocessed, PreprocessParams, preprocess_depth
 from .quality import QualityInputs, get_quality_source
 from .scene_io import Scene, load_scene, validate_scene
+from .workspace import WORKSPACE_MODES, Workspace, WorkspaceParams, resolve_workspace
 
 __all__ = ["DetectParams", "Prepared", "Detection", "prepare", "match_params", "match_and_pose", "detect",
            "footprints_of"]
@@ -53,9 +54,16 @@ class DetectParams:
     """Score a footprint by its worst cup instead of its mean."""
     max_side_px: int | None = None
     """Resample the scene so that its longer side is at most this (pixels); None = as captured."""
+    workspace: str = "auto"
+    """Workspace: auto (workspace.json of the scene or its folder, else none), estimate (that
+    file, else the automatic estimate), file (required) or off."""
+    workspace_file: str | None = None
+    """A workspace.json to use instead of the scene's own."""
     preprocess: PreprocessParams = PreprocessParams()
     geometry: GeometryParams = GeometryParams()
     poses: PoseParams = PoseParams()
+    region: WorkspaceParams = WorkspaceParams()
+    """Margins of the workspace mask (support surface, walls)."""
 
     def replace(self, **overrides: Any) -> "DetectParams":
         """A copy with fields replaced; names of nested fields (``top_k``...) are found too."""
@@ -65,7 +73,7 @@ class DetectParams:
         for k, v in overrides.items():
             if k in top:
                 continue
-            for sub in ("preprocess", "geometry", "poses"):
+            for sub in ("preprocess", "geometry", "poses", "region"):
                 if k in {f.name for f in dataclasses.fields(getattr(self, sub))}:
                     nested.setdefault(sub, {})[k] = v
                     break
@@ -87,6 +95,10 @@ class DetectParams:
                     footprint_preference=self.footprint_preference,
                     per_cup=self.per_cup).validate()
         self.poses.validate()
+        self.region.validate()
+        if self.workspace not in WORKSPACE_MODES:
+            raise StudioError("unknown workspace mode", field="workspace",
+                              expected=" | ".join(WORKSPACE_MODES), actual=self.workspace)
 
 
 @dataclass
@@ -103,6 +115,10 @@ class Prepared:
     timings_ms: dict[str, float] = field(default_factory=dict)
     resize_factor: float = 1.0
     """Working size / captured size (1 unless ``max_side_px`` resampled the scene)."""
+    workspace: Workspace = field(default_factory=Workspace)
+    """The scene's workspace (file or estimate); Q is 0 outside it."""
+    workspace_mask: np.ndarray | None = None
+    """Pixels inside the workspace and off the support surface (bool), None without one."""
 
     @property
     def px_per_mm(self) -> float:
@@ -162,17 +178,31 @@ def prepare(scene: Scene, params: DetectParams = DetectParams(), quality_source=
                                 params.geometry)
     t2 = time.perf_counter()
     messages = []
+    trusted = ~prep.large_holes & (prep.depth_m > 0)
+    ws = resolve_workspace(scene, geometry.points_m, geometry.normals, trusted, params.workspace,
+                           params.workspace_file)
+    ws_mask = None if ws.empty else ws.mask(geometry.points_m, geometry.normals, trusted,
+                                            params.region, scene.shape[1] / captured_w)
+    if not ws.empty:
+        messages.append(f"workspace: {ws.source}" + (f" ({'; '.join(ws.notes)})" if ws.notes
+                                                     else ""))
+    t2b = time.perf_counter()
     if quality_source is None:
         quality_source, msg = get_quality_source(params.quality, params.checkpoint)
         messages.append(msg)
-    q = np.asarray(quality_source.predict(QualityInputs(scene, prep, geometry)), np.float32)
+    q = np.asarray(quality_source.predict(QualityInputs(scene, prep, geometry, ws_mask)),
+                   np.float32)
     if q.shape != scene.shape:
         raise StudioError("quality source returned a map of the wrong size", field="quality",
                           expected=scene.shape, actual=q.shape)
+    q = np.clip(np.nan_to_num(q), 0, 1)
+    if ws_mask is not None:
+        q = q * ws_mask
     t3 = time.perf_counter()
-    return Prepared(scene, prep, geometry, np.clip(np.nan_to_num(q), 0, 1), quality_source.name,
+    return Prepared(scene, prep, geometry, q, quality_source.name,
                     messages, {"preprocess": (t1 - t0) * 1e3, "geometry": (t2 - t1) * 1e3,
-                               "quality": (t3 - t2) * 1e3}, scene.shape[1] / captured_w)
+                               "workspace": (t2b - t2) * 1e3, "quality": (t3 - t2b) * 1e3},
+                    scene.shape[1] / captured_w, ws, ws_mask)
 
 
 def footprints_of(grippers: Sequence[Gripper | Footprint]) -> list[Footprint]:

@@ -1,7 +1,9 @@
 """Analytic grasp quality: Q = (1 - S_Std) on the foreground, 0 on the bin and in large holes.
 
 The foreground comes from depth background subtraction against ``background_depth.png`` when the
-scene has one, otherwise from removing the dominant bin floor plane and the bin walls.
+scene has one, otherwise from the workspace (``studio.workspace``: above the support surface,
+inside the bin or region of interest), or, without one, from removing the dominant bin floor
+plane and the bin walls.
 """
 
 from __future__ import annotations
@@ -162,12 +164,18 @@ def _clean_mask(mask: np.ndarray, erode_px: int, min_blob_px: int) -> np.ndarray
 
 
 def foreground_mask(inputs: QualityInputs, params: ForegroundParams = ForegroundParams()) -> tuple[np.ndarray, str]:
-    """Object pixels (H, W) bool and the method used ("background" or "planes")."""
+    """Object pixels (H, W) bool and the method used ("background", "workspace" or "planes").
+
+    Background subtraction when the scene has an empty-bin image; else the workspace (above the
+    support surface, inside the bin or region of interest) when one is known; else planes.
+    """
     scene, prep = inputs.scene, inputs.prep
     if scene.background_depth_m is not None:
         raw = foreground_from_background(prep.depth_m, scene.background_depth_m,
                                          params.background_threshold_m, params.background_margin_px)
         method = "background"
+    elif inputs.workspace_mask is not None:
+        raw, method = inputs.workspace_mask & ~prep.large_holes, "workspace"
     else:
         raw = foreground_from_planes(inputs.geometry.points_m, inputs.geometry.normals,
                                      ~prep.large_holes, params)

@@ -25,6 +25,8 @@ class QualityInputs:
     scene: Scene
     prep: Preprocessed
     geometry: Geometry
+    workspace_mask: np.ndarray | None = None
+    """Pixels inside the workspace and off the support surface (bool), if one is known."""
 
     @property
     def gray(self) -> np.ndarray | None:

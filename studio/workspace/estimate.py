@@ -1,0 +1,320 @@
+"""Automatic workspace estimate from one ordered point cloud (camera frame, metres).
+
+1. Up to six dominant planes by sequential RANSAC (open3d), inlier distance growing with depth.
+2. The **support plane** is the plane facing the camera (within ``max_facing_angle_deg``) with
+   the largest share of inliers x cos(angle to the camera): a bin's floor, a tabletop, or the
+   back of a shelf bin seen from the front; a nearer parallel plane that holds things wins over
+   it (a table over the room's floor, a bin's floor over the ground). If it covers most of the view with almost nothing
+   above it (a packed layer of boxes hides the floor), the support is moved parallel to it
+   below the lowest points.
+3. **Bin walls**: planes standing on the support plane (tilted by more than 60 degrees from it)
+   bound a rectangle; their inner faces give its sides and their tops its height. Sides without
+   a wall take the extent of the supported points. Without any wall the region of interest is
+   the minimum-area rectangle of the supported points (a tabletop).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ..scene_io import Intrinsics
+from .model import Box, Plane, Workspace
+
+__all__ = ["EstimateParams", "fit_planes", "estimate_workspace"]
+
+
+@dataclass(frozen=True)
+class EstimateParams:
+    """Parameters of the automatic estimate (metres, degrees, fractions of measured points)."""
+
+    plane_distance_m: float = 0.008
+    """RANSAC inlier distance at 1 m; it grows with the square of the median depth (>= this)."""
+    min_plane_fraction: float = 0.03
+    """Planes with fewer inliers than this fraction of the points are ignored."""
+    max_planes: int = 6
+    max_object_height_m: float = 0.6
+    """Points higher than this above a plane do not count as resting on it."""
+    min_supported_fraction: float = 0.01
+    """A support plane holds at least this fraction of the points."""
+    max_facing_angle_deg: float = 72.0
+    """A support plane's normal is within this angle of the direction to the camera."""
+    wall_angle_deg: float = 60.0
+    """A plane tilted more than this from the support plane is a wall."""
+    default_wall_thickness_m: float = 0.01
+    layer_fraction: float = 0.6
+    """A support candidate covering more than this share of the points with (almost) nothing
+    above it is a packed layer of objects, not the support."""
+
+
+def _inlier_distance(points: np.ndarray, params: EstimateParams) -> float:
+    """RANSAC distance for this cloud: plane_distance_m * max(1, median z^2) (m)."""
+    z = float(np.median(points[:, 2])) if len(points) else 1.0
+    return params.plane_distance_m * max(1.0, z * z)
+
+
+def fit_planes(points: np.ndarray, params: EstimateParams, tol_m: float,
+               seed: int = 0) -> list[Plane]:
+    """Up to ``max_planes`` dominant planes of an (N, 3) cloud by sequential RANSAC."""
+    import open3d as o3d
+
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points.astype(np.float64)))
+    remaining = np.arange(len(points))
+    planes: list[Plane] = []
+    o3d.utility.random.seed(seed)
+    for _ in range(params.max_planes):
+        if len(remaining) < 100:
+            break
+        model, inl = pcd.select_by_index(remaining).segment_plane(tol_m, 3, 300)
+        inl = np.asarray(inl)
+        if len(inl) < params.min_plane_fraction * len(points):
+            break
+        try:
+            planes.append(Plane.make(np.asarray(model[:3]), float(model[3])))
+        except ValueError:
+            break
+        remaining = np.delete(remaining, inl)
+    return planes
+
+
+def _region(points_m: np.ndarray, normals: np.ndarray, trusted: np.ndarray, plane: Plane,
+            tol_m: float) -> np.ndarray:
+    """The plane's visible region in the image: its inlier pixels without specks (bool H x W)."""
+    on = (np.abs(plane.height(points_m)) < tol_m) & trusted
+    on &= np.abs(normals @ np.asarray(plane.normal, np.float32)) > math.cos(math.radians(25))
+    on = cv2.morphologyEx(on.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(on, connectivity=8)
+    keep = stats[:, cv2.CC_STAT_AREA] >= max(20, 0.002 * on.size)
+    keep[0] = False
+    return keep[labels]
+
+
+def _merge_parallel(planes: list[Plane], tol_m: float) -> list[Plane]:
+    """Drop planes within 8 degrees and 3 inlier distances of a larger one (a warped floor)."""
+    out: list[Plane] = []
+    for pl in planes:
+        n = np.asarray(pl.normal)
+        if not any(float(n @ np.asarray(q.normal)) > math.cos(math.radians(8))
+                   and abs(pl.d - q.d) < 3 * tol_m for q in out):
+            out.append(pl)
+    return out
+
+
+def _hull_mask(region: np.ndarray) -> np.ndarray:
+    """The convex hull of a pixel region, filled (bool H x W)."""
+    ys, xs = np.nonzero(region)
+    m = np.zeros(region.shape, np.uint8)
+    if len(xs) >= 3:
+        hull = cv2.convexHull(np.stack([xs, ys], 1).astype(np.int32))
+        cv2.fillConvexPoly(m, hull, 1)
+    return m.astype(bool)
+
+
+def _feet_inside(points: np.ndarray, plane: Plane, hull: np.ndarray,
+                 K: Intrinsics) -> np.ndarray:
+    """For points (N, 3): does the point dropped onto the plane project inside ``hull``?"""
+    n = np.asarray(plane.normal, np.float64)
+    feet = points - plane.height(points)[:, None] * n
+    z = feet[:, 2]
+    ok = z > 1e-3
+    u = np.full(len(points), -1, np.int64)
+    v = np.full(len(points), -1, np.int64)
+    u[ok] = np.rint(K.fx * feet[ok, 0] / z[ok] + K.cx).astype(np.int64)
+    v[ok] = np.rint(K.fy * feet[ok, 1] / z[ok] + K.cy).astype(np.int64)
+    h, w = hull.shape
+    ok &= (u >= 0) & (u < w) & (v >= 0) & (v < h)
+    out = np.zeros(len(points), bool)
+    out[ok] = hull[v[ok], u[ok]]
+    return out
+
+
+@dataclass
+class _Candidate:
+    """A plane with what rests on it."""
+
+    plane: Plane
+    region: np.ndarray
+    supported: np.ndarray
+    """Indices (into the flat trusted points) of the non-planar points resting on the plane."""
+
+
+def _candidates(points_m: np.ndarray, normals: np.ndarray, trusted: np.ndarray,
+                planes: list[Plane], tol: float, K: Intrinsics, flat_idx: np.ndarray,
+                planar: np.ndarray, params: EstimateParams) -> list[_Candidate]:
+    """Planes facing the camera with the non-planar points that rest over their region."""
+    pts = points_m.reshape(-1, 3)[flat_idx].astype(np.float64)
+    out = []
+    cos_face = math.cos(math.radians(params.max_facing_angle_deg))
+    for pl in planes:
+        n = np.asarray(pl.normal)
+        centre = pts.mean(0)
+        if float(n @ (-centre / max(np.linalg.norm(centre), 1e-9))) < cos_face:
+            continue
+        region = _region(points_m, normals, trusted, pl, tol)
+        h = pl.height(pts)
+        above = (h > 3 * tol) & (h < params.max_object_height_m) & ~planar
+        idx = np.flatnonzero(above)
+        idx = idx[_feet_inside(pts[idx], pl, _hull_mask(region), K)]
+        out.append(_Candidate(pl, region, idx))
+    return out
+
+
+def _plane_axes(n: np.ndarray, hint: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors spanning the plane of normal ``n``; the first along ``hint`` if given."""
+    a = np.array([1.0, 0.0, 0.0]) if hint is None else np.asarray(hint, np.float64)
+    a = a - (a @ n) * n
+    if np.linalg.norm(a) < 1e-6:
+        a = np.array([0.0, 1.0, 0.0]) - n[1] * n
+    a /= np.linalg.norm(a)
+    return a, np.cross(n, a)
+
+
+def _box_pose(n: np.ndarray, origin: np.ndarray, e1: np.ndarray) -> np.ndarray:
+    """4x4 box -> camera with z = n, x = e1, origin on the support plane."""
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = e1, np.cross(n, e1), n, origin
+    return T
+
+
+def _fit_box(support: _Candidate, walls: list[tuple[Plane, np.ndarray]], pts: np.ndarray,
+             params: EstimateParams) -> tuple[Box, list[str]]:
+    """The bin (walls found) or region-of-interest rectangle on the support plane."""
+    pl = support.plane
+    n = np.asarray(pl.normal)
+    sup = pts[support.supported]
+    feet = sup - pl.height(sup)[:, None] * n
+    notes = []
+    if walls:
+        big = max(walls, key=lambda w: len(w[1]))
+        e1, e2 = _plane_axes(n, np.asarray(big[0].normal))
+    else:
+        rect = cv2.minAreaRect(feet[:, :2].astype(np.float32) if len(feet) >= 3
+                               else np.zeros((3, 2), np.float32))
+        ang = math.radians(rect[2])
+        e1, e2 = _plane_axes(n, np.array([math.cos(ang), math.sin(ang), 0.0]))
+    o = feet.mean(0) if len(feet) else -pl.d * n
+    coords = np.stack([(feet - o) @ e1, (feet - o) @ e2], 1) if len(feet) else np.zeros((1, 2))
+    lo = np.percentile(coords, 0.5, axis=0) - 0.01
+    hi = np.percentile(coords, 99.5, axis=0) + 0.01
+    wall_height = []
+    sides: dict[tuple[int, bool], float] = {}
+    for wpl, wpts in walls:
+        wn = np.asarray(wpl.normal)
+        axis = 0 if abs(wn @ e1) >= abs(wn @ e2) else 1
+        pos = float(np.median((wpts - o) @ (e1 if axis == 0 else e2)))
+        upper = pos > 0.5 * (lo[axis] + hi[axis])
+        # several walls on one side: the one nearest the middle bounds the bin
+        prev = sides.get((axis, upper))
+        sides[(axis, upper)] = pos if prev is None else (min(prev, pos) if upper
+                                                         else max(prev, pos))
+        wall_height.append(float(np.percentile(pl.height(wpts), 95)))
+    for (axis, upper), pos in sides.items():
+        if upper:
+            hi[axis] = pos
+        else:
+            lo[axis] = pos
+    size_xy = np.maximum(hi - lo, 0.02)
+    mid = o + 0.5 * (lo[0] + hi[0]) * e1 + 0.5 * (lo[1] + hi[1]) * e2
+    if wall_height:
+        height = max(0.02, max(wall_height))
+        notes.append(f"bin: {len(walls)} wall(s) found, inner {size_xy[0]:.3f} x "
+                     f"{size_xy[1]:.3f} x {height:.3f} m")
+        box = Box(_box_pose(n, mid, e1), (float(size_xy[0]), float(size_xy[1]), height),
+                  params.default_wall_thickness_m)
+    else:
+        top = float(np.percentile(pl.height(sup), 99)) + 0.02 if len(sup) else 0.1
+        notes.append(f"region: no walls, {size_xy[0]:.3f} x {size_xy[1]:.3f} m over the "
+                     "support plane")
+        box = Box(_box_pose(n, mid, e1), (float(size_xy[0]), float(size_xy[1]), max(top, 0.02)))
+    return box, notes
+
+
+def view_dir(points: np.ndarray) -> np.ndarray:
+    """Unit vector from the centroid of a cloud (N, 3) towards the camera (camera frame)."""
+    c = points.mean(0)
+    return -c / max(float(np.linalg.norm(c)), 1e-9)
+
+
+def _choose_support(cands: list[_Candidate], pts: np.ndarray, towards_camera: np.ndarray,
+                    tol: float, params: EstimateParams) -> tuple[_Candidate, list[str]]:
+    """The support: the plane with the largest inlier share x facing (cos to the camera).
+
+    A plane that covers most of the view with almost nothing above it is a packed layer of
+    objects; the support then lies below the lowest points, parallel to that layer.
+    """
+    def inliers(c: _Candidate) -> float:
+        return float((np.abs(c.plane.height(pts)) < tol).mean())
+
+    def facing(c: _Candidate) -> float:
+        return float(np.asarray(c.plane.normal) @ towards_camera)
+
+    best = max(cands, key=lambda c: inliers(c) * facing(c))
+    # a nearer parallel plane that holds things is the support, the farther one lies beyond
+    # it (a table over the room's floor, a bin's floor over the ground around the bin)
+    n_b = np.asarray(best.plane.normal)
+    nearer = [c for c in cands if c is not best
+              and float(np.asarray(c.plane.normal) @ n_b) > math.cos(math.radians(10))
+              and c.plane.d < best.plane.d - 0.03
+              and len(c.supported) >= params.min_supported_fraction * len(pts)
+              and inliers(c) >= 0.25 * inliers(best)]
+    if nearer:
+        best = min(nearer, key=lambda c: c.plane.d)
+    h = best.plane.height(pts)
+    above = float(((h > 3 * tol) & (h < params.max_object_height_m)).mean())
+    if inliers(best) > params.layer_fraction and above < params.min_supported_fraction * 3:
+        low = float(np.percentile(h, 1.0))
+        pl = Plane.make(np.asarray(best.plane.normal), best.plane.d - low + 2 * tol)
+        hh = pl.height(pts)
+        sup = np.flatnonzero((hh > 0) & (hh < params.max_object_height_m))
+        return _Candidate(pl, best.region, sup), [
+            f"the largest plane covers {100 * inliers(best):.0f} % of the view with "
+            f"{100 * above:.0f} % above it: a packed layer of objects; the support is taken "
+            "below the lowest points"]
+    return best, [f"support plane: {100 * inliers(best):.0f} % of the points, "
+                  f"{best.plane.d:.3f} m from the camera, "
+                  f"{100 * len(best.supported) / len(pts):.0f} % resting on it"]
+
+
+def estimate_workspace(points_m: np.ndarray, normals: np.ndarray, trusted: np.ndarray,
+                       intrinsics: Intrinsics, params: EstimateParams = EstimateParams(),
+                       max_points: int = 40000) -> Workspace:
+    """Support plane and bin / region of interest of an ordered cloud (H, W, 3; camera, m).
+
+    ``trusted`` marks pixels whose depth is usable (measured, or filled inside small holes).
+    """
+    flat = np.flatnonzero(trusted.ravel())
+    if len(flat) < 200:
+        return Workspace(source="auto", notes=("too few measured points for a workspace",))
+    rng = np.random.default_rng(0)
+    sample = flat if len(flat) <= max_points else np.sort(rng.choice(flat, max_points, False))
+    pts = points_m.reshape(-1, 3)[sample].astype(np.float64)
+    nrm = normals.reshape(-1, 3)[sample].astype(np.float64)
+    tol = _inlier_distance(pts, params)
+    planes = _merge_parallel(fit_planes(pts, params, tol), tol)
+    if not planes:
+        return Workspace(source="auto", notes=("no plane found: the whole view is the workspace",))
+    planar = np.zeros(len(pts), bool)
+    for pl in planes:
+        planar |= (np.abs(pl.height(pts)) < tol) & (np.abs(nrm @ np.asarray(pl.normal)) > 0.9)
+    cands = _candidates(points_m, normals, trusted, planes, tol, intrinsics, sample, planar,
+                        params)
+    if not cands:
+        return Workspace(source="auto", notes=("no plane faces the camera: the whole view is "
+                                               "the workspace",))
+    support, notes = _choose_support(cands, pts, view_dir(pts), tol, params)
+    n_s = np.asarray(support.plane.normal)
+    cos_wall = math.cos(math.radians(params.wall_angle_deg))
+    walls = []
+    for pl in planes:
+        if pl is support.plane or abs(float(np.asarray(pl.normal) @ n_s)) > cos_wall:
+            continue
+        inl = pts[(np.abs(pl.height(pts)) < tol) & (np.abs(nrm @ np.asarray(pl.normal)) > 0.9)]
+        h = support.plane.height(inl)
+        inl = inl[(h > -tol) & (h < params.max_object_height_m)]
+        if len(inl) >= 0.5 * params.min_plane_fraction * len(pts):
+            walls.append((pl, inl))
+    box, more = _fit_box(support, walls, pts, params)
+    return Workspace(support.plane, box, None, "auto", tuple(notes + more))

@@ -1,0 +1,178 @@
+"""Workspace: the file format (validation names file and field), the mask, the estimate."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from studio.errors import StudioError
+from studio.geometry import GeometryParams, compute_geometry
+from studio.scene_io import Intrinsics, Scene
+from studio.workspace import (Box, Plane, Workspace, estimate_workspace, parse_workspace,
+                              read_workspace, resolve_workspace, save_workspace,
+                              workspace_to_dict)
+
+K = Intrinsics(300.0, 300.0, 159.5, 119.5)
+W, H = 320, 240
+
+
+def _rot_x(deg: float) -> np.ndarray:
+    c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
+    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+
+def tabletop_cloud(tilt_deg: float = 30.0, table_dist_m: float = 0.8):
+    """Ray-cast depth (H, W) of a table (0.6 x 0.4 m) with two boxes, the floor 0.7 m below
+    it and beyond its edges, seen from a camera tilted by ``tilt_deg``; and the table frame."""
+    R = _rot_x(-tilt_deg)  # table frame -> camera: table normal tilted towards the camera
+    n = R @ np.array([0.0, 0.0, -1.0])  # table 'up' in the camera frame (towards the camera)
+    o = np.array([0.0, 0.0, table_dist_m])  # table centre
+    e1, e2 = R @ np.array([1.0, 0, 0]), R @ np.array([0, 1.0, 0])
+    u, v = np.meshgrid(np.arange(W), np.arange(H))
+    rays = np.stack([(u - K.cx) / K.fx, (v - K.cy) / K.fy, np.ones_like(u, float)], -1)
+    best = np.full((H, W), np.inf)
+
+    def hit_plane(p0, nn, inside):
+        t = ((p0 @ nn) / (rays @ nn))
+        pts = rays * t[..., None]
+        ok = (t > 0) & inside(pts) & (t < best)
+        best[ok] = t[ok]
+
+    def local(pts):
+        q = pts - o
+        return q @ e1, q @ e2, q @ n
+
+    hit_plane(o, n, lambda p: (np.abs(local(p)[0]) <= 0.3) & (np.abs(local(p)[1]) <= 0.2))
+    hit_plane(o - 0.7 * n, n, lambda p: np.ones(p.shape[:2], bool))  # the floor
+    for cx, cy, sx, sy, hz in ((-0.1, 0.0, 0.08, 0.06, 0.05), (0.12, 0.05, 0.06, 0.06, 0.1)):
+        c = o + cx * e1 + cy * e2
+        hit_plane(c + hz * n, n, lambda p, c=c, sx=sx, sy=sy: (np.abs((p - c) @ e1) <= sx / 2)
+                  & (np.abs((p - c) @ e2) <= sy / 2))  # box tops
+        for ax, half in ((e1, sx / 2), (e2, sy / 2)):  # box sides facing the camera
+            for sgn in (-1, 1):
+                face = c + sgn * half * ax
+                other = e2 if ax is e1 else e1
+                oh = sy / 2 if ax is e1 else sx / 2
+                hit_plane(face, ax, lambda p, c=c, other=other, oh=oh, hz=hz:
+                          (np.abs((p - c) @ other) <= oh) & ((p - c) @ n >= 0)
+                          & ((p - c) @ n <= hz))
+    depth = np.where(np.isfinite(best), best, 0.0).astype(np.float32)
+    return depth, n, o
+
+
+def _cloud(depth):
+    geo = compute_geometry(depth, K, float(np.median(depth[depth > 0])), GeometryParams())
+    return geo.points_m, geo.normals
+
+
+def test_tabletop_support_is_the_table_not_the_floor_behind_it():
+    depth, n_true, o = tabletop_cloud()
+    pts, nrm = _cloud(depth)
+    trusted = depth > 0
+    ws = estimate_workspace(pts, nrm, trusted, K)
+    assert ws.plane is not None
+    assert float(np.asarray(ws.plane.normal) @ n_true) > math.cos(math.radians(3))
+    assert abs(ws.plane.height(o[None])[0]) < 0.01  # the table, not the floor 0.7 m below
+    mask = ws.mask(pts, nrm, trusted)
+    h_true = (pts - o) @ n_true
+    on_objects = trusted & (h_true > 0.01) & (h_true < 0.2)
+    floor = trusted & (h_true < -0.1)
+    table = trusted & (np.abs(h_true) < 0.002)
+    assert mask[on_objects].mean() > 0.85
+    assert not mask[floor].any()
+    assert mask[table].mean() < 0.02
+
+
+def test_workspace_file_round_trip_and_backup(tmp_path):
+    T = np.eye(4)
+    T[:3, 3] = (0.01, -0.02, 1.1)
+    T[:3, :3] = _rot_x(180)  # box z up = towards the camera
+    ws = Workspace(Plane.make(np.array([0, 0, -1.0]), 1.1), Box(T, (0.6, 0.4, 0.2), 0.01),
+                   ((0, 0), (100, 0), (100, 80)), notes=("hand-made",))
+    path = tmp_path / "workspace.json"
+    save_workspace(ws, path)
+    back = read_workspace(path)
+    assert workspace_to_dict(back) == workspace_to_dict(ws)
+    assert back.box.is_bin and len(back.box.walls()) == 4
+    save_workspace(Workspace(ws.plane), path)
+    assert read_workspace(path).box is None
+    assert read_workspace(tmp_path / "workspace.json.bak").box is not None  # previous kept
+
+
+def _good() -> dict:
+    T = np.eye(4)
+    T[:3, :3] = _rot_x(180)
+    T[2, 3] = 1.0
+    return {"format": "studio-workspace", "version": 1,
+            "support_plane": {"normal": [0, 0, -1], "d": 1.0},
+            "bin": {"T_camera_bin": T.tolist(), "inner_size_m": [0.6, 0.4, 0.2],
+                    "wall_thickness_m": 0.01}}
+
+
+@pytest.mark.parametrize("mangle,field,words", [
+    (lambda d: d.update(format="scene"), "format", "not a workspace"),
+    (lambda d: d["support_plane"].update(normal=[0, 0, 0]), "support_plane.normal", "zero"),
+    (lambda d: d["support_plane"].update(d=float("nan")), "support_plane.d", "finite"),
+    (lambda d: d["bin"].update(inner_size_m=[0.6, -0.4, 0.2]), "bin.inner_size_m", "positive"),
+    (lambda d: d["bin"].update(inner_size_m=[600, 400, 200]), "bin.inner_size_m", "positive"),
+    (lambda d: d["bin"]["T_camera_bin"][0].__setitem__(0, 2.0), "bin.T_camera_bin", "rigid"),
+    (lambda d: d["bin"].update(wall_thickness_m=0), "bin.wall_thickness_m", "range"),
+    (lambda d: d.update(roi_box={"T_camera_box": np.eye(4).tolist(), "size_m": [1, 1, 1]}),
+     "roi_box", "not both"),
+    (lambda d: d["bin"]["T_camera_bin"].__setitem__(2, [0, 0, 1, 1.0]) or
+     d["bin"]["T_camera_bin"].__setitem__(1, [0, 1, 0, 0]), "bin", "contradictory"),
+    (lambda d: d.update(roi_polygon_px=[[0, 0], [1, 1]]), "roi_polygon_px", "3 or more"),
+    (lambda d: d.update(colour="red"), "workspace.colour", "unknown key"),
+])
+def test_bad_workspace_files_name_the_file_and_field(tmp_path, mangle, field, words):
+    d = _good()
+    mangle(d)
+    path = tmp_path / "workspace.json"
+    path.write_text(json.dumps(d))
+    with pytest.raises(StudioError) as err:
+        read_workspace(path)
+    assert err.value.file == path and err.value.field == field
+    assert words in str(err.value)
+
+
+def test_truncated_and_non_json_files_are_clear_errors(tmp_path):
+    path = tmp_path / "workspace.json"
+    path.write_text(json.dumps(_good())[:40])
+    with pytest.raises(StudioError, match="invalid JSON at line 1"):
+        read_workspace(path)
+    path.write_bytes(b"\xff\xfe\x00")
+    with pytest.raises(StudioError, match="UTF-8"):
+        read_workspace(path)
+
+
+def test_scene_file_wins_then_cell_file_then_mode(tmp_path):
+    depth, _, _ = tabletop_cloud()
+    pts, nrm = _cloud(depth)
+    cell = tmp_path / "cell"
+    scene_dir = cell / "scene_0"
+    scene_dir.mkdir(parents=True)
+    scene = Scene(depth, K, path=scene_dir)
+    args = (scene, pts, nrm, depth > 0)
+    assert resolve_workspace(*args, "auto").empty  # no file: nothing restricts the scene
+    assert resolve_workspace(*args, "estimate").source == "auto"
+    with pytest.raises(StudioError, match="no workspace.json"):
+        resolve_workspace(*args, "file")
+    (cell / "workspace.json").write_text(json.dumps(_good()))
+    assert resolve_workspace(*args, "auto").source == str(cell / "workspace.json")
+    d = _good()
+    del d["bin"]
+    (scene_dir / "workspace.json").write_text(json.dumps(d))
+    own = resolve_workspace(*args, "estimate")
+    assert own.source == str(scene_dir / "workspace.json") and own.box is None
+    (scene_dir / "workspace.json").write_text("{")
+    with pytest.raises(StudioError) as err:
+        resolve_workspace(*args, "auto")
+    assert err.value.file == scene_dir / "workspace.json"
+
+
+def test_parse_accepts_an_empty_workspace():
+    ws = parse_workspace({"format": "studio-workspace", "version": 1})
+    assert ws.empty
