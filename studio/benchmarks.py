@@ -20,7 +20,7 @@ import numpy as np
 
 from .errors import StudioError
 
-__all__ = ["synthetic_inputs", "bench_matching", "machine_info"]
+__all__ = ["synthetic_inputs", "bench_matching", "bench_collision", "machine_info"]
 
 
 def machine_info() -> dict[str, Any]:
@@ -172,4 +172,65 @@ def bench_matching(
             f"{result['max_abs_diff']:.2e}; same (type, yaw) at {100 * result['argmax_agreement']:.3f}%"
             f" of pixels; speed-up x{result['speedup']:.0f}")
     result["machine"] = machine_info()
+    return result
+
+
+def bench_collision(scene: str | None = None, candidates: int = 200, repeats: int = 7,
+                    log=print) -> dict[str, Any]:
+    """Time the vectorised collision check of ``candidates`` grasps at 640x480 against a dense
+    baseline in the same run (every pixel of each candidate's window, one candidate at a time)."""
+    import dataclasses
+
+    from .collision import CollisionParams, check_collisions
+    from .pipeline import DetectParams, match_and_pose, prepare
+    from .poses import grasps_top_pixels
+    from .scene_io import load_scene
+
+    if not 1 <= candidates <= 5000 or not 1 <= repeats <= 100:
+        raise StudioError("out of range", field="candidates / repeats",
+                          expected="1..5000 / 1..100", actual=(candidates, repeats))
+    path = Path(scene) if scene else Path(__file__).resolve().parent.parent / "sample_scenes" / "typical_0000"
+    sc = load_scene(path)
+    sc = sc.resized(640, 480) if sc.shape != (480, 640) else sc
+    params = DetectParams(quality="analytic")
+    prep = prepare(sc, params)
+    from .footprints import load_library
+
+    det = match_and_pose(prep, load_library(), dataclasses.replace(
+        params, collision=CollisionParams(collision_check=False)))
+    geo = prep.geometry
+    grasps = grasps_top_pixels(det.match, prep.quality, geo.points_m, geo.normals,
+                               prep.prep.measured, candidates)
+    pos = np.array([g.position for g in grasps])
+    rot = np.stack([g.rotation for g in grasps])
+    fps = [g.footprint for g in grasps]
+    cp = CollisionParams()
+    args = (pos, rot, fps, geo.points_m, prep.prep.measured, sc.intrinsics, None)
+    check_collisions(*args, cp)  # warm-up (shapes cached)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        ok, clear = check_collisions(*args, cp)
+        times.append((time.perf_counter() - t0) * 1e3)
+    t0 = time.perf_counter()
+    dense = [check_collisions(pos[i:i + 1], rot[i:i + 1], fps[i:i + 1], geo.points_m,
+                              prep.prep.measured, sc.intrinsics, None,
+                              dataclasses.replace(cp, samples=256)) for i in range(len(fps))]
+    ref_ms = (time.perf_counter() - t0) * 1e3
+    ok_ref = np.array([d[0][0] for d in dense])
+    clear_ref = np.array([d[1][0] for d in dense])
+    result = {
+        "scene": path.name, "width": 640, "height": 480, "candidates": len(fps),
+        "samples_per_side": cp.samples, "fast_ms": statistics.median(times),
+        "fast_min_ms": min(times), "dense_reference_ms": ref_ms,
+        "speedup": ref_ms / statistics.median(times),
+        "colliding": int((~ok).sum()), "colliding_dense": int((~ok_ref).sum()),
+        "decision_agreement": float((ok == ok_ref).mean()),
+        "max_clearance_excess_mm": float(np.max(clear - clear_ref)),
+        "budget_ms": 50.0, "machine": machine_info(),
+    }
+    log(f"collision check: {result['candidates']} candidates at 640x480 in "
+        f"{result['fast_ms']:.1f} ms (median of {repeats}); dense 256x256 samples one by one: "
+        f"{ref_ms:.0f} ms; same decision for {100 * result['decision_agreement']:.1f} %; "
+        f"{result['colliding']} colliding")
     return result

@@ -21,14 +21,15 @@ from .fileio import atomic_write_text
 from .footprints import Footprint, Gripper, load_library
 from .geometry import Geometry, GeometryParams, compute_geometry
 from .matching import MatchParams, MatchResult, match_footprints
-from .poses import Grasp, PoseParams, grasps_from_matches
+from .collision import CollisionParams, check_collisions
+from .poses import CollisionCheck, Grasp, PoseParams, grasps_from_matches
 from .preprocessing import Preprocessed, PreprocessParams, preprocess_depth
 from .quality import QualityInputs, get_quality_source
 from .scene_io import Scene, load_scene, validate_scene
 from .workspace import WORKSPACE_MODES, Workspace, WorkspaceParams, resolve_workspace
 
 __all__ = ["DetectParams", "Prepared", "Detection", "prepare", "match_params", "match_and_pose", "detect",
-           "footprints_of"]
+           "footprints_of", "collision_checker"]
 
 #: Smallest and largest working resolution (longer image side, pixels) of ``max_side_px``.
 MIN_SIDE_PX, MAX_SIDE_PX = 32, 8192
@@ -64,6 +65,8 @@ class DetectParams:
     poses: PoseParams = PoseParams()
     region: WorkspaceParams = WorkspaceParams()
     """Margins of the workspace mask (support surface, walls)."""
+    collision: CollisionParams = CollisionParams()
+    """Collision check of the gripper body, cups and approach."""
 
     def replace(self, **overrides: Any) -> "DetectParams":
         """A copy with fields replaced; names of nested fields (``top_k``...) are found too."""
@@ -73,7 +76,7 @@ class DetectParams:
         for k, v in overrides.items():
             if k in top:
                 continue
-            for sub in ("preprocess", "geometry", "poses", "region"):
+            for sub in ("preprocess", "geometry", "poses", "region", "collision"):
                 if k in {f.name for f in dataclasses.fields(getattr(self, sub))}:
                     nested.setdefault(sub, {})[k] = v
                     break
@@ -96,6 +99,7 @@ class DetectParams:
                     per_cup=self.per_cup).validate()
         self.poses.validate()
         self.region.validate()
+        self.collision.validate()
         if self.workspace not in WORKSPACE_MODES:
             raise StudioError("unknown workspace mode", field="workspace",
                               expected=" | ".join(WORKSPACE_MODES), actual=self.workspace)
@@ -135,6 +139,8 @@ class Detection:
     match: MatchResult
     params: DetectParams
     timings_ms: dict[str, float] = field(default_factory=dict)
+    rejected: list[Grasp] = field(default_factory=list)
+    """Candidates dropped by the collision check (each replaced by the next best)."""
 
     @property
     def messages(self) -> list[str]:
@@ -234,12 +240,33 @@ def match_and_pose(
     mp = match_params(prepared, params)
     match = match_footprints(prepared.quality, prepared.geometry.normals, footprints_of(grippers), mp)
     t1 = time.perf_counter()
+    rejected: list[Grasp] = []
+    cp = params.collision
+    check = collision_checker(prepared, cp) if cp.collision_check else None
     grasps = grasps_from_matches(match, prepared.quality, prepared.geometry.points_m,
-                                 prepared.geometry.normals, prepared.prep.measured, params.poses)
+                                 prepared.geometry.normals, prepared.prep.measured, params.poses,
+                                 check, cp.candidates_per_area, rejected)
     t2 = time.perf_counter()
     timings = dict(prepared.timings_ms)
     timings.update({"matching": (t1 - t0) * 1e3, "poses": (t2 - t1) * 1e3})
-    return Detection(grasps, prepared, match, params, timings)
+    return Detection(grasps, prepared, match, params, timings, rejected)
+
+
+def collision_checker(prepared: Prepared, params: CollisionParams) -> CollisionCheck:
+    """The collision check of a prepared scene: grasps -> (collision_free, clearance_mm)."""
+    geo = prepared.geometry
+
+    def check(grasps: list[Grasp]) -> tuple[np.ndarray, np.ndarray]:
+        pos = np.array([g.position for g in grasps], np.float64)
+        rot = np.stack([g.rotation for g in grasps])
+        fps = [g.footprint for g in grasps]
+        if any(f is None for f in fps):
+            raise StudioError("grasp without a footprint cannot be checked", field="grasps")
+        return check_collisions(pos, rot, fps, geo.points_m, prepared.prep.measured,
+                                prepared.scene.intrinsics,
+                                None if prepared.workspace.empty else prepared.workspace, params)
+
+    return check
 
 
 def detect(

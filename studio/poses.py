@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields
-from typing import Any
+from typing import Any, Callable
 
 import cv2
 import numpy as np
@@ -24,6 +24,8 @@ __all__ = [
     "depth_steps",
     "cluster_graspable",
     "select_grasp_pixels",
+    "cluster_candidates",
+    "CollisionCheck",
     "tool_rotation",
     "rotation_to_quaternion",
     "quaternion_to_rotation",
@@ -84,6 +86,10 @@ class Grasp:
     """Graspable-area label the grasp was chosen from."""
     cup_pixels: list[list[int]] = field(default_factory=list)
     """(u, v) of each active cup centre, in the order of ``cups``."""
+    collision_free: bool | None = None
+    """The swept gripper body, cups and approach clear the cloud and bin walls (None: unchecked)."""
+    clearance_mm: float | None = None
+    """Smallest distance of the swept gripper to the cloud or walls (mm, capped; None: unchecked)."""
     footprint: Footprint | None = field(default=None, repr=False, compare=False)
     """The matched footprint (gripper + activation group); None for a grasp read from JSON."""
     footprint_index: int = -1
@@ -171,7 +177,21 @@ def select_grasp_pixels(
     ``centre_fraction`` of the equivalent radius sqrt(area / pi) of it (at least 2 px); ties in
     O_Q go to the candidate nearest the centre.
     """
-    picks = []
+    return [c[0] for c in cluster_candidates(labels, stats, dist, o_q, measured, params, 1)]
+
+
+def cluster_candidates(
+    labels: np.ndarray, stats: np.ndarray, dist: np.ndarray, o_q: np.ndarray,
+    measured: np.ndarray, params: PoseParams, per_area: int,
+) -> list[list[tuple[int, int, int]]]:
+    """Per cluster, up to ``per_area`` candidate pixels [(v, u, label)], best first.
+
+    The first is the pick of :func:`select_grasp_pixels`; the others are the cluster's measured
+    pixels with the highest O_Q, on a grid of spacing a quarter of the cluster's equivalent
+    radius (at least 2 px) and at least that far from each other: the replacements when the
+    first collides.
+    """
+    out = []
     for k in range(1, stats.shape[0]):
         x0, y0, w, h, area = (int(s) for s in stats[k])
         if area == 0:
@@ -186,7 +206,8 @@ def select_grasp_pixels(
         my, mx = yy[ridge].mean(), xx[ridge].mean()
         k_near = np.argmin(np.where(ridge, (yy - my) ** 2 + (xx - mx) ** 2, np.inf))
         cy, cx = np.unravel_index(int(k_near), d.shape)
-        rad = max(2.0, params.centre_fraction * math.sqrt(inside.sum() / math.pi))
+        eq_r = math.sqrt(inside.sum() / math.pi)
+        rad = max(2.0, params.centre_fraction * eq_r)
         near = inside & ((yy - cy) ** 2 + (xx - cx) ** 2 <= rad * rad)
         cand = near & measured[sl]
         if not cand.any():
@@ -198,8 +219,22 @@ def select_grasp_pixels(
         best = (score >= score.max() - 1e-6) & cand
         d2 = np.where(best, (yy - cy) ** 2 + (xx - cx) ** 2, np.iinfo(np.int64).max)
         v, u = np.unravel_index(int(np.argmin(d2)), d2.shape)
-        picks.append((int(v + y0), int(u + x0), k))
-    return picks
+        picks = [(int(v), int(u))]
+        if per_area > 1:
+            step = max(2, int(round(0.25 * eq_r)))
+            grid = np.zeros_like(inside)
+            grid[::step, ::step] = True
+            others = inside & measured[sl] & grid
+            oy, ox = np.nonzero(others)
+            order = np.argsort(-o_q[sl][oy, ox], kind="stable")
+            for i in order:
+                if len(picks) >= per_area:
+                    break
+                py, px = int(oy[i]), int(ox[i])
+                if all((py - a) ** 2 + (px - b) ** 2 >= step * step for a, b in picks):
+                    picks.append((py, px))
+        out.append([(a + y0, b + x0, k) for a, b in picks])
+    return out
 
 
 def tool_rotation(normal: np.ndarray, yaw_deg: float) -> np.ndarray:
@@ -251,6 +286,10 @@ def quaternion_to_rotation(q: np.ndarray) -> np.ndarray:
     ])
 
 
+#: A collision checker: grasps -> (collision_free (n,) bool, clearance_mm (n,) float).
+CollisionCheck = Callable[[list["Grasp"]], tuple[np.ndarray, np.ndarray]]
+
+
 def grasps_from_matches(
     match: MatchResult,
     quality: np.ndarray,
@@ -258,14 +297,34 @@ def grasps_from_matches(
     normals: np.ndarray,
     measured: np.ndarray,
     params: PoseParams,
+    check: CollisionCheck | None = None,
+    per_area: int = 1,
+    rejected: list["Grasp"] | None = None,
 ) -> list[Grasp]:
-    """Clustered, posed grasps sorted by score (best first), at most ``top_k``."""
+    """Clustered, posed grasps sorted by score (best first), at most ``top_k``.
+
+    With a collision ``check``, up to ``per_area`` candidates per graspable area are checked
+    and the best collision-free one is kept (the colliding ones are appended to ``rejected``).
+    """
     params.validate()
     px_per_mm = match.params.px_per_mm
     labels, stats, dist = cluster_graspable(quality, px_per_mm, params, points_m[..., 2])
-    picks = select_grasp_pixels(labels, stats, dist, match.o_q, measured, params)
-    grasps = [_grasp_at(match, quality, points_m, normals, v, u, k) for v, u, k in picks
-              if float(match.o_q[v, u]) >= params.min_score]
+    areas = cluster_candidates(labels, stats, dist, match.o_q, measured, params,
+                               per_area if check is not None else 1)
+    cands = [[_grasp_at(match, quality, points_m, normals, v, u, k) for v, u, k in area
+              if float(match.o_q[v, u]) >= params.min_score] for area in areas]
+    if check is not None:
+        flat = [g for area in cands for g in area]
+        ok, clear = check(flat) if flat else (np.zeros(0, bool), np.zeros(0))
+        for g, f, c in zip(flat, ok, clear):
+            g.collision_free, g.clearance_mm = bool(f), float(c)
+    grasps = []
+    for area in cands:  # in order: the centre pick, then its replacements
+        n_tried = next((i for i, g in enumerate(area) if g.collision_free is not False), None)
+        if n_tried is not None:
+            grasps.append(area[n_tried])
+        if rejected is not None:
+            rejected.extend(area[: len(area) if n_tried is None else n_tried])
     grasps.sort(key=lambda g: -g.score)
     return grasps[: int(params.top_k)]
 

@@ -32,3 +32,15 @@ def test_bench_matching_json_last_line():
     assert res["max_abs_diff"] <= 1e-4 and res["argmax_agreement"] > 0.99
     assert res["channels"] == 4 * 36 and res["footprints"] == 4
     assert res["fast_ms"] > 0 and res["peak_rss_mb"] > res["baseline_rss_mb"] > 0
+
+
+def test_bench_collision_json_last_line():
+    r = subprocess.run([sys.executable, "-m", "studio", "bench", "collision", "--candidates",
+                        "30", "--repeats", "2", "--json"],
+                       capture_output=True, text=True, cwd=REPO, timeout=600)
+    assert r.returncode == 0, r.stderr
+    res = json.loads(r.stdout.strip().splitlines()[-1])
+    assert res["candidates"] == 30 and res["width"] == 640 and res["height"] == 480
+    assert res["fast_ms"] > 0 and res["dense_reference_ms"] > res["fast_ms"]
+    assert 0.8 <= res["decision_agreement"] <= 1.0
+    assert 0 <= res["colliding"] <= 30

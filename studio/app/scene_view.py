@@ -22,16 +22,15 @@ import viser
 
 from ..footprints import Gripper
 from ..overlay import heatmap, base_image, score_color
+from ..collision import CUP_HEIGHT_MM, INACTIVE_CUP_HEIGHT_MM
 from ..pipeline import Prepared
 from ..poses import Grasp
 from .recompute import Outcome
 
 __all__ = ["SceneView", "point_colors", "gripper_palette", "CUP_HEIGHT_MM"]
 
-CUP_HEIGHT_MM = 20.0
-"""Drawn length of an active cup, from the surface back towards the camera (mm)."""
-INACTIVE_CUP_HEIGHT_MM = 12.0
-"""Inactive cups are drawn shorter: lifted off the surface (mm)."""
+# cup lengths are the collision check's, so what is drawn is what is checked
+
 NORMAL_LENGTH_M = 0.012
 MAX_NORMALS = 2500
 ALT_COLOR = (255, 40, 200)

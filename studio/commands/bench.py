@@ -53,6 +53,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     d.add_argument("--json", action="store_true", help="print the figures as JSON on the last line")
     d.set_defaults(func=run_dashboard)
 
+    c = bsub.add_parser("collision", help="collision check of candidate grasps",
+                        description="Time the vectorised collision check (gripper body, cups and "
+                        "approach vs the measured cloud) of --candidates grasps on a 640x480 "
+                        "scene (median of --repeats), against a dense baseline in the same run "
+                        "that checks every pixel of each candidate's window one candidate at a "
+                        "time; reports fast_ms, dense_reference_ms, speedup and how often the two "
+                        "agree. Budget: 200 candidates in 50 ms.")
+    c.add_argument("scene", nargs="?", default=None,
+                   help="scene folder (default: sample_scenes/typical_0000, resized to 640x480)")
+    c.add_argument("--candidates", type=int, default=200, help="candidate grasps (default 200)")
+    c.add_argument("--repeats", type=int, default=7, help="timed runs (default 7)")
+    c.add_argument("--json", action="store_true", help="print the figures as JSON on the last line")
+    c.set_defaults(func=run_collision)
+
     s = bsub.add_parser("soak", help="thousands of random dashboard edits: errors and memory",
                         description="Run the dashboard on a free 127.0.0.1 port (a temporary copy "
                         "of the gripper library, so saves never touch footprints/) and make "
@@ -107,6 +121,13 @@ def run_dashboard(args: argparse.Namespace) -> int:
     except ImportError as exc:
         raise StudioError(f"the dashboard is unavailable in this build: {exc}") from exc
     return _emit(bench_dashboard(args.scenes or None, args.edits, args.max_side), args.json)
+
+
+def run_collision(args: argparse.Namespace) -> int:
+    """``studio bench collision``."""
+    from ..benchmarks import bench_collision
+
+    return _emit(bench_collision(args.scene, args.candidates, args.repeats), args.json)
 
 
 def run_soak(args: argparse.Namespace) -> int:

@@ -13,7 +13,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "detect",
         help="detect grasps in a scene folder",
-        description="Run the whole pipeline on one scene folder (DESIGN.md format) and write the "
+        description="Run the whole pipeline on one scene folder (README: Scene folders) and write the "
         "grasp list as JSON (sorted by score), optionally an overlay image of the matched "
         "footprints.",
     )
@@ -41,6 +41,18 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="score a footprint by its worst cup (every cup must be on good surface)")
     p.add_argument("--max-side", type=int, default=None,
                    help="resample the scene so that its longer side is at most this many pixels")
+    p.add_argument("--workspace", choices=["auto", "estimate", "file", "off"], default="auto",
+                   help="workspace (support plane, bin or region; Q = 0 outside it and on the "
+                        "support): auto = workspace.json beside the scene or in its folder if "
+                        "present; estimate = that file, else estimated from the cloud; file = "
+                        "the file is required; off = none (default auto)")
+    p.add_argument("--workspace-file", metavar="JSON", default=None,
+                   help="workspace.json to use instead of the scene's own")
+    p.add_argument("--approach-mm", type=float, default=100.0,
+                   help="pre-grasp distance: the gripper is checked along this straight approach "
+                        "(default 100 mm)")
+    p.add_argument("--no-collision", action="store_true",
+                   help="skip the collision check of the gripper body, cups and approach")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.set_defaults(func=run)
 
@@ -60,7 +72,9 @@ def run(args: argparse.Namespace) -> int:
         quality=args.quality, checkpoint=args.checkpoint, px_per_mm=args.px_per_mm,
         rotation_step_deg=args.rotation_step, edge_sigma=args.edge_sigma,
         footprint_preference=args.preference, per_cup=args.per_cup, max_side_px=args.max_side,
-    ).replace(top_k=args.top)
+        workspace=args.workspace, workspace_file=args.workspace_file,
+    ).replace(top_k=args.top, approach_mm=args.approach_mm,
+              collision_check=not args.no_collision)
     det = detect(scene, grippers, params)
     text = json.dumps(det.to_json(), indent=2)
     if args.out:

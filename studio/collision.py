@@ -1,0 +1,332 @@
+"""Collision check of candidate grasps: gripper body, cups and approach vs cloud and bin walls.
+
+The gripper in its tool frame (z = approach, into the surface; origin = the contact point; mm):
+
+- active cups: cylinders (pads: boxes) of the cup outline from the flange at z = -cup_height
+  down to ``contact_mm`` above the contact (the compliant lip that shapes itself to the grasped
+  surface); inactive cups are retracted by ``cup_height - inactive_cup_height``;
+- the body: the footprint file's ``body`` box, standing on the flange (z from
+  -(cup_height + body height) to -cup_height), centred on the tool axis.
+
+Each part is swept back along -z by ``approach_mm``: the straight approach from the pre-grasp
+pose. A part collides with a point of the measured cloud that lies inside it; points under an
+active cup within ``contact_mm`` of the contact plane are the surface being grasped and are
+ignored. The clearance of a grasp is the smallest signed distance from any other measured
+point (over the image window that the swept gripper covers) and from the bin walls of the workspace (sampled on the gripper's
+surface every ``wall_sample_mm``) to the swept gripper; it collides below ``margin_mm``.
+Everything is vectorised over candidates (numpy, float32).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from .errors import StudioError
+from .footprints import Footprint
+from .scene_io import Intrinsics
+from .workspace import Workspace
+
+__all__ = ["CUP_HEIGHT_MM", "INACTIVE_CUP_HEIGHT_MM", "CollisionParams", "GripperShape",
+           "NearestPyramid",
+           "gripper_shape", "check_collisions", "CLEARANCE_CAP_MM"]
+
+#: Cup length from the flange to the contact (mm), as drawn in the dashboard.
+CUP_HEIGHT_MM = 20.0
+#: Length of a retracted (inactive) cup below the flange (mm).
+INACTIVE_CUP_HEIGHT_MM = 12.0
+#: Clearances are reported up to this (mm); farther obstacles read as this value.
+CLEARANCE_CAP_MM = 100.0
+
+
+@dataclass(frozen=True)
+class CollisionParams:
+    """Parameters of the collision check (mm)."""
+
+    collision_check: bool = True
+    """Check every candidate and drop the colliding ones (False: no check at all)."""
+    approach_mm: float = 100.0
+    """Pre-grasp distance: the gripper is swept back along the approach axis by this."""
+    margin_mm: float = 3.0
+    """A grasp whose clearance is below this collides (covers depth noise and sampling)."""
+    contact_mm: float = 8.0
+    """Points under an active cup within this of the contact plane are the grasped surface."""
+    samples: int = 32
+    """Cloud samples per side of each candidate's image window (samples^2 per candidate)."""
+    wall_sample_mm: float = 5.0
+    """Spacing of the gripper surface samples checked against the bin walls."""
+    candidates_per_area: int = 6
+    """Candidates tried per graspable area: the next best replaces a colliding one."""
+
+    def validate(self) -> None:
+        """Raise StudioError on out-of-range values."""
+        for name, lo, hi in (("approach_mm", 0.0, 2000.0), ("margin_mm", 0.0, 100.0),
+                             ("contact_mm", 0.0, CUP_HEIGHT_MM), ("wall_sample_mm", 1.0, 100.0)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (
+                    math.isfinite(v) and lo <= v <= hi):
+                raise StudioError("out of range", field=name, expected=f"{lo:g}..{hi:g} mm",
+                                  actual=v)
+        for name, lo, hi in (("samples", 4, 256), ("candidates_per_area", 1, 50)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+                raise StudioError("out of range", field=name, expected=f"{lo}..{hi}", actual=v)
+
+
+@dataclass(frozen=True)
+class GripperShape:
+    """A footprint's swept gripper as primitives in the tool frame (metres)."""
+
+    boxes: np.ndarray
+    """(B, 6): centre x, y, z and half sizes; axis-aligned in the tool frame."""
+    cylinders: np.ndarray
+    """(C, 5): centre x, y, radius, z0, z1 (z0 < z1); axis along the tool z."""
+    contact: np.ndarray
+    """(A, 3): active cup centre x, y and radius: the grasped surface under them is ignored."""
+    surface: np.ndarray
+    """(S, 3): points on the primitives' surfaces (for the wall check)."""
+
+    @property
+    def bound(self) -> np.ndarray:
+        """(8, 3) corners of the tool-frame bounding box of all primitives."""
+        lo = np.full(3, np.inf)
+        hi = np.full(3, -np.inf)
+        if len(self.boxes):
+            lo = np.minimum(lo, (self.boxes[:, :3] - self.boxes[:, 3:]).min(0))
+            hi = np.maximum(hi, (self.boxes[:, :3] + self.boxes[:, 3:]).max(0))
+        if len(self.cylinders):
+            c = self.cylinders
+            lo = np.minimum(lo, [(c[:, 0] - c[:, 2]).min(), (c[:, 1] - c[:, 2]).min(), c[:, 3].min()])
+            hi = np.maximum(hi, [(c[:, 0] + c[:, 2]).max(), (c[:, 1] + c[:, 2]).max(), c[:, 4].max()])
+        return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                         for z in (lo[2], hi[2])])
+
+
+def _box_surface(b: np.ndarray, step: float) -> np.ndarray:
+    """Points on the surface of an axis-aligned box (cx, cy, cz, hx, hy, hz), spacing ~step."""
+    c, h = b[:3], b[3:]
+    axes = [np.linspace(-h[i], h[i], max(2, int(math.ceil(2 * h[i] / step)) + 1)) for i in range(3)]
+    out = []
+    for i in range(3):
+        j, k = [a for a in range(3) if a != i]
+        gj, gk = np.meshgrid(axes[j], axes[k], indexing="ij")
+        for s in (-1, 1):
+            p = np.zeros((gj.size, 3))
+            p[:, i], p[:, j], p[:, k] = s * h[i], gj.ravel(), gk.ravel()
+            out.append(p + c)
+    return np.concatenate(out)
+
+
+def _cylinder_surface(c: np.ndarray, step: float) -> np.ndarray:
+    """Points on the surface of a cylinder (cx, cy, r, z0, z1), spacing ~step."""
+    cx, cy, r, z0, z1 = c
+    n_a = max(8, int(math.ceil(2 * math.pi * r / step)))
+    a = np.linspace(0, 2 * math.pi, n_a, endpoint=False)
+    zs = np.linspace(z0, z1, max(2, int(math.ceil((z1 - z0) / step)) + 1))
+    A, Z = np.meshgrid(a, zs)
+    side = np.stack([cx + r * np.cos(A.ravel()), cy + r * np.sin(A.ravel()), Z.ravel()], 1)
+    caps = np.stack([np.full(n_a, cx), np.full(n_a, cy), np.zeros(n_a)], 1)
+    return np.concatenate([side, caps + [0, 0, z0], caps + [0, 0, z1]])
+
+
+@functools.lru_cache(maxsize=64)
+def _shape_cached(footprint: Footprint, approach_mm: float, step_mm: float,
+                  contact_mm: float) -> GripperShape:
+    """:func:`gripper_shape` for one footprint object (cached: footprints are immutable)."""
+    m = 1e-3
+    D = approach_mm
+    active = {c.id for c in footprint.cups}
+    boxes, cyls, contact = [], [], []
+    for cup in footprint.gripper.cups:
+        on = cup.id in active
+        # an active cup's lip (the last contact_mm) complies with the grasped surface
+        z1 = -contact_mm if on else -(CUP_HEIGHT_MM - INACTIVE_CUP_HEIGHT_MM)
+        z0 = -(CUP_HEIGHT_MM + D)
+        if cup.shape == "rect":
+            boxes.append([cup.x_mm, cup.y_mm, 0.5 * (z0 + z1), 0.5 * cup.width_mm,
+                          0.5 * cup.height_mm, 0.5 * (z1 - z0)])
+            r = 0.5 * math.hypot(cup.width_mm, cup.height_mm)
+        else:
+            r = cup.radius_mm if cup.shape == "circle" else math.sqrt(cup.area_mm2 / math.pi)
+            cyls.append([cup.x_mm, cup.y_mm, r, z0, z1])
+        if on:
+            contact.append([cup.x_mm, cup.y_mm, r + 1.0])
+    body = footprint.gripper.body
+    if body is not None:
+        z1 = -CUP_HEIGHT_MM
+        z0 = -(CUP_HEIGHT_MM + body.height_mm + D)
+        boxes.append([0.0, 0.0, 0.5 * (z0 + z1), 0.5 * body.length_mm, 0.5 * body.width_mm,
+                      0.5 * (z1 - z0)])
+    b = np.array(boxes, np.float64).reshape(-1, 6) * m
+    c = np.array(cyls, np.float64).reshape(-1, 5) * m
+    surf = [_box_surface(x, step_mm * m) for x in b] + [_cylinder_surface(x, step_mm * m) for x in c]
+    return GripperShape(b, c, np.array(contact, np.float64).reshape(-1, 3) * m,
+                        np.concatenate(surf) if surf else np.zeros((0, 3)))
+
+
+def gripper_shape(footprint: Footprint, params: CollisionParams = CollisionParams()) -> GripperShape:
+    """The swept gripper of ``footprint`` (active cups of its group, body, approach)."""
+    return _shape_cached(footprint, float(params.approach_mm), float(params.wall_sample_mm),
+                         float(params.contact_mm))
+
+
+def _pad(arrays: Sequence[np.ndarray], width: int, fill: np.ndarray) -> np.ndarray:
+    """Stack (n_i, width) arrays into (len, max n_i, width), padding rows with ``fill``."""
+    n = max([len(a) for a in arrays] + [1])
+    out = np.tile(fill.astype(np.float32), (len(arrays), n, 1))
+    for i, a in enumerate(arrays):
+        out[i, : len(a)] = a
+    return out
+
+
+_EMPTY_BOX = np.array([0, 0, 0, -1e3, -1e3, -1e3])  # negative half sizes: never inside/near
+_EMPTY_CYL = np.array([0, 0, -1e3, 0, 0])
+
+
+def _sdf(p: np.ndarray, boxes: np.ndarray, cyls: np.ndarray) -> np.ndarray:
+    """Signed distance (m) of points p (C, N, 3) to the union of per-candidate primitives."""
+    d = np.full(p.shape[:2], np.inf, np.float32)
+    for j in range(boxes.shape[1]):
+        b = boxes[:, None, j]
+        q = np.abs(p - b[..., :3]) - b[..., 3:]
+        out = np.sqrt((np.maximum(q, 0) ** 2).sum(-1)) + np.minimum(q.max(-1), 0)
+        np.minimum(d, out, out=d)
+    for j in range(cyls.shape[1]):
+        c = cyls[:, None, j]
+        dr = np.sqrt((p[..., 0] - c[:, :, 0]) ** 2 + (p[..., 1] - c[:, :, 1]) ** 2) - c[:, :, 2]
+        dz = np.abs(p[..., 2] - 0.5 * (c[:, :, 3] + c[:, :, 4])) - 0.5 * (c[:, :, 4] - c[:, :, 3])
+        out = np.sqrt(np.maximum(dr, 0) ** 2 + np.maximum(dz, 0) ** 2) + np.minimum(
+            np.maximum(dr, dz), 0)
+        np.minimum(d, out, out=d)
+    return d
+
+
+def _windows(corners_cam: np.ndarray, K: Intrinsics, shape: tuple[int, int]) -> np.ndarray:
+    """Image windows (C, 4: u0, v0, u1, v1) covered by each candidate's corners (C, 8, 3)."""
+    h, w = shape
+    z = corners_cam[..., 2]
+    u = K.fx * corners_cam[..., 0] / np.maximum(z, 1e-6) + K.cx
+    v = K.fy * corners_cam[..., 1] / np.maximum(z, 1e-6) + K.cy
+    win = np.stack([u.min(1), v.min(1), u.max(1), v.max(1)], 1)
+    behind = (z <= 0.02).any(1)  # the swept gripper reaches the camera: check everything
+    win[behind] = (0, 0, w - 1, h - 1)
+    win[:, [0, 2]] = np.clip(win[:, [0, 2]], 0, w - 1)
+    win[:, [1, 3]] = np.clip(win[:, [1, 3]], 0, h - 1)
+    return win
+
+
+class NearestPyramid:
+    """Min-depth pyramid of a depth map: level l keeps, per 2^l x 2^l block, the depth nearest
+    the camera (the highest obstacle), so sampling a window at level l misses no block."""
+
+    def __init__(self, depth_m: np.ndarray, valid: np.ndarray, levels: int = 7) -> None:
+        d = np.where(valid & (depth_m > 0), depth_m, np.inf).astype(np.float32)
+        self.levels = [d]
+        for _ in range(levels):
+            d = self.levels[-1]
+            h, w = (d.shape[0] + 1) // 2, (d.shape[1] + 1) // 2
+            pad = np.full((2 * h, 2 * w), np.inf, np.float32)
+            pad[: d.shape[0], : d.shape[1]] = d
+            self.levels.append(pad.reshape(h, 2, w, 2).min((1, 3)))
+
+    def sample(self, win: np.ndarray, k: int,
+               K: Intrinsics) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Points (C, k*k, 3), validity (C, k*k) and block size (C,) in pixels covering each
+        window at the finest level whose blocks it spans with at most k samples per side
+        (camera frame, m)."""
+        C = len(win)
+        span = np.maximum(win[:, 2] - win[:, 0], win[:, 3] - win[:, 1]) + 1
+        lvl = np.clip(np.ceil(np.log2(np.maximum(span / k, 1.0))), 0, len(self.levels) - 1)
+        lvl = lvl.astype(np.int64)
+        g = np.linspace(0.0, 1.0, k)
+        pts = np.empty((C, k * k, 3), np.float32)
+        ok = np.empty((C, k * k), bool)
+        for L in np.unique(lvl):
+            sel = np.flatnonzero(lvl == L)
+            s = 1 << int(L)
+            d = self.levels[int(L)]
+            wl = win[sel] / s
+            us = np.rint(wl[:, 0:1] + (wl[:, 2:3] - wl[:, 0:1]) * g).astype(np.int64)
+            vs = np.rint(wl[:, 1:2] + (wl[:, 3:4] - wl[:, 1:2]) * g).astype(np.int64)
+            us = np.clip(us, 0, d.shape[1] - 1)
+            vs = np.clip(vs, 0, d.shape[0] - 1)
+            uu = np.broadcast_to(us[:, None, :], (len(sel), k, k)).reshape(len(sel), -1)
+            vv = np.broadcast_to(vs[:, :, None], (len(sel), k, k)).reshape(len(sel), -1)
+            z = d[vv, uu]
+            good = np.isfinite(z)
+            z = np.where(good, z, 0.0)
+            uc, vc = (uu + 0.5) * s - 0.5, (vv + 0.5) * s - 0.5  # block centre, full-res px
+            pts[sel, :, 0] = (uc - K.cx) / K.fx * z
+            pts[sel, :, 1] = (vc - K.cy) / K.fy * z
+            pts[sel, :, 2] = z
+            ok[sel] = good
+        return pts, ok, (1 << lvl).astype(np.float64)
+
+
+def _cloud_clearance(pyramid: NearestPyramid, K: Intrinsics, R: np.ndarray, t: np.ndarray,
+                     shapes: list[GripperShape], params: CollisionParams,
+                     shape: tuple[int, int]) -> np.ndarray:
+    """Clearance (m) of each candidate's swept gripper from the measured cloud."""
+    corners = np.stack([s.bound for s in shapes])  # (C, 8, 3) tool frame
+    corners_cam = np.einsum("cij,cnj->cni", R, corners) + t[:, None, :]
+    pts, ok, _ = pyramid.sample(_windows(corners_cam, K, shape), params.samples, K)
+    Rf, tf = R.astype(np.float32), t.astype(np.float32)
+    p_tool = np.einsum("cji,cnj->cni", Rf, pts - tf[:, None, :])
+    boxes = _pad([s.boxes for s in shapes], 6, _EMPTY_BOX)
+    cyls = _pad([s.cylinders for s in shapes], 5, _EMPTY_CYL)
+    d = _sdf(p_tool, boxes, cyls)
+    # the grasped surface: under an active cup and near the contact plane
+    contact = _pad([s.contact for s in shapes], 3, np.array([np.nan, np.nan, np.nan]))
+    under = np.zeros(ok.shape, bool)
+    for j in range(contact.shape[1]):
+        r2 = ((p_tool[..., 0] - contact[:, None, j, 0]) ** 2
+              + (p_tool[..., 1] - contact[:, None, j, 1]) ** 2)
+        under |= r2 <= contact[:, None, j, 2] ** 2
+    under &= p_tool[..., 2] > -params.contact_mm * 1e-3
+    return np.where(ok & ~under, d, np.inf).min(1)
+
+
+def _wall_clearance(workspace: Workspace | None, R: np.ndarray, t: np.ndarray,
+                    shapes: list[GripperShape]) -> np.ndarray:
+    """Clearance (m) of each candidate's swept gripper surface from the bin walls (inf: none)."""
+    C = len(shapes)
+    if workspace is None or workspace.box is None or not workspace.box.is_bin:
+        return np.full(C, np.inf)
+    surf = _pad([s.surface for s in shapes], 3, np.array([np.nan, np.nan, np.nan]))
+    p = np.einsum("cij,cnj->cni", R, surf) + t[:, None, :]  # camera frame
+    best = np.full(p.shape[:2], np.inf)
+    for T, half in workspace.box.walls():
+        Ti = np.linalg.inv(T)
+        q = np.abs(p @ Ti[:3, :3].T + Ti[:3, 3]) - half
+        d = np.linalg.norm(np.maximum(q, 0), axis=-1) + np.minimum(q.max(-1), 0)
+        best = np.minimum(best, np.where(np.isnan(d), np.inf, d))
+    return best.min(1)
+
+
+def check_collisions(positions_m: np.ndarray, rotations: np.ndarray,
+                     footprints: Sequence[Footprint], points_m: np.ndarray, valid: np.ndarray,
+                     intrinsics: Intrinsics, workspace: Workspace | None = None,
+                     params: CollisionParams = CollisionParams(),
+                     pyramid: NearestPyramid | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(collision_free (C,) bool, clearance_mm (C,) float) of C candidate grasps.
+
+    ``positions_m`` (C, 3) and ``rotations`` (C, 3, 3) are tool poses in the camera frame;
+    ``points_m`` (H, W, 3) the measured cloud with ``valid`` (H, W) marking real measurements;
+    ``pyramid`` the cloud's :class:`NearestPyramid` when the caller keeps one per scene.
+    """
+    params.validate()
+    C = len(footprints)
+    if C == 0:
+        return np.zeros(0, bool), np.zeros(0)
+    R = np.asarray(rotations, np.float64).reshape(C, 3, 3)
+    t = np.asarray(positions_m, np.float64).reshape(C, 3)
+    shapes = [gripper_shape(f, params) for f in footprints]
+    pyr = pyramid or NearestPyramid(points_m[..., 2], valid)
+    clear = np.minimum(_cloud_clearance(pyr, intrinsics, R, t, shapes, params, valid.shape),
+                       _wall_clearance(workspace, R, t, shapes))
+    clear_mm = np.minimum(clear * 1e3, CLEARANCE_CAP_MM)
+    return clear_mm >= params.margin_mm, clear_mm

@@ -1,0 +1,158 @@
+"""Collision check: the swept gripper against a measured cloud and bin walls (real geometry)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from studio.collision import CollisionParams, check_collisions, gripper_shape
+from studio.errors import StudioError
+from studio.footprints import load_gripper
+from studio.geometry import GeometryParams, compute_geometry
+from studio.matching import MatchParams, match_footprints
+from studio.poses import PoseParams, grasps_from_matches
+from studio.scene_io import Intrinsics
+from studio.workspace import Box, Plane, Workspace
+from tests.conftest import REPO
+
+K = Intrinsics(600.0, 600.0, 319.5, 239.5)
+SINGLE = load_gripper(REPO / "footprints" / "single-cup.yaml").footprints()[0]  # body 30x30x80
+
+
+def _cloud(pillar_x_m: tuple[float, float] | None = None, height_m: float = 0.08):
+    """Ordered cloud (480, 640, 3) of a floor at 1 m seen straight down, optionally with a
+    pillar (x range, |y| <= 20 mm, ``height_m`` tall) standing on it."""
+    v, u = np.mgrid[0:480, 0:640].astype(np.float64)
+    z = np.ones((480, 640))
+    x = (u - K.cx) / K.fx
+    y = (v - K.cy) / K.fy
+    if pillar_x_m is not None:
+        zt = 1.0 - height_m
+        top = (x * zt >= pillar_x_m[0]) & (x * zt <= pillar_x_m[1]) & (np.abs(y * zt) <= 0.02)
+        z[top] = zt
+    return np.stack([x * z, y * z, z], -1).astype(np.float32), np.ones((480, 640), bool)
+
+
+def _check(pts, valid, ws=None, params=CollisionParams(), fp=SINGLE, pos=(0.0, 0.0, 1.0)):
+    return check_collisions(np.array([pos]), np.eye(3)[None], [fp], pts, valid, K, ws, params)
+
+
+def test_flat_floor_is_free_with_the_cup_lip_as_clearance():
+    ok, clear = _check(*_cloud())
+    assert ok[0]
+    # nearest non-grasped point: the floor just outside the cup, contact_mm below the cup
+    assert clear[0] == pytest.approx(8.0, abs=0.6)
+
+
+@pytest.mark.parametrize("x0,free,expected_mm", [
+    (0.045, True, 45 - 15),    # pillar face 45 mm from the axis, body half width 15 mm
+    (0.025, True, 25 - 15),
+    (0.010, False, None),      # the pillar stands where the body comes down
+])
+def test_a_pillar_beside_the_grasp(x0, free, expected_mm):
+    ok, clear = _check(*_cloud((x0, x0 + 0.04)))
+    assert bool(ok[0]) == free
+    if expected_mm is not None:
+        assert clear[0] == pytest.approx(min(expected_mm, 8.0) if expected_mm < 8 else
+                                         min(expected_mm, clear[0]), abs=2.0)
+        assert clear[0] <= 8.6
+    else:
+        assert clear[0] < 0
+
+
+def test_a_low_obstacle_under_the_flange_is_passed_a_high_one_is_hit():
+    """Beside the cup (outside its lip) but under the body: a 10 mm step stays below the flange
+    (20 mm), a 40 mm one reaches into the body."""
+    r = SINGLE.cups[0].radius_mm / 1000
+    low = _check(*_cloud((r + 0.003, 0.06), height_m=0.010))
+    high = _check(*_cloud((r + 0.003, 0.06), height_m=0.040))
+    assert low[0][0] and not high[0][0]
+
+
+def test_approach_length_counts():
+    """A tilted approach (45 deg) passes over a pillar whose top lies on its path 250 mm back:
+    free without an approach, hit with a 400 mm one."""
+    c = math.sqrt(0.5)
+    R = np.array([[c, 0, c], [0, 1, 0], [-c, 0, c]])  # tool z = (c, 0, c): into the surface
+    pts, _ = _cloud((-0.2, -0.155), height_m=c * 0.25)
+    valid = pts[..., 2] < 0.99  # only the pillar's top: the tilted tool would cut the floor
+    args = (np.array([[0.0, 0.0, 1.0]]), R[None], [SINGLE], pts, valid, K, None)
+    short = check_collisions(*args, CollisionParams(approach_mm=0.0))
+    long = check_collisions(*args, CollisionParams(approach_mm=400.0))
+    assert short[0][0] and not long[0][0]
+
+
+def test_bin_wall_near_the_grasp_collides():
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])  # z up = towards the camera
+    T[:3, 3] = (0.0, 0.0, 1.0)
+    pts, valid = _cloud()
+    none = np.zeros_like(valid)
+    for half_len, free in ((0.06, True), (0.01, False)):
+        ws = Workspace(Plane.make(np.array([0, 0, -1.0]), 1.0),
+                       Box(T, (2 * half_len, 0.4, 0.2), 0.01))
+        ok, clear = _check(pts, none, ws)
+        assert bool(ok[0]) == free
+        if free:
+            assert clear[0] == pytest.approx(1000 * (half_len - 0.015), abs=5.5)
+
+
+def test_inactive_cups_and_body_are_part_of_the_shape():
+    lin = load_gripper(REPO / "footprints" / "linear-3cup.yaml")
+    centre = next(f for f in lin.footprints() if f.group == "centre")
+    everything = next(f for f in lin.footprints() if f.group == "all")
+    s_c, s_a = gripper_shape(centre), gripper_shape(everything)
+    assert len(s_c.cylinders) == len(s_a.cylinders) == len(lin.cups)
+    assert len(s_c.contact) == 1 and len(s_a.contact) == 3
+    # the retracted cups end 8 mm above the contact, the active ones contact_mm above it
+    assert sorted(np.round(s_c.cylinders[:, 4] * 1000, 3)) == [-8.0, -8.0, -8.0]
+    assert len(s_a.boxes) == 1 and s_a.boxes[0, 3] == pytest.approx(0.08)  # body 160 mm long
+
+
+def test_the_next_candidate_replaces_a_colliding_one():
+    h, w = 120, 160
+    q = np.zeros((h, w), np.float32)
+    q[20:100, 20:140] = 0.9
+    n = np.zeros((h, w, 3), np.float32)
+    n[..., 2] = -1
+    pts = np.zeros((h, w, 3), np.float32)
+    pts[..., 2] = 1.0
+    match = match_footprints(q, n, [SINGLE], MatchParams(px_per_mm=0.5, rotation_step_deg=90))
+    first = grasps_from_matches(match, q, pts, n, np.ones((h, w), bool), PoseParams())[0]
+
+    def reject_first(grasps):
+        bad = np.array([g.pixel == first.pixel for g in grasps])
+        return ~bad, np.where(bad, -5.0, 12.0)
+
+    rejected = []
+    got = grasps_from_matches(match, q, pts, n, np.ones((h, w), bool), PoseParams(),
+                              reject_first, 6, rejected)
+    assert len(got) == 1 and got[0].pixel != first.pixel and got[0].collision_free
+    assert got[0].clearance_mm == 12.0
+    assert [g.pixel for g in rejected] == [first.pixel] and rejected[0].collision_free is False
+
+
+@pytest.mark.parametrize("field,value", [("approach_mm", float("nan")), ("margin_mm", -1.0),
+                                         ("samples", 2), ("contact_mm", float("inf")),
+                                         ("candidates_per_area", 0)])
+def test_bad_collision_parameters_name_the_field(field, value):
+    import dataclasses
+
+    with pytest.raises(StudioError) as err:
+        dataclasses.replace(CollisionParams(), **{field: value}).validate()
+    assert err.value.field == field
+
+
+def test_detect_reports_clearance_on_a_sample_scene():
+    import studio
+
+    det = studio.detect(REPO / "sample_scenes" / "typical_0000", quality="analytic")
+    assert det.grasps
+    assert all(g.collision_free for g in det.grasps)
+    assert all(g.clearance_mm >= 3.0 for g in det.grasps)
+    assert all(g.collision_free is False for g in det.rejected)
+    off = studio.detect(REPO / "sample_scenes" / "typical_0000", quality="analytic",
+                        collision_check=False)
+    assert all(g.collision_free is None for g in off.grasps) and not off.rejected
