@@ -1,9 +1,11 @@
 """Atomic file writes: a crash mid-write never leaves a half-written file, and the previous
 version can be kept as ``<name>.bak``. A failed write (disk full, no permission) raises
-StudioError naming the file and leaves the old file and no temp file behind."""
+StudioError naming the file and leaves the old file and no temp file behind. Also the one
+guarded JSON reader of the small description files (scene.json, workspace.json)."""
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import tempfile
@@ -11,7 +13,7 @@ from pathlib import Path
 
 from .errors import StudioError
 
-__all__ = ["atomic_write_bytes", "atomic_write_text"]
+__all__ = ["atomic_write_bytes", "atomic_write_text", "read_json_object"]
 
 _UMASK = os.umask(0)
 os.umask(_UMASK)  # read once at import (single-threaded): mkstemp ignores the umask
@@ -79,3 +81,30 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes, *, keep_backup
 def atomic_write_text(path: str | os.PathLike[str], text: str, *, keep_backup: bool = False) -> Path:
     """:func:`atomic_write_bytes` for UTF-8 text."""
     return atomic_write_bytes(path, text.encode("utf-8"), keep_backup=keep_backup)
+
+
+def read_json_object(path: Path, max_bytes: int, what: str) -> dict:
+    """Parse a small JSON file whose top level is an object; every failure is a StudioError
+    naming the file (missing, unreadable, larger than ``max_bytes``, not UTF-8, bad JSON)."""
+    if not path.is_file():
+        raise StudioError("missing required file", file=path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise StudioError(f"cannot read file: {exc.strerror}", file=path) from exc
+    if len(raw) > max_bytes:
+        raise StudioError(f"file too large for {what}", file=path,
+                          expected=f"<= {max_bytes} bytes", actual=f"{len(raw)} bytes")
+    try:
+        data = json.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise StudioError("not UTF-8 text", file=path) from exc
+    except json.JSONDecodeError as exc:
+        raise StudioError(f"invalid JSON at line {exc.lineno} column {exc.colno}: {exc.msg}",
+                          file=path) from exc
+    except RecursionError as exc:
+        raise StudioError("invalid JSON: nested too deeply", file=path) from exc
+    if not isinstance(data, dict):
+        raise StudioError("top level must be a JSON object", file=path,
+                          actual=type(data).__name__)
+    return data

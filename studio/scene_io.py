@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 
 from .errors import StudioError
-from .fileio import atomic_write_bytes
+from .fileio import atomic_write_bytes, read_json_object
 
 __all__ = [
     "Intrinsics",
@@ -155,28 +155,7 @@ def find_scenes(paths: list[str | os.PathLike[str]] | str | os.PathLike[str]) ->
 
 def _read_json(path: Path) -> dict[str, Any]:
     """Parse scene.json, turning every failure into a StudioError that names the file."""
-    if not path.is_file():
-        raise StudioError("missing required file", file=path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise StudioError(f"cannot read file: {exc.strerror}", file=path) from exc
-    if len(raw) > 1024 * 1024:
-        raise StudioError("file too large for a scene description", file=path,
-                          expected="<= 1 MiB", actual=f"{len(raw)} bytes")
-    try:
-        data = json.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError as exc:
-        raise StudioError("not UTF-8 text", file=path) from exc
-    except json.JSONDecodeError as exc:
-        raise StudioError(f"invalid JSON at line {exc.lineno} column {exc.colno}: {exc.msg}",
-                          file=path) from exc
-    except RecursionError as exc:
-        raise StudioError("invalid JSON: nested too deeply", file=path) from exc
-    if not isinstance(data, dict):
-        raise StudioError("top level must be a JSON object", file=path,
-                          actual=type(data).__name__)
-    return data
+    return read_json_object(path, 1024 * 1024, "a scene description")
 
 
 def _finite_number(data: dict[str, Any], key: str, path: Path, prefix: str = "") -> float:

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import StudioError
-from ..fileio import atomic_write_text
+from ..fileio import atomic_write_text, read_json_object
 from .model import MAX_SIDE_M, Box, Plane, Workspace
 
 __all__ = ["WORKSPACE_FILE", "find_workspace_file", "read_workspace", "parse_workspace",
@@ -182,23 +182,7 @@ def parse_workspace(data: Any, source: str | os.PathLike[str] | None = None) -> 
 def read_workspace(path: str | os.PathLike[str]) -> Workspace:
     """Read and validate a workspace.json file."""
     p = Path(path)
-    try:
-        raw = p.read_bytes()
-    except OSError as exc:
-        raise StudioError(f"cannot read file: {exc.strerror}", file=p) from exc
-    if len(raw) > MAX_FILE_BYTES:
-        raise StudioError("file too large for a workspace", file=p,
-                          expected=f"<= {MAX_FILE_BYTES} bytes", actual=len(raw))
-    try:
-        data = json.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError as exc:
-        raise StudioError("not UTF-8 text", file=p) from exc
-    except json.JSONDecodeError as exc:
-        raise StudioError(f"invalid JSON at line {exc.lineno} column {exc.colno}: {exc.msg}",
-                          file=p) from exc
-    except RecursionError as exc:
-        raise StudioError("invalid JSON: nested too deeply", file=p) from exc
-    return parse_workspace(data, p)
+    return parse_workspace(read_json_object(p, MAX_FILE_BYTES, "a workspace"), p)
 
 
 def workspace_to_dict(ws: Workspace) -> dict[str, Any]:
