@@ -9,6 +9,7 @@ Dimensions are in mm.
 from __future__ import annotations
 
 import colorsys
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,6 +25,7 @@ __all__ = [
     "random_ground_material",
     "scene_environment",
     "OBJECT_KINDS",
+    "TRANSPARENT_KINDS",
 ]
 
 #: Names of the random object generators.
@@ -31,6 +33,9 @@ OBJECT_KINDS = (
     "box", "carton", "plain_box", "cylinder", "narrow_cylinder", "blister", "bag",
     "clear_box", "bottle",
 )
+
+#: Kinds that are (wholly) transparent and therefore never dark.
+TRANSPARENT_KINDS = ("clear_box", "bottle", "clear_bottle")
 
 
 @dataclass(frozen=True)
@@ -148,8 +153,12 @@ def _stacked_copy(base: ObjectSpec, rng: np.random.Generator) -> ObjectSpec:
     return top
 
 
-def sample_objects(category: CategoryConfig, rng: np.random.Generator) -> list[ObjectSpec]:
-    """The objects to drop into the bin for one scene, in drop order."""
+def sample_objects(category: CategoryConfig, rng: np.random.Generator,
+                   maker: Callable[[str, np.random.Generator, bool], ObjectSpec] | None = None
+                   ) -> list[ObjectSpec]:
+    """The objects to drop into the bin for one scene, in drop order; ``maker(kind, rng, dark)``
+    builds each object (default :func:`random_object`)."""
+    maker = maker or random_object
     n = int(rng.integers(category.count[0], category.count[1] + 1))
     kinds = list(category.kinds)
     p = np.array([category.kinds[k] for k in kinds], dtype=np.float64)
@@ -157,8 +166,8 @@ def sample_objects(category: CategoryConfig, rng: np.random.Generator) -> list[O
     specs: list[ObjectSpec] = []
     while len(specs) < n:
         kind = kinds[int(rng.choice(len(kinds), p=p))]
-        dark = kind not in ("clear_box", "bottle") and rng.uniform() < category.dark_probability
-        spec = random_object(kind, rng, dark=dark)
+        dark = kind not in TRANSPARENT_KINDS and rng.uniform() < category.dark_probability
+        spec = maker(kind, rng, dark)
         spec.info["dark"] = bool(dark)
         specs.append(spec)
         if kind == "plain_box" and rng.uniform() < category.stack_probability:
