@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import shutil
 import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -22,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import StudioError
-from ..scene_io import Scene, save_scene
+from ..scene_io import Scene
 from .camera import ZIVID_TWO_SIZE, Camera, CameraConfig, sample_camera
 from .catalogue import CATEGORIES, random_object, sample_objects, scene_environment
 from .ground_truth import GraspQualityParams, ObjectTruth, QualityTerms, grasp_quality
@@ -85,15 +84,6 @@ def _check_size(size: tuple[int, int]) -> None:
     if not (16 <= w <= MAX_SIZE_PX and 16 <= h <= MAX_SIZE_PX):
         raise StudioError("image size out of range", field="size",
                           expected=f"16..{MAX_SIZE_PX} pixels a side", actual=f"{w}x{h}")
-
-
-def _check_category(category: str) -> str:
-    """Normalised category name or StudioError."""
-    name = str(category).lower()
-    if name not in CATEGORIES:
-        raise StudioError("unknown scene category", field="category",
-                          expected=" | ".join(CATEGORY_NAMES), actual=category)
-    return name
 
 
 def _rngs(category: str, seed: int, salt: int = 0) -> dict[str, np.random.Generator]:
@@ -336,27 +326,23 @@ def generate_scene(category: str, seed: int, size: tuple[int, int] = ZIVID_TWO_S
 
 def generate_dataset(out: str | os.PathLike[str], category: str, count: int, seed: int = 0,
                      size: tuple[int, int] = ZIVID_TWO_SIZE, *, overwrite: bool = False,
-                     progress: bool = False) -> list[Path]:
-    """Write ``count`` scenes as ``out/<category>_0000`` ... (seeds seed, seed+1, ...)."""
-    category = _check_category(category)
+                     progress: bool = False, options: SynthOptions | None = None,
+                     workers: int | None = 1, resume: bool = False) -> list[Path]:
+    """Write ``count`` scenes as ``out/<category>_0000`` ... (seeds seed, seed+1, ...).
+
+    ``workers`` processes share the work (None: all cores); ``resume`` keeps complete scene
+    folders. Failed scenes are logged with their seed; after all others are written, a
+    StudioError lists them.
+    """
+    from .parallel import write_dataset
+
+    label = parse_category(category)[0]
     if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
         raise StudioError("count must be a positive integer", field="count", actual=count)
-    root = Path(out)
-    if root.exists() and not root.is_dir():
-        raise StudioError("output exists and is not a folder", file=root)
-    paths = [root / f"{category}_{i:04d}" for i in range(count)]
-    existing = [p for p in paths if p.exists()]
-    if existing and not overwrite:
-        raise StudioError("scene folder exists (use overwrite / --overwrite to replace it)",
-                          file=existing[0])
-    iterator: Any = range(count)
-    if progress:
-        from tqdm import tqdm
-
-        iterator = tqdm(iterator, desc=f"synth {category}", unit="scene")
-    for i in iterator:
-        scene = generate_scene(category, seed + i, size)
-        if paths[i].exists():
-            shutil.rmtree(paths[i])
-        save_scene(scene, paths[i])
-    return paths
+    report = write_dataset(out, label, int(count), seed, size, options=options, overwrite=overwrite,
+                           resume=resume, workers=workers, progress=progress)
+    if report.failed:
+        listed = "; ".join(f"{n} (seed {s}): {e}" for n, s, e in report.failed[:5])
+        raise StudioError(f"{len(report.failed)} scene(s) failed, the others were written: {listed}",
+                          file=out)
+    return report.paths
