@@ -16,7 +16,6 @@ Depth is camera-frame z in metres, 0 = no measurement.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -26,15 +25,10 @@ from .presets import ArtefactParams, CameraPreset
 from .render import Render
 from .sensor import correlated_uniform, depth_edges, measure_depth
 
-__all__ = ["Measurement", "measure", "sample_sensor_state", "axial_sigma"]
+__all__ = ["measure", "sample_sensor_state", "axial_sigma", "NOMINAL_SUBPIXEL_PX"]
 
-
-@dataclass(frozen=True)
-class Measurement:
-    """A measured depth image and the random sensor state behind it."""
-
-    depth_m: np.ndarray  # (H, W) float32, 0 = hole
-    state: dict[str, Any]
+#: Intel's nominal subpixel RMS of the D400 (used when no per-scene value was drawn).
+NOMINAL_SUBPIXEL_PX = 0.08
 
 
 def sample_sensor_state(preset: CameraPreset, rng: np.random.Generator) -> dict[str, Any]:
@@ -49,7 +43,8 @@ def axial_sigma(z_m: np.ndarray, preset: CameraPreset, state: dict[str, Any]) ->
     """Axial noise std (m) of ``preset`` at depth ``z`` (normal incidence, bright surface)."""
     p = preset.artefacts
     if p.noise == "stereo":
-        return af.stereo_sigma(z_m, state["subpixel_px"], preset.focal_px, preset.baseline_m)
+        s = state.get("subpixel_px", NOMINAL_SUBPIXEL_PX)
+        return af.stereo_sigma(z_m, s, preset.focal_px, preset.baseline_m)
     if p.noise == "nguyen":
         return af.nguyen_sigma(z_m, p.noise_a_m, p.noise_b)
     if p.noise == "linear":

@@ -22,7 +22,8 @@ def test_help_documents_every_flag():
     synth = sub.choices["synth"]
     text = synth.format_help()
     for flag in ("--category", "--count", "--seed", "--size", "--overwrite", "--stats", "--real",
-                 "--samples", "OUT"):
+                 "--samples", "OUT", "--camera", "--scene", "--pose", "--distance", "--max-tilt",
+                 "--objects", "--meshes", "--workers", "--resume", "closerange"):
         assert flag in text
     for action in synth._actions:
         assert action.help, action.dest
@@ -49,6 +50,13 @@ def test_generates_named_scene_folders(tmp_path, capsys):
     (["--size", "big"], "WIDTHxHEIGHT"),
     (["--count", "0"], "--count"),
     (["--seed", "-2"], "--seed"),
+    (["--camera", "zivid-three"], "--camera"),
+    (["--scene", "garden"], "--scene"),
+    (["--distance", "0.8:0.5"], "--distance"),
+    (["--camera", "phoxi-s", "--distance", "1.0:1.5"], "--distance"),
+    (["--workers", "0"], "--workers"),
+    (["--category", "closeup"], "--category"),
+    (["--max-tilt", "120", "--pose", "random"], "--max-tilt"),
 ])
 def test_bad_arguments_are_one_line_errors(tmp_path, capsys, args, message):
     assert main(["synth", str(tmp_path / "o")] + args) == 2
