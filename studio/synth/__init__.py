@@ -4,11 +4,18 @@ Stages, in data-flow order (one module each):
 
 - :mod:`.objects` / :mod:`.catalogue`: trimesh meshes of boxes, cylinders, blister packs, bags,
   transparent objects, the bin and its floor; the object mix of each category;
+- :mod:`.shapes` / :mod:`.meshes`: revolved bottles, cups, bowls, cans, tools, bevelled books and
+  boxes, soft bags; optionally the pybullet_data random_urdfs meshes;
+- :mod:`.scenes`: scene types (the original bin, random totes, tabletops, shelves);
 - :mod:`.layout`: heightmap drop of the objects into the bin (no floating, no interpenetration);
-- :mod:`.camera`: Zivid Two-like camera about 1.2 m above the bin;
+- :mod:`.presets` / :mod:`.camera` / :mod:`.viewpoint`: camera presets (Zivid, PhoXi,
+  RealSense, Kinect v1, Azure Kinect) and their fixed or random poses;
 - :mod:`.render`: exact ray casting with open3d (depth, instance ids, normals, projector shadows);
 - :mod:`.shading` / :mod:`.textures`: colour image (textured Lambertian shading);
 - :mod:`.sensor`: structured-light depth sensor model (holes, flying pixels, noise, spikes);
+- :mod:`.artefacts` / :mod:`.sensors`: the artefacts of each sensor family, composed per preset;
+- :mod:`.options` / :mod:`.parallel`: what to generate (preset, scene type, pose, slices such
+  as ``closerange``) and writing many scenes with worker processes and resume;
 - :mod:`.ground_truth`: pixel-wise suction grasp quality from the exact geometry;
 - :mod:`.statistics`: sensor statistics of synthetic and real depth, side by side;
 - :mod:`.generate`: :func:`generate_scene`, :func:`generate_dataset`;
@@ -38,6 +45,14 @@ _EXPORTS = {
     "statistics_table": "studio.synth.statistics",
     "zivid_two_intrinsics": "studio.synth.camera",
     "write_samples": "studio.synth.samples",
+    "CameraPreset": "studio.synth.presets",
+    "PRESETS": "studio.synth.presets",
+    "get_preset": "studio.synth.presets",
+    "SynthOptions": "studio.synth.options",
+    "SLICES": "studio.synth.options",
+    "PoseSpec": "studio.synth.viewpoint",
+    "write_dataset": "studio.synth.parallel",
+    "SCENE_TYPES": "studio.synth.scenes",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -201,6 +201,8 @@ def _synth_meta(stage: Stage, res: Resolved, cam: Camera, state: dict[str, Any],
         "camera_distance_m": round(float(np.linalg.norm(cam.centre_bin_m - target)), 4),
         "sensor_state": state,
     }
+    if stage.shelf is not None:  # compartment in the support frame (origin: board centre)
+        out["shelf"] = {"T_camera_shelf": np.round(T_cb, 6).tolist(), **stage.shelf}
     if stage.bin is not None:
         b = stage.bin
         out["bin"] = {
@@ -290,7 +292,7 @@ def synthesize(category: str, seed: int, size: tuple[int, int] = ZIVID_TWO_SIZE,
         "generator_version": 1 if res.original else 2,
         "T_bin_camera": np.round(cam.T_bin_camera, 6).tolist(),
         "projector_offset_m": list(cam.projector_offset_m),
-        "bin": dataclasses.asdict(stage.layout_region),
+        ("bin" if stage.bin is not None else "layout_region"): dataclasses.asdict(stage.layout_region),
         "sensor_model": dataclasses.asdict(preset.sensor) if preset.sensor else dataclasses.asdict(preset.artefacts),
         "quality_gt_params": dataclasses.asdict(quality),
         "objects": [_object_meta(o, terms, rend, truths[o.id]) for o in placed],

@@ -51,6 +51,7 @@ class Stage:
     target_bin_m: np.ndarray | None  # where the camera looks (None: the original bin pose)
     approach_bin: np.ndarray  # unit vector from the support towards the picker (bin frame)
     bin: BinConfig | None = None  # the tote, if any
+    shelf: dict | None = None  # the shelf compartment, if any (metres, support frame)
 
 
 def extended_category(category: CategoryConfig, meshes_weight: float = 0.0) -> CategoryConfig:
@@ -146,7 +147,9 @@ def _shelf(rng: np.random.Generator) -> Stage:
     floor.mesh.apply_translation([0, 0, floor_z])
     parts.append(floor)
     target = np.array([0.0, 0.0, 0.35 * H])
-    return Stage("shelf", region, parts, target, np.array([0.0, -1.0, 0.0]))
+    record = {"compartment_size_m": [round(W, 6), round(D, 6), round(H, 6)],
+              "board_thickness_m": round(t, 6), "opening_axis": [0.0, -1.0, 0.0]}
+    return Stage("shelf", region, parts, target, np.array([0.0, -1.0, 0.0]), shelf=record)
 
 
 def build_stage(scene_type: str, rng: np.random.Generator) -> Stage:

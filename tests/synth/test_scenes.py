@@ -81,6 +81,10 @@ def test_shelf_is_seen_from_the_front():
     approach = np.array(res.scene.meta["synth"]["approach_camera"])
     np.testing.assert_allclose(approach, res.camera.T_bin_camera[:3, :3].T @ [0, -1, 0], atol=1e-5)
     assert (res.scene.quality_gt > 0).any()  # front faces are graspable with a horizontal approach
+    shelf = res.scene.meta["synth"]["shelf"]
+    W, D, H = shelf["compartment_size_m"]
+    assert 0.4 <= W <= 0.8 and 0.3 <= D <= 0.45 and 0.25 <= H <= 0.4
+    assert "bin" not in res.scene.meta["synth"] and "layout_region" in res.scene.meta
 
 
 def test_default_is_the_original_generator():
