@@ -97,7 +97,7 @@ _STEREO = ArtefactParams(noise="stereo", left_band=True, noise_correlation=0.5,
                          dark_signal_low=0.015, dark_signal_high=0.05, hole_blob_px=3.0)
 _KINECT = ArtefactParams(noise="nguyen", noise_a_m=0.0012, noise_b=0.0019, disparity_step_px=1 / 8,
                          lateral_jitter_px=0.5, dot_window_px=9, dot_min_valid=0.6)
-_CODED = ArtefactParams(noise="quadratic", noise_a_m=0.0005, noise_b=0.003, flying_probability=0.15,
+_CODED = ArtefactParams(noise="quadratic", noise_a_m=0.00025, noise_b=0.0005, flying_probability=0.15,
                         dark_signal_low=0.03, dark_signal_high=0.08)
 _TOF = ArtefactParams(noise="linear", noise_a_m=0.0008, noise_b=0.0012, shadows=False,
                       flying_probability=0.6, grazing_start_deg=75.0, grazing_end_deg=88.0,
