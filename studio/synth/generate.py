@@ -258,8 +258,9 @@ def synthesize(category: str, seed: int, size: tuple[int, int] = ZIVID_TWO_SIZE,
     # Heaps: stand-ins for objects that find no place (spread scenes sort by size, no spares).
     spares = sample_objects(cat, rng["objects"], make) if cat.style == "heap" else []
     if bin_config is not None and res.scene_type == "bin":
-        stage = Stage("bin", bin_config, scene_environment(rng["environment"], bin_config), None,
-                      np.array([0.0, 0.0, 1.0]), bin=bin_config)
+        stage = Stage("bin", bin_config, scene_environment(rng["environment"], bin_config),
+                      np.array([0.0, 0.0, bin_config.height_m]), np.array([0.0, 0.0, 1.0]),
+                      bin=bin_config)
     else:
         stage = build_stage(res.scene_type, rng["environment"])
     placed = place_objects(specs + spares, stage.layout_region, rng["layout"], cat.style,

@@ -19,7 +19,7 @@ from .catalogue import CATEGORIES
 from .meshes import MESH_SOURCES
 from .presets import PRESET_NAMES, CameraPreset, get_preset
 from .scenes import SCENE_TYPES
-from .viewpoint import PoseSpec
+from .viewpoint import PoseSpec, distance_range
 
 __all__ = ["SynthOptions", "SLICES", "OBJECT_MIXES", "parse_category", "resolve"]
 
@@ -31,7 +31,9 @@ OBJECT_MIXES = ("auto", "classic", "extended")
 class SynthOptions:
     """Camera preset (or ``random``), scene type (or ``random``), pose, object mix, mesh source.
 
-    ``scene_choices`` / ``camera_choices`` are what ``random`` picks from (uniformly, per seed).
+    ``scene_choices`` / ``camera_choices`` are what ``random`` picks from (uniformly, per seed);
+    with an explicit distance range, ``random`` cameras are only the presets whose working range
+    allows it.
     """
 
     camera: str = "zivid-two"
@@ -45,8 +47,13 @@ class SynthOptions:
     def __post_init__(self) -> None:
         if self.camera != "random":
             object.__setattr__(self, "camera", get_preset(self.camera).name)
-        for c in self.camera_choices:
-            get_preset(c)
+        choices = tuple(get_preset(c).name for c in self.camera_choices)
+        if self.camera == "random" and self.pose.distance_m is not None:
+            choices = tuple(c for c in choices if _fits(get_preset(c), self.pose))
+            if not choices:
+                raise StudioError("no camera preset works at this distance", field="--distance",
+                                  actual=self.pose.distance_m)
+        object.__setattr__(self, "camera_choices", choices)
         if self.scene != "random" and self.scene not in SCENE_TYPES:
             raise StudioError("unknown scene type", field="--scene",
                               expected=" | ".join(SCENE_TYPES + ("random",)), actual=self.scene)
@@ -66,6 +73,15 @@ class SynthOptions:
         """True for the original generator's settings (exact reproduction of old seeds)."""
         return (self.camera == "zivid-two" and self.scene == "bin" and self.pose.mode == "fixed"
                 and self.objects in ("auto", "classic") and self.meshes == "none")
+
+
+def _fits(preset: CameraPreset, pose: PoseSpec) -> bool:
+    """True if ``preset``'s working range allows the requested distances."""
+    try:
+        distance_range(preset, pose)
+    except StudioError:
+        return False
+    return True
 
 
 #: Named slices: spec name -> (default object category, options).

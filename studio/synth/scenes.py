@@ -48,7 +48,7 @@ class Stage:
     scene_type: str
     layout_region: BinConfig  # floor extents and height limit for the object drop
     environment: list[Part]  # bin frame, instance id 0
-    target_bin_m: np.ndarray | None  # where the camera looks (None: the original bin pose)
+    target_bin_m: np.ndarray | None  # what the camera looks at (None: the support's centre)
     approach_bin: np.ndarray  # unit vector from the support towards the picker (bin frame)
     bin: BinConfig | None = None  # the tote, if any
     shelf: dict | None = None  # the shelf compartment, if any (metres, support frame)
@@ -156,7 +156,8 @@ def build_stage(scene_type: str, rng: np.random.Generator) -> Stage:
     """The stage of ``scene_type``, random from ``rng`` (the original bin for ``bin``)."""
     if scene_type == "bin":
         cfg = BinConfig()
-        return Stage("bin", cfg, scene_environment(rng, cfg), None, np.array([0.0, 0.0, 1.0]), bin=cfg)
+        return Stage("bin", cfg, scene_environment(rng, cfg), np.array([0.0, 0.0, cfg.height_m]),
+                     np.array([0.0, 0.0, 1.0]), bin=cfg)
     if scene_type == "tote":
         return _tote(rng)
     if scene_type == "tabletop":

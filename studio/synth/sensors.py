@@ -16,6 +16,7 @@ Depth is camera-frame z in metres, 0 = no measurement.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -134,9 +135,13 @@ def measure(render: Render, albedo_gray: np.ndarray, specular: np.ndarray,
     """
     state = state if state is not None else {}
     if preset.sensor is not None:
-        z = measure_depth(render, albedo_gray, specular, rng, preset.sensor)
-        if not legacy:
-            near, far = preset.range_m
-            z = np.where((z >= near) & (z <= far) | (z > far * 1.5), z, 0.0).astype(np.float32)
+        if legacy:
+            return measure_depth(render, albedo_gray, specular, rng, preset.sensor)
+        model = dataclasses.replace(preset.sensor, spike_fraction=0.0)
+        z = measure_depth(render, albedo_gray, specular, rng, model)
+        near, far = preset.range_m
+        z = np.where((z >= near) & (z <= far), z, 0.0).astype(np.float32)
+        if preset.sensor.spike_fraction > 0:  # spikes after the range cut, as for the others
+            z, _ = af.spikes(z, rng, preset.sensor.spike_fraction, preset.sensor.spike_max_m)
         return z
     return _measure_family(render, albedo_gray, specular, rng, preset, state)

@@ -2,8 +2,9 @@
 
 Frames: the support frame (called the bin frame elsewhere) has its origin at the centre of the
 support surface (bin floor, table top, shelf board), z up, metres. A camera looks at a target
-near that origin (totes: at the rim's height) from ``distance`` metres away. ``fixed`` poses repeat the original generator
-(the preset's nominal distance straight above the support, a few cm and degrees of jitter;
+near that origin (bins and totes: at the rim's height) from ``distance`` metres away. ``fixed`` poses repeat the original generator
+(the preset's nominal distance straight above the target, a few cm and degrees of jitter;
+the Zivid Two-like preset in the original bin keeps its original pose, 1.2 m above the floor;
 tabletops tilted 20-35 degrees so that the table edge and the room show, shelves seen from the
 front); ``random`` poses draw the distance uniformly from the requested range (default
 0.4-1.6 m, clamped to the preset's working range with the near limit raised by
@@ -119,7 +120,7 @@ def sample_view(rng: np.random.Generator, preset: CameraPreset, size: tuple[int,
     side = np.array([1.0, 0.0, 0.0])
     up = np.array([0.0, 0.0, 1.0])
     if spec.mode == "fixed" and scene_type in ("bin", "tote"):
-        if preset.name == "zivid-two" and target_bin is None:  # the original generator, exactly
+        if preset.name == "zivid-two" and scene_type == "bin":  # the original generator, exactly
             return sample_camera(rng, size, CameraConfig(height_m=preset.nominal_distance_m))
         cfg = CameraConfig(height_m=preset.nominal_distance_m)
         legacy = sample_camera(rng, size, cfg)

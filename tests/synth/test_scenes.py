@@ -174,3 +174,21 @@ def test_bad_options_name_the_flag(kwargs, flag):
         PoseSpec("orbit")
     with pytest.raises(StudioError, match="--max-tilt"):
         PoseSpec("random", None, 95.0)
+
+
+def test_random_camera_with_a_distance_only_picks_presets_that_reach_it():
+    opts = SynthOptions(camera="random", pose=PoseSpec("random", (1.7, 2.5)))
+    assert "phoxi-s" not in opts.camera_choices and "realsense-d435" in opts.camera_choices
+    with pytest.raises(StudioError, match="--distance"):
+        SynthOptions(camera="random", pose=PoseSpec("random", (5.0, 6.0)))
+
+
+def test_measured_depth_stays_in_the_working_range():
+    """PhoXi S (0.384-0.52 m) over a tilted tabletop: the far side of the table returns nothing."""
+    res = synthesize("simple", 1, SMALL, options=SynthOptions(camera="phoxi-s", scene="tabletop"))
+    z = res.scene.depth_m
+    near, far = PRESETS["phoxi-s"].range_m
+    assert ((z >= near) & (z <= far)).mean() > 0.1
+    outside = (z > 0) & ((z < near) | (z > far))  # only spikes: at least 1.5 x the true depth
+    assert (z[outside] >= 1.49 * res.render.opaque.depth_m[outside]).all()
+    assert (res.render.opaque.depth_m > far + 0.03).any()  # in view, just not measured
