@@ -99,6 +99,8 @@ def write_dataset(out: str | os.PathLike[str], label: str, count: int, seed: int
     for i in range(count):
         name = scene_name(label, i)
         path = root / name
+        for stale in root.glob(f".tmp-{name}-*"):  # left by an interrupted run
+            shutil.rmtree(stale, ignore_errors=True)
         if path.exists() and resume and is_complete(path):
             report.skipped.append(path)
             continue
@@ -122,8 +124,13 @@ def write_dataset(out: str | os.PathLike[str], label: str, count: int, seed: int
 
         ctx = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=ctx, initializer=_init_worker) as pool:
-            for fut in as_completed([pool.submit(_write_one, job) for job in jobs]):
-                results.append(fut.result())
+            futures = {pool.submit(_write_one, job): job for job in jobs}
+            for fut in as_completed(futures):
+                try:
+                    results.append(fut.result())
+                except Exception as exc:  # noqa: BLE001 - e.g. a worker killed by the OS
+                    _, name, s, _, _ = futures[fut]
+                    results.append((name, s, f"worker process failed: {type(exc).__name__}: {exc}"))
                 if bar is not None:
                     bar.update(1)
     if bar is not None:

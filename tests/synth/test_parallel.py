@@ -47,13 +47,14 @@ def test_a_failing_scene_is_reported_with_its_seed(tmp_path, monkeypatch):
 
 def test_resume_keeps_complete_scenes_and_redoes_broken_ones(tmp_path):
     first = parallel.write_dataset(tmp_path, "typical", 2, 0, SIZE)
+    (tmp_path / ".tmp-typical_0002-999").mkdir()  # an interrupted run's half-written folder
     (first.paths[1] / "depth.png").unlink()  # e.g. a folder written by hand, not by us
     stamp = (first.paths[0] / "scene.json").stat().st_mtime_ns
     again = parallel.write_dataset(tmp_path, "typical", 3, 0, SIZE, resume=True)
     assert [p.name for p in again.skipped] == ["typical_0000"]
     assert [p.name for p in again.written] == ["typical_0001", "typical_0002"]
     assert (first.paths[0] / "scene.json").stat().st_mtime_ns == stamp
-    assert parallel.is_complete(first.paths[1])
+    assert parallel.is_complete(first.paths[1]) and not list(tmp_path.glob(".tmp-*"))
     with pytest.raises(StudioError, match="--resume"):
         parallel.write_dataset(tmp_path, "typical", 1, 0, SIZE)
 
@@ -76,3 +77,19 @@ def test_cli_workers_resume_and_presets(tmp_path, capsys):
     assert s.meta["synth"]["camera_preset"] == "kinect-v1" and s.meta["synth"]["scene_type"] == "tabletop"
     assert main(["synth", str(tmp_path / "c"), "--category", "closerange", "--size", "64x48"]) == 0
     assert (tmp_path / "c" / "closerange_0000" / "scene.json").is_file()
+
+
+class _KillsTheWorker:
+    """Unpickling this in a worker process ends that process at once (like an OOM kill)."""
+
+    def __reduce__(self):
+        import os
+
+        return (os._exit, (3,))
+
+
+def test_a_dead_worker_process_is_reported_not_raised(tmp_path):
+    report = parallel.write_dataset(tmp_path, "simple", 2, 0, SIZE, options=_KillsTheWorker(), workers=2)
+    assert not report.written and len(report.failed) == 2
+    assert {s for _, s, _ in report.failed} == {0, 1}
+    assert all("worker process failed" in e for _, _, e in report.failed)
