@@ -6,7 +6,7 @@ model (sources in ``docs/synth.md``) and is tested against its formula in
 ``tests/synth/test_artefacts.py``:
 
 - axial noise laws: :func:`stereo_sigma` (sigma_z = z^2 s / (f B), active stereo),
-  :func:`nguyen_sigma` (0.0012 + 0.0019 (z - 0.4)^2, Kinect v1), :func:`quadratic_sigma`,
+  :func:`nguyen_sigma` (0.0012 + 0.0019 (z - 0.4)^2 + an incidence term, Kinect v1), :func:`quadratic_sigma`,
   :func:`linear_sigma`; :func:`add_axial_noise` draws it;
 - :func:`quantise_disparity` (disparity f B / z rounded to a step, Kinect v1: 1/8 px),
   :func:`jitter_grid` (pixel grid shifted by N(0, 0.5 px)) and :func:`dot_window_filter`
@@ -32,10 +32,14 @@ def stereo_sigma(z_m: np.ndarray, subpixel_px: float, focal_px: float, baseline_
     return (z * z * subpixel_px / (focal_px * baseline_m)).astype(np.float32)
 
 
-def nguyen_sigma(z_m: np.ndarray, a_m: float = 0.0012, b_per_m: float = 0.0019) -> np.ndarray:
-    """Kinect v1 axial std (m) at normal incidence: a + b (z - 0.4)^2 (Nguyen et al. 2012)."""
+def nguyen_sigma(z_m: np.ndarray, a_m: float = 0.0012, b_per_m: float = 0.0019,
+                 incidence_rad: np.ndarray | float = 0.0) -> np.ndarray:
+    """Kinect v1 axial std (m): a + b (z - 0.4)^2 + 0.0001 / sqrt(z) * t^2 / (pi/2 - t)^2 with
+    t the incidence angle (radians, capped at 85 degrees) (Nguyen et al. 2012)."""
     z = np.asarray(z_m, np.float64)
-    return (a_m + b_per_m * (z - 0.4) ** 2).astype(np.float32)
+    t = np.minimum(np.asarray(incidence_rad, np.float64), np.radians(85.0))
+    angle = 0.0001 / np.sqrt(np.maximum(z, 1e-3)) * t * t / (np.pi / 2 - t) ** 2
+    return (a_m + b_per_m * (z - 0.4) ** 2 + angle).astype(np.float32)
 
 
 def quadratic_sigma(z_m: np.ndarray, a_m: float, b_per_m: float) -> np.ndarray:

@@ -40,14 +40,16 @@ def sample_sensor_state(preset: CameraPreset, rng: np.random.Generator) -> dict[
     return {}
 
 
-def axial_sigma(z_m: np.ndarray, preset: CameraPreset, state: dict[str, Any]) -> np.ndarray:
-    """Axial noise std (m) of ``preset`` at depth ``z`` (normal incidence, bright surface)."""
+def axial_sigma(z_m: np.ndarray, preset: CameraPreset, state: dict[str, Any],
+                incidence_rad: np.ndarray | float = 0.0) -> np.ndarray:
+    """Axial noise std (m) of ``preset`` at depth ``z``; only the Kinect v1 law uses the
+    incidence angle (radians)."""
     p = preset.artefacts
     if p.noise == "stereo":
         s = state.get("subpixel_px", NOMINAL_SUBPIXEL_PX)
         return af.stereo_sigma(z_m, s, preset.focal_px, preset.baseline_m)
     if p.noise == "nguyen":
-        return af.nguyen_sigma(z_m, p.noise_a_m, p.noise_b)
+        return af.nguyen_sigma(z_m, p.noise_a_m, p.noise_b, incidence_rad)
     if p.noise == "linear":
         return af.linear_sigma(z_m, p.noise_a_m, p.noise_b)
     if p.noise == "quadratic":
@@ -73,8 +75,9 @@ def _surface(render: Render, rng: np.random.Generator, p: ArtefactParams, px: fl
 
 def _dropout(render: Render, normals: np.ndarray, points: np.ndarray, glint: np.ndarray,
              albedo: np.ndarray, specular: np.ndarray, rng: np.random.Generator,
-             p: ArtefactParams, px: float) -> np.ndarray:
-    """Hole mask (H, W) from dark, specular and grazing surfaces and random blobs."""
+             p: ArtefactParams, px: float) -> tuple[np.ndarray, np.ndarray]:
+    """(hole mask, incidence angle in radians) (H, W) from dark, specular and grazing surfaces
+    and random blobs."""
     cam = render.camera
     to_cam = cam.centre_bin_m.astype(np.float32) - points
     to_src = cam.projector_bin_m.astype(np.float32) - points
@@ -90,7 +93,7 @@ def _dropout(render: Render, normals: np.ndarray, points: np.ndarray, glint: np.
                                     p.specular_saturation, p.specular_hole_probability)
     p_keep = (1.0 - p_drop) * (1.0 - p.base_hole_probability)
     u = correlated_uniform(rng, p_drop.shape, p.hole_blob_px * px, correlation=0.6)
-    return u > p_keep
+    return u > p_keep, np.radians(incidence)
 
 
 def _measure_family(render: Render, albedo: np.ndarray, specular: np.ndarray,
@@ -101,7 +104,8 @@ def _measure_family(render: Render, albedo: np.ndarray, specular: np.ndarray,
     px = W / preset.size[0]
     f_img = render.camera.intrinsics.fx
     depth, normals, points, glint, holes = _surface(render, rng, p, px)
-    holes |= _dropout(render, normals, points, glint, albedo, specular, rng, p, px)
+    dropped, incidence = _dropout(render, normals, points, glint, albedo, specular, rng, p, px)
+    holes |= dropped
     if p.shadows and preset.baseline_m > 0:
         holes |= ~render.projector_lit & ~glint
     if p.left_band:
@@ -111,7 +115,7 @@ def _measure_family(render: Render, albedo: np.ndarray, specular: np.ndarray,
         edges, lo, hi = depth_edges(render.first.depth_m, p.edge_jump_m)
         z, _ = af.flying_pixels(z, edges, lo, hi, rng, p.flying_probability)
     z = af.jitter_grid(z, rng, p.lateral_jitter_px * px)
-    sigma = axial_sigma(z, preset, state)
+    sigma = axial_sigma(z, preset, state, incidence)
     z = af.add_axial_noise(z, sigma, af.unit_noise(rng, (H, W), p.noise_correlation, 2.0 * px))
     if p.disparity_step_px > 0:
         z = af.quantise_disparity(z, preset.focal_px, preset.baseline_m, p.disparity_step_px)

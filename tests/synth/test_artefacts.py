@@ -92,6 +92,16 @@ def test_kinect_depth_lies_on_eighth_pixel_disparities():
     assert len(np.unique(np.round(levels))) >= 4
 
 
+def test_nguyen_incidence_term():
+    """Nguyen et al. 2012: + 0.0001 / sqrt(z) * t^2 / (pi/2 - t)^2, steep beyond 60 degrees."""
+    z = np.array([1.0, 1.0, 1.0])
+    t = np.radians([0.0, 60.0, 80.0])
+    s = af.nguyen_sigma(z, incidence_rad=t)
+    base = 0.0012 + 0.0019 * 0.36
+    np.testing.assert_allclose(s, base + 0.0001 * t**2 / (np.pi / 2 - t) ** 2, rtol=1e-5)
+    assert s[1] - base == pytest.approx(0.0004, rel=1e-3) and s[2] > 3 * s[1]
+
+
 def test_quantise_disparity_formula():
     z = np.array([[0.8, 1.234, 0.0, np.inf]], np.float32)
     q = af.quantise_disparity(z, 580.0, 0.075, 0.125)
