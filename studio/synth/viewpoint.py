@@ -2,14 +2,15 @@
 
 Frames: the support frame (called the bin frame elsewhere) has its origin at the centre of the
 support surface (bin floor, table top, shelf board), z up, metres. A camera looks at a target
-near that origin (bins and totes: at the rim's height) from ``distance`` metres away. ``fixed`` poses repeat the original generator
-(the preset's nominal distance straight above the target, a few cm and degrees of jitter;
-the Zivid Two-like preset in the original bin keeps its original pose, 1.2 m above the floor;
-tabletops tilted 20-35 degrees so that the table edge and the room show, shelves seen from the
-front); ``random`` poses draw the distance uniformly from the requested range (default
-0.4-1.6 m, clamped to the preset's working range with the near limit raised by
-NEAR_MARGIN_M so that the objects on the support are in range), a tilt away from the support normal up to
-``max_tilt_deg`` and any roll.
+near that origin (bins and totes: at the rim's height) from ``distance`` metres away.
+
+``fixed`` poses repeat the original generator: the preset's nominal distance straight above
+the target, a few cm and degrees of jitter (the Zivid Two-like preset in the original bin keeps
+its exact original pose, 1.2 m above the floor); tabletops are tilted 20-35 degrees so that the
+table edge and the room show, shelves are seen from the front. ``random`` poses draw the
+distance uniformly from the requested range (default 0.4-1.6 m, clamped to the preset's
+working range with the near limit raised by NEAR_MARGIN_M so that the objects on the support
+are in range), a tilt away from the support normal up to ``max_tilt_deg`` and any roll.
 """
 
 from __future__ import annotations

@@ -61,7 +61,8 @@ def test_tote_records_the_bin():
     T = np.array(b["T_camera_bin"])
     np.testing.assert_allclose(T, np.linalg.inv(res.camera.T_bin_camera), atol=1e-5)
     L, W, H = b["inner_size_m"]
-    assert 0.3 <= L <= 0.65 and 0.2 <= W <= L and 0.08 <= H <= 0.32 and 0.004 <= b["wall_thickness_m"] <= 0.012
+    assert 0.3 <= L <= 0.65 and 0.2 <= W <= L and 0.08 <= H <= 0.32
+    assert 0.004 <= b["wall_thickness_m"] <= 0.012
     # the bin's origin (centre of the inner floor) is where the plane says
     plane = res.scene.meta["synth"]["support_plane"]
     assert np.dot(plane["n"], T[:3, 3]) + plane["d"] == pytest.approx(0.0, abs=1e-5)

@@ -55,7 +55,8 @@ def test_extended_mix_samples_new_kinds_and_keeps_the_original():
     assert cat.kinds == EXTENDED_KINDS["typical"] and CATEGORIES["typical"].kinds != cat.kinds
     kinds = set()
     for seed in range(6):
-        kinds |= {s.info.get("kind_name", s.kind) for s in sample_objects(cat, np.random.default_rng(seed), _maker("none"))}
+        specs = sample_objects(cat, np.random.default_rng(seed), _maker("none"))
+        kinds |= {s.info.get("kind_name", s.kind) for s in specs}
     assert len(kinds & set(EXTRA_KINDS)) >= 4
 
 
