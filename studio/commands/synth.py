@@ -41,12 +41,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "synth",
         help="generate synthetic RGB-D bin scenes with exact ground truth",
         description=(
-            "Generate synthetic bin-picking scenes (Zivid Two-like camera about 1.2 m above a "
-            "600x400x200 mm bin) in the scene folder format: depth with a structured-light sensor "
-            "model, colour, background depth of the empty bin, instance ids and ground-truth "
-            "suction grasp quality from the exact geometry. Scenes are written as "
-            "OUT/<category>_0000, OUT/<category>_0001, ... and are deterministic given "
-            "(category, seed, size)."
+            "Generate synthetic bin-picking scenes (by default a Zivid Two-like camera about 1.2 m "
+            "above a 600x400x200 mm bin; --camera, --scene and --pose choose other cameras, "
+            "totes, tabletops and shelves, see docs/synth.md) in the scene folder format: depth "
+            "with the sensor model of the camera, colour, background depth of the empty scene, "
+            "instance ids and ground-truth suction grasp quality from the exact geometry. Scenes "
+            "are written as OUT/<category>_0000, OUT/<category>_0001, ... and are deterministic "
+            "given (category, seed, size) and the options."
         ),
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
