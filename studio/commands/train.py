@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 import sys
 
 
@@ -20,7 +21,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "(DistributedDataParallel; gloo on CPU, NCCL on GPUs).",
     )
     p.add_argument("scenes", nargs="+", help="scene folders or folders of scene folders")
-    p.add_argument("--preset", choices=["paper", "cpu"], default="paper",
+    p.add_argument("--preset", choices=["paper", "cpu", "cameras"], default="paper",
                    help="named settings that the options below override (default: paper)")
     p.add_argument("--out", default=None, help="run folder (default runs/quality-<preset>)")
     p.add_argument("--epochs", type=int, default=None, help="passes over the training split")
@@ -48,6 +49,23 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--notes", default=None, help="free text stored in the checkpoint metadata")
     p.add_argument("--export", metavar="PT", default=None,
                    help="copy the best checkpoint here at the end (e.g. studio/data/quality_unet.pt)")
+    p.add_argument("--px-per-mm", type=float, default=None,
+                   help="resample every sample to this scale after labelling (the cameras preset: "
+                        "0.5)")
+    p.add_argument("--precision", choices=["auto", "fp32", "bf16"], default=None,
+                   help="auto = bf16 autocast + channels-last where the CPU has AMX or "
+                        "AVX512-BF16 (or on CUDA), fp32 elsewhere (default auto)")
+    p.add_argument("--real", metavar="DIR", action="append", default=None,
+                   help="real camera scenes checked after every epoch (grasps, share on objects; "
+                        "never trained on); repeatable. Default: ../shared/real_scenes if present "
+                        "with --preset cameras")
+    p.add_argument("--no-real", action="store_true", help="no real-scene check, whatever the preset")
+    p.add_argument("--init", metavar="PT", default=None,
+                   help="start from the weights of this checkpoint (its architecture is used; "
+                        "fine-tuning) instead of random weights")
+    p.add_argument("--export-by", choices=["val", "real"], default="val",
+                   help="--export the best epoch by validation loss (val) or by the real-scene "
+                        "figure (real, model_real_best.pt)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -63,6 +81,7 @@ def build_config(args: argparse.Namespace):
         "optimizer": args.optimizer, "momentum": args.momentum, "weight_decay": args.weight_decay,
         "val_fraction": args.val_fraction, "seed": args.seed, "num_threads": args.threads,
         "label_workers": args.label_workers, "max_steps": args.max_steps, "notes": args.notes,
+        "px_per_mm": args.px_per_mm, "precision": args.precision,
     }
     kw.update({k: v for k, v in overrides.items() if v is not None})
     if args.size is not None:
@@ -73,6 +92,12 @@ def build_config(args: argparse.Namespace):
     if kw.get("lr_min", 0.0) > kw.get("lr", 1e-4):
         kw["lr_min"] = 0.0
     kw["scenes"] = tuple(args.scenes)
+    real = args.real
+    if real is None and args.preset == "cameras" and Path("../shared/real_scenes").is_dir():
+        real = ["../shared/real_scenes"]
+    kw["real_scenes"] = () if args.no_real else tuple(real or ())
+    if args.init is not None:
+        kw["init"] = args.init
     kw["out_dir"] = args.out or f"runs/quality-{args.preset}"
     kw["resume"] = not args.no_resume
     kw["progress"] = not args.quiet
@@ -101,9 +126,12 @@ def run(args: argparse.Namespace) -> int:
                       f"val loss {h[0]['val_loss']:.4f} -> {h[-1]['val_loss']:.4f} "
                       f"(best {res['best_val']:.4f}); best checkpoint {res['best']}", file=sys.stderr)
             if args.export:
-                load_checkpoint(res["best"])  # validate before shipping
-                shutil.copyfile(res["best"], args.export)
-                print(f"exported {res['best']} -> {args.export}", file=sys.stderr)
+                src = res["best"]
+                if args.export_by == "real":
+                    src = str(Path(res["out_dir"]) / "model_real_best.pt")
+                load_checkpoint(src)  # validate before shipping
+                shutil.copyfile(src, args.export)
+                print(f"exported {src} -> {args.export}", file=sys.stderr)
     finally:
         if dist.is_initialized():
             dist.destroy_process_group()

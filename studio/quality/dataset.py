@@ -34,7 +34,8 @@ from ..scene_io import Scene, load_scene
 from .labels import LabelParams, make_labels
 
 __all__ = ["DEPTH_SCALE_M", "DEPTH_CLIP", "INPUT_VERSION", "reference_plane_depth",
-           "network_input", "Sample", "make_sample", "load_samples", "QualityDataset"]
+           "network_input", "Sample", "make_sample", "rescale_sample", "load_samples",
+           "QualityDataset"]
 
 #: Depth channel: metres per unit.
 DEPTH_SCALE_M = 0.1
@@ -140,20 +141,41 @@ def make_sample(scene: Scene, label_params: LabelParams = LabelParams(),
                   labels.object_mask, geo.px_per_mm, scene.color is not None)
 
 
-def _load_one(args: tuple[str, tuple[int, int] | None, LabelParams]) -> Sample:
-    """Worker: load a scene folder (resampled to ``size`` = (W, H) if given) and label it."""
-    path, size, params = args
+def rescale_sample(s: Sample, px_per_mm: float, min_hw: tuple[int, int] = (0, 0)) -> Sample:
+    """The sample resampled to ``px_per_mm`` (pixels per mm at its working depth), exactly as
+    inference resamples a scene's input; never below ``min_hw`` (H, W) pixels."""
+    h, w = s.label.shape
+    f = px_per_mm / s.px_per_mm
+    f = max(f, min_hw[0] / h, min_hw[1] / w)
+    if abs(f - 1.0) < 1e-3:
+        return s
+    size = (max(1, round(w * f)), max(1, round(h * f)))
+    interp = cv2.INTER_AREA if f < 1 else cv2.INTER_LINEAR
+    image = np.stack([cv2.resize(c.astype(np.float32), size, interpolation=interp)
+                      for c in s.image]).astype(np.float16)
+    label = cv2.resize(s.label.astype(np.float32), size, interpolation=interp).astype(np.float16)
+    mask = cv2.resize(s.mask.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST).astype(bool)
+    return Sample(s.name, image, label, mask, s.px_per_mm * f, s.has_color)
+
+
+def _load_one(args: tuple) -> Sample:
+    """Worker: load a scene folder (resampled to ``size`` = (W, H) if given), label it, and
+    resample the sample to a fixed scale (pixels per mm) if one is given."""
+    path, size, params, scale, min_hw = args
     scene = load_scene(path)
     if size is not None:
         scene = scene.resized(*size)
-    return make_sample(scene, params)
+    sample = make_sample(scene, params)
+    return sample if scale is None else rescale_sample(sample, scale, min_hw)
 
 
 def load_samples(paths: Sequence[str | os.PathLike[str]], size: tuple[int, int] | None = None,
                  params: LabelParams = LabelParams(), workers: int = 1,
-                 progress: bool = False) -> list[Sample]:
-    """Samples for scene folders (in order), resampled to ``size`` = (W, H) when given."""
-    jobs = [(str(p), size, params) for p in paths]
+                 progress: bool = False, px_per_mm: float | None = None,
+                 min_hw: tuple[int, int] = (0, 0)) -> list[Sample]:
+    """Samples for scene folders (in order), resampled to ``size`` = (W, H) when given, then
+    to ``px_per_mm`` (one metric scale for every camera) when given."""
+    jobs = [(str(p), size, params, px_per_mm, min_hw) for p in paths]
     if workers > 1 and len(jobs) > 1:
         from multiprocessing import get_context
 

@@ -40,6 +40,7 @@ from ..errors import StudioError
 from .analytic import ForegroundParams, foreground_from_background
 from .base import QualityInputs
 from .dataset import INPUT_VERSION, network_input
+from .precision import autocast, resolve_precision
 from .unet import QualityUNet, UNetConfig
 
 __all__ = [
@@ -189,6 +190,8 @@ class InferenceParams:
     graspable, whatever the network makes of an unfamiliar camera or bin. Beyond the paper."""
     gate: ForegroundParams = ForegroundParams()
     """Gate: the analytic Q's background subtraction (its threshold and margin)."""
+    precision: str = "auto"
+    """auto (bf16 autocast where the CPU has AMX / AVX512-BF16, or on CUDA), fp32 or bf16."""
 
 
 def _pad32(x: torch.Tensor) -> tuple[torch.Tensor, tuple[int, int]]:
@@ -213,6 +216,7 @@ class NetworkQuality:
         self.meta = dict(meta or {})
         self.path = path
         self.params = params
+        self.precision = resolve_precision(params.precision, self.device)
 
     @classmethod
     def load(cls, path: str | Path, params: InferenceParams = InferenceParams(),
@@ -246,7 +250,8 @@ class NetworkQuality:
                               expected=f"({self.model.config.in_channels}, H, W)", actual=image.shape)
         x = torch.from_numpy(np.ascontiguousarray(image, np.float32))[None].to(self.device)
         x, (h, w) = _pad32(x)
-        q = self.model(x.contiguous(memory_format=torch.channels_last))[0, 0, :h, :w]
+        with autocast(self.precision, self.device):
+            q = self.model(x.contiguous(memory_format=torch.channels_last))[0, 0, :h, :w]
         return q.float().cpu().numpy()
 
     def predict(self, inputs: QualityInputs) -> np.ndarray:

@@ -15,7 +15,11 @@ process, or on several through ``torchrun`` (DistributedDataParallel; gloo on CP
 GPUs; the global batch is split over the processes). Every epoch the validation loss is logged
 to ``<out_dir>/log.jsonl`` and ``<out_dir>/train_state.pt`` (for resuming) is written, and
 ``model_best.pt`` whenever the validation loss improves; ``model_last.pt`` at the end (both in
-the inference format of :mod:`studio.quality.network`).
+the inference format of :mod:`studio.quality.network`). With ``real_scenes`` every epoch also
+runs the whole pipeline on those real camera scenes (never trained on) and logs the grasps and
+the share on objects; ``model_real_best.pt`` keeps the epoch with the best figure
+(:func:`studio.quality.realcheck.real_score`). ``precision`` "auto" trains in bf16 autocast
+where the hardware has native bf16; ``px_per_mm`` resamples every sample to one metric scale.
 """
 
 from __future__ import annotations
@@ -42,7 +46,9 @@ from ..errors import StudioError
 from ..scene_io import find_scenes
 from .dataset import DEPTH_CLIP, INPUT_VERSION, QualityDataset, Sample, load_samples
 from .labels import LabelParams
-from .network import save_checkpoint
+from .network import NetworkQuality, save_checkpoint
+from .precision import PRECISIONS, autocast, resolve_precision
+from .realcheck import real_scene_report, real_score
 from .unet import QualityUNet, UNetConfig
 
 __all__ = ["TrainConfig", "PRESETS", "weighted_mse", "split_scenes", "DistInfo",
@@ -116,6 +122,17 @@ class TrainConfig:
     """Automatic label parameters (Eq. 1)."""
     notes: str = ""
     """Free text stored in the checkpoint metadata (e.g. where the data came from)."""
+    px_per_mm: float | None = None
+    """Resample every sample to this scale (pixels per mm at its working depth) after
+    labelling: one metric scale for every camera, the scale inference resamples to."""
+    precision: str = "auto"
+    """auto (bf16 autocast + channels-last where the CPU has AMX / AVX512-BF16, or on CUDA;
+    fp32 elsewhere), fp32 or bf16."""
+    init: str | None = None
+    """Checkpoint whose weights (and architecture) the run starts from (fine-tuning)."""
+    real_scenes: tuple[str, ...] = ()
+    """Real camera scenes checked after every epoch (grasps, share on objects; never trained
+    on); the best epoch by these figures is kept as model_real_best.pt."""
 
     def validate(self) -> None:
         """Raise StudioError on settings that cannot work."""
@@ -133,6 +150,10 @@ class TrainConfig:
             ("gray_field", 0 <= self.gray_field <= 1, "0..1"),
             ("depth_ramp", 0 <= self.depth_ramp <= DEPTH_CLIP, f"0..{DEPTH_CLIP}"),
             ("height_scale", 0 < self.height_scale <= 1, "0 < h <= 1"),
+            ("precision", self.precision in PRECISIONS, " | ".join(PRECISIONS)),
+            ("px_per_mm", self.px_per_mm is None or (math.isfinite(self.px_per_mm)
+                                                     and 0.05 <= self.px_per_mm <= 20),
+             "None or 0.05..20"),
         ]
         for name, ok, expected in checks:
             if not ok:
@@ -146,6 +167,7 @@ class TrainConfig:
         """Plain-data form (for checkpoints and logs)."""
         d = dataclasses.asdict(self)
         d["scenes"] = list(self.scenes)
+        d["real_scenes"] = list(self.real_scenes)
         d["model"] = self.model.to_dict()
         return d
 
@@ -158,6 +180,10 @@ PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},
     "cpu": {"epochs": 16, "batch_size": 8, "optimizer": "adamw", "lr": 1e-3, "lr_min": 1e-5,
             "weight_decay": 1e-4, "size": (640, 400), "crop_hw": (192, 320)},
+    # many cameras: every sample at 0.5 px/mm (about a 640 px wide view of a 1.2 m distant bin),
+    # bf16 where the CPU has it, the real scenes checked every epoch
+    "cameras": {"epochs": 30, "batch_size": 8, "optimizer": "adamw", "lr": 1e-3, "lr_min": 1e-5,
+                "weight_decay": 1e-4, "crop_hw": (192, 320), "px_per_mm": 0.5},
 }
 
 
@@ -261,7 +287,7 @@ def _load_state(path: Path) -> dict[str, Any]:
 
 
 def _evaluate(model: nn.Module, ds: QualityDataset, cfg: TrainConfig, info: DistInfo,
-              per_rank_batch: int) -> float:
+              per_rank_batch: int, precision: str = "fp32") -> float:
     """Mean per-image validation loss over ``ds`` (sharded over ranks, summed)."""
     if len(ds) == 0:
         return float("nan")
@@ -272,7 +298,8 @@ def _evaluate(model: nn.Module, ds: QualityDataset, cfg: TrainConfig, info: Dist
         for i in range(0, len(idx), per_rank_batch):
             items = [ds[j] for j in idx[i:i + per_rank_batch]]
             x, lab, msk = (torch.stack(t).to(info.device) for t in zip(*items))
-            q = model(x)
+            with autocast(precision, info.device):
+                q = model(x).float()
             for b in range(q.shape[0]):
                 total += float(weighted_mse(q[b:b + 1], lab[b:b + 1], msk[b:b + 1], cfg.fg_share))
                 count += 1
@@ -323,7 +350,14 @@ def train_on_samples(train_samples: Sequence[Sample], val_samples: Sequence[Samp
         total_steps = min(total_steps, int(cfg.max_steps))
 
     torch.manual_seed(cfg.seed)
-    model = QualityUNet(cfg.model).to(info.device)
+    if cfg.init:
+        from .network import model_from_checkpoint
+
+        model, _ = model_from_checkpoint(cfg.init)
+        model = model.float().to(info.device)
+        say(f"starting from the weights of {cfg.init}")
+    else:
+        model = QualityUNet(cfg.model).to(info.device)
     layout = torch.channels_last if cfg.channels_last else torch.contiguous_format
     model = model.to(memory_format=layout)
     opt = _make_optimizer(model, cfg)
@@ -332,6 +366,7 @@ def train_on_samples(train_samples: Sequence[Sample], val_samples: Sequence[Samp
     out = Path(cfg.out_dir)
     state_path = out / "train_state.pt"
     step, epoch0, step_in_epoch, history, best = 0, 0, 0, [], float("inf")
+    best_real = -1.0
     elapsed_before = 0.0
     if cfg.resume and state_path.is_file():
         st = _load_state(state_path)
@@ -340,13 +375,17 @@ def train_on_samples(train_samples: Sequence[Sample], val_samples: Sequence[Samp
         sched.load_state_dict(st["scheduler"])
         step, epoch0, step_in_epoch = int(st["step"]), int(st["epoch"]), int(st["step_in_epoch"])
         history, best = list(st["history"]), float(st["best_val"])
+        best_real = float(st.get("best_real", -1.0))
         elapsed_before = float(st.get("elapsed_s", 0.0))
         say(f"resuming from {state_path}: epoch {epoch0 + 1}, step {step}")
     ddp: nn.Module = model
     if info.world_size > 1:
         ddp = nn.parallel.DistributedDataParallel(
             model, device_ids=[info.device.index] if info.device.type == "cuda" else None)
-    train_px_per_mm = float(statistics.median(s.px_per_mm for s in train_samples))
+    precision = resolve_precision(cfg.precision, info.device)
+    say(f"precision: {precision}")
+    train_px_per_mm = (float(cfg.px_per_mm) if cfg.px_per_mm else
+                       float(statistics.median(s.px_per_mm for s in train_samples)))
     meta_base = {
         "train_px_per_mm": train_px_per_mm,
         "input_version": INPUT_VERSION,
@@ -358,7 +397,7 @@ def train_on_samples(train_samples: Sequence[Sample], val_samples: Sequence[Samp
             "resolution_wh": [int(train_samples[0].label.shape[1]), int(train_samples[0].label.shape[0])],
             "crop_hw": list(crop), "world_size": info.world_size,
             "device": str(info.device), "torch": torch.__version__, "host": platform.node(),
-            "notes": cfg.notes,
+            "precision": precision, "notes": cfg.notes,
         },
     }
 
@@ -371,11 +410,18 @@ def train_on_samples(train_samples: Sequence[Sample], val_samples: Sequence[Samp
         torch.save({"format": STATE_FORMAT, "model": model.state_dict(),
                     "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
                     "step": step, "epoch": epoch_done, "step_in_epoch": step_in,
-                    "history": history, "best_val": best,
+                    "history": history, "best_val": best, "best_real": best_real,
                     "elapsed_s": elapsed_before + time.perf_counter() - t_start,
                     "config": json.dumps(cfg.to_dict())}, tmp)
         tmp.replace(state_path)
 
+    real_baseline: dict[str, dict[str, Any]] = {}
+    if cfg.real_scenes and info.is_main:
+        from .analytic import AnalyticQuality
+
+        real_baseline = real_scene_report(AnalyticQuality(), cfg.real_scenes)
+        say("real scenes, analytic Q: " + ", ".join(f"{k} {r['grasps']}"
+                                                     for k, r in real_baseline.items()))
     t_start = time.perf_counter()
     model.train()
     bar = None
@@ -390,7 +436,9 @@ def train_on_samples(train_samples: Sequence[Sample], val_samples: Sequence[Samp
         t_epoch = time.perf_counter()
         losses = []
         for x, lab, msk in _batches(train_ds, order, per_rank, info, step_in_epoch):
-            loss = weighted_mse(ddp(x.contiguous(memory_format=layout)), lab, msk, cfg.fg_share)
+            with autocast(precision, info.device):
+                q = ddp(x.contiguous(memory_format=layout))
+            loss = weighted_mse(q.float(), lab, msk, cfg.fg_share)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -406,10 +454,15 @@ def train_on_samples(train_samples: Sequence[Sample], val_samples: Sequence[Samp
         epoch_complete = step_in_epoch >= steps_per_epoch
         train_loss = _all_reduce_sum([sum(losses), float(len(losses))], info)
         train_loss_mean = train_loss[0] / max(train_loss[1], 1.0)
-        val_loss = _evaluate(model, val_ds, cfg, info, per_rank)
+        val_loss = _evaluate(model, val_ds, cfg, info, per_rank, precision)
         rec = {"epoch": epoch + 1, "step": step, "train_loss": train_loss_mean, "val_loss": val_loss,
                "lr": sched.get_last_lr()[0], "epoch_s": time.perf_counter() - t_epoch,
                "elapsed_s": elapsed_before + time.perf_counter() - t_start}
+        if cfg.real_scenes and info.is_main:
+            rec["real"] = real_scene_report(
+                NetworkQuality(model, dict(meta_base), device=info.device), cfg.real_scenes)
+            rec["real_score"] = real_score(rec["real"], real_baseline)
+            model.train()
         history.append(rec)
         improved = not math.isnan(val_loss) and val_loss < best
         if improved:
@@ -420,6 +473,11 @@ def train_on_samples(train_samples: Sequence[Sample], val_samples: Sequence[Samp
                 fh.write(json.dumps(rec) + "\n")
             msg = (f"epoch {epoch + 1}/{cfg.epochs}: train loss {train_loss_mean:.4f}, "
                    f"val loss {val_loss:.4f}, {rec['epoch_s']:.0f} s")
+            if "real" in rec:
+                msg += "; real: " + ", ".join(
+                    f"{k} {r['grasps']}" + (f" ({r['on_objects']} on obj.)"
+                                            if r["on_objects"] is not None else "")
+                    for k, r in rec["real"].items()) + f"; score {rec['real_score']:.3f}"
             if bar is not None:
                 bar.write(msg)
             else:
@@ -429,6 +487,11 @@ def train_on_samples(train_samples: Sequence[Sample], val_samples: Sequence[Samp
                         history=[{k: r[k] for k in ("epoch", "train_loss", "val_loss")} for r in history])
             if improved or not (out / "model_best.pt").exists():
                 save_checkpoint(out / "model_best.pt", model, meta)
+            if "real_score" in rec and math.isfinite(rec["real_score"]) and (
+                    rec["real_score"] > best_real or not (out / "model_real_best.pt").exists()):
+                best_real = rec["real_score"]
+                save_checkpoint(out / "model_real_best.pt", model,
+                                dict(meta, real=rec["real"], real_score=rec["real_score"]))
         if epoch_complete:
             epoch += 1
             step_in_epoch = 0
@@ -463,8 +526,10 @@ def train(cfg: TrainConfig, log: Callable[[str], None] | None = None) -> dict[st
         log(f"{len(train_paths)} training and {len(val_paths)} validation scenes; "
             f"{info.world_size} process(es) on {info.device}")
     t0 = time.perf_counter()
+    min_hw = cfg.crop_hw or (0, 0)
     samples = load_samples(train_paths + val_paths, cfg.size, cfg.labels, cfg.label_workers,
-                           progress=cfg.progress and info.is_main)
+                           progress=cfg.progress and info.is_main, px_per_mm=cfg.px_per_mm,
+                           min_hw=(int(min_hw[0]), int(min_hw[1])))
     if info.is_main:
         log(f"labelled {len(samples)} scenes in {time.perf_counter() - t0:.0f} s")
     return train_on_samples(samples[:len(train_paths)], samples[len(train_paths):], cfg, info, log)

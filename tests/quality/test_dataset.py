@@ -131,3 +131,18 @@ class TestDataset:
             d = ds[0][0][1].numpy()
             # ramps <= 0.1 along each axis (0.2 in a corner) plus bumps <= 0.1 (bicubic overshoot)
             assert 0.01 < np.abs(d).max() <= 0.35
+
+
+def test_rescale_sample_reaches_the_fixed_scale_and_keeps_the_mask_binary():
+    from studio.quality.dataset import rescale_sample
+
+    from .conftest import boxes_scene
+
+    s = make_sample(boxes_scene(w=160, h=96, boxes=((30, 20, 90, 70, 0.9),), seed=0))
+    half = rescale_sample(s, s.px_per_mm / 2)
+    assert half.label.shape == (48, 80) and half.image.shape == (3, 48, 80)
+    assert half.px_per_mm == pytest.approx(s.px_per_mm / 2, rel=0.02)
+    assert half.mask.dtype == bool and 0 < half.mask.mean() < 1
+    floor = rescale_sample(s, s.px_per_mm / 4, min_hw=(64, 96))  # never below the crop
+    assert floor.label.shape[0] >= 64 and floor.label.shape[1] >= 96
+    assert rescale_sample(s, s.px_per_mm) is s

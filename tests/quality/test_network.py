@@ -223,3 +223,30 @@ def test_bench_inference_reports_each_size(ckpt):
         assert len(v["times_ms"]) == 2 and v["median_ms"] > 0 and v["min_ms"] <= v["median_ms"]
     with pytest.raises(StudioError, match="not found"):
         bench_inference(sizes=((64, 48),), repeats=1, checkpoint=ckpt.parent / "missing.pt")
+
+
+def test_bf16_inference_stays_within_0_01_of_fp32_on_the_sample_scenes():
+    """--precision: bf16 autocast (where the CPU has it) changes Q by at most 0.01."""
+    from studio.pipeline import DetectParams, prepare
+    from studio.quality import QualityInputs
+    from studio.quality.network import InferenceParams, default_checkpoint
+    from studio.scene_io import find_scenes, load_scene
+
+    fp32 = NetworkQuality.load(default_checkpoint(), InferenceParams(precision="fp32"))
+    bf16 = NetworkQuality.load(default_checkpoint(), InferenceParams(precision="bf16"))
+    assert (fp32.precision, bf16.precision) == ("fp32", "bf16")
+    for path in find_scenes([str(Path(__file__).resolve().parents[2] / "sample_scenes")]):
+        pr = prepare(load_scene(path), DetectParams(quality="analytic"))
+        inp = QualityInputs(pr.scene, pr.prep, pr.geometry)
+        assert np.abs(fp32.predict(inp) - bf16.predict(inp)).max() <= 0.01, path.name
+
+
+def test_precision_auto_follows_the_cpu_flags():
+    from studio.errors import StudioError
+    from studio.quality.precision import cpu_has_bf16, resolve_precision
+
+    cpu = torch.device("cpu")
+    assert resolve_precision("auto", cpu) == ("bf16" if cpu_has_bf16() else "fp32")
+    assert resolve_precision("fp32", cpu) == "fp32"
+    with pytest.raises(StudioError, match="precision"):
+        resolve_precision("fp8", cpu)

@@ -45,6 +45,8 @@ def test_every_preset_runs_a_step(preset, scenes, tmp_path):
             "--max-steps", "1", "--quiet", "--export", str(export)]
     if preset == "cpu":  # keep the preset's optimiser and schedule, not its 640x400 frames
         argv += ["--size", "96x64", "--crop", "96x64"]
+    if preset == "cameras":  # its fixed scale and bf16/fp32 switch, not its crop or real check
+        argv += ["--crop", "96x64", "--no-real"]
     assert main(argv) == 0
     net = NetworkQuality.load(export)
     cfg = net.meta["training"]["config"]
@@ -65,3 +67,25 @@ def test_torchrun_two_gloo_processes(scenes, tmp_path):
     assert net.meta["training"]["world_size"] == 2 and net.meta["step"] >= 1
     log = (out / "log.jsonl").read_text().splitlines()
     assert len(log) == 2  # one line per epoch, written by rank 0 only
+
+
+def test_fine_tuning_starts_from_a_checkpoint_and_real_scenes_are_logged(scenes, tmp_path):
+    """--init loads the weights (one step barely moves them); --real logs grasps per scene."""
+    first, second = tmp_path / "a.pt", tmp_path / "b.pt"
+    base = ["train", str(scenes), "--preset", "cpu", "--size", "96x64", "--crop", "96x64",
+            "--batch-size", "2", "--max-steps", "1", "--quiet", "--lr", "1e-9", "--lr-min", "0"]
+    assert main(base + ["--out", str(tmp_path / "r1"), "--export", str(first)]) == 0
+    real = tmp_path / "real"
+    save_scene(boxes_scene(w=128, h=96, boxes=((20, 20, 90, 70, 0.9),), seed=9), real / "r0")
+    assert main(base + ["--out", str(tmp_path / "r2"), "--export", str(second), "--init",
+                        str(first), "--real", str(real), "--export-by", "real"]) == 0
+    a, b = NetworkQuality.load(first), NetworkQuality.load(second)
+    wa = dict(a.model.named_parameters())
+    for name, p in b.model.named_parameters():
+        assert (p - wa[name]).abs().max() < 1e-3, name
+    import json
+
+    rec = json.loads((tmp_path / "r2" / "log.jsonl").read_text().splitlines()[-1])
+    assert set(rec["real"]) == {"r0"} and rec["real"]["r0"]["truth"] in ("instances", "background")
+    assert rec["real"]["r0"]["grasps"] >= 0 and 0 <= rec["real_score"] <= 1
+    assert b.meta["real"]["r0"] == rec["real"]["r0"]

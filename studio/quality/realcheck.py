@@ -1,0 +1,66 @@
+"""Real scenes in the training loop: how many grasps a quality source finds on real camera
+scenes, and how many of them land on objects.
+
+Object truth per scene: ``instances.png`` (> 0) where present, else depth background
+subtraction against ``background_depth.png`` (15 mm, as the labels); scenes with neither count
+grasps only. The full default pipeline runs (shipped gripper library, collision check), so the
+figures are those a user sees. These scenes are never trained on.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from ..scene_io import find_scenes, load_scene
+from .analytic import foreground_from_background
+
+__all__ = ["real_scene_report", "real_score"]
+
+
+def _object_truth(scene, prep) -> tuple[np.ndarray | None, str]:
+    """Object pixels (H, W) of a scene and where they come from."""
+    if scene.instances is not None:
+        return scene.instances > 0, "instances"
+    if scene.background_depth_m is not None:
+        return foreground_from_background(prep.depth_m, scene.background_depth_m, 0.015, 5), \
+            "background"
+    return None, "none"
+
+
+def real_scene_report(source: Any, scenes: Sequence[str | Path]) -> dict[str, dict[str, Any]]:
+    """Per scene folder name: grasps found with ``source`` and how many lie on objects."""
+    from ..footprints import load_library
+    from ..pipeline import DetectParams, match_and_pose, prepare
+
+    grippers = load_library()
+    params = DetectParams()
+    out: dict[str, dict[str, Any]] = {}
+    for path in find_scenes([str(p) for p in scenes]):
+        scene = load_scene(path)
+        prepared = prepare(scene, params, quality_source=source)
+        det = match_and_pose(prepared, grippers, params)
+        truth, kind = _object_truth(prepared.scene, prepared.prep)
+        on = None
+        if truth is not None:
+            on = int(sum(bool(truth[g.pixel[1], g.pixel[0]]) for g in det.grasps))
+        out[path.name] = {"grasps": len(det.grasps), "on_objects": on, "truth": kind}
+    return out
+
+
+def real_score(report: dict[str, dict[str, Any]], baseline: dict[str, dict[str, Any]]) -> float:
+    """One figure for checkpoint selection (0..1): the mean over scenes with object truth of
+    min(1, grasps / baseline grasps), times the share of all their grasps on objects."""
+    ratios, on, total = [], 0, 0
+    for name, r in report.items():
+        if r["on_objects"] is None:
+            continue
+        base = max(1, baseline.get(name, {}).get("grasps", 1))
+        ratios.append(min(1.0, r["grasps"] / base))
+        on += r["on_objects"]
+        total += r["grasps"]
+    if not ratios:
+        return float("nan")
+    return float(np.mean(ratios)) * (on / total if total else 0.0)
