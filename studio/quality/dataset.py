@@ -18,6 +18,7 @@ The input image I = (S_Gray, S_Depth, S_Std), (3, H, W) float32, each channel sc
 
 from __future__ import annotations
 
+import logging
 import os
 from dataclasses import dataclass
 from typing import Sequence
@@ -36,6 +37,8 @@ from .labels import LabelParams, make_labels
 __all__ = ["DEPTH_SCALE_M", "DEPTH_CLIP", "INPUT_VERSION", "reference_plane_depth",
            "network_input", "Sample", "make_sample", "rescale_sample", "load_samples",
            "QualityDataset"]
+
+log = logging.getLogger(__name__)
 
 #: Depth channel: metres per unit.
 DEPTH_SCALE_M = 0.1
@@ -158,9 +161,18 @@ def rescale_sample(s: Sample, px_per_mm: float, min_hw: tuple[int, int] = (0, 0)
     return Sample(s.name, image, label, mask, s.px_per_mm * f, s.has_color)
 
 
-def _load_one(args: tuple) -> Sample:
+def _load_one(args: tuple) -> Sample | StudioError:
     """Worker: load a scene folder (resampled to ``size`` = (W, H) if given), label it, and
-    resample the sample to a fixed scale (pixels per mm) if one is given."""
+    resample the sample to a fixed scale (pixels per mm) if one is given; a scene that cannot
+    be used comes back as its StudioError."""
+    try:
+        return _load_one_or_raise(args)
+    except StudioError as exc:
+        return exc
+
+
+def _load_one_or_raise(args: tuple) -> Sample:
+    """:func:`_load_one`, raising."""
     path, size, params, scale, min_hw = args
     scene = load_scene(path)
     if size is not None:
@@ -172,17 +184,27 @@ def _load_one(args: tuple) -> Sample:
 def load_samples(paths: Sequence[str | os.PathLike[str]], size: tuple[int, int] | None = None,
                  params: LabelParams = LabelParams(), workers: int = 1,
                  progress: bool = False, px_per_mm: float | None = None,
-                 min_hw: tuple[int, int] = (0, 0)) -> list[Sample]:
+                 min_hw: tuple[int, int] = (0, 0), skip_bad: bool = False) -> list[Sample]:
     """Samples for scene folders (in order), resampled to ``size`` = (W, H) when given, then
-    to ``px_per_mm`` (one metric scale for every camera) when given."""
+    to ``px_per_mm`` (one metric scale for every camera) when given. With ``skip_bad``, scenes
+    that cannot be used (e.g. no valid depth) are left out with a warning, up to 5 % of them."""
     jobs = [(str(p), size, params, px_per_mm, min_hw) for p in paths]
     if workers > 1 and len(jobs) > 1:
         from multiprocessing import get_context
 
         with get_context("spawn").Pool(workers) as pool:
             it = pool.imap(_load_one, jobs, chunksize=4)
-            return list(_maybe_tqdm(it, len(jobs), progress, "labelling"))
-    return [_load_one(j) for j in _maybe_tqdm(jobs, len(jobs), progress, "labelling")]
+            results = list(_maybe_tqdm(it, len(jobs), progress, "labelling"))
+    else:
+        results = [_load_one(j) for j in _maybe_tqdm(jobs, len(jobs), progress, "labelling")]
+    bad = [r for r in results if isinstance(r, StudioError)]
+    if skip_bad and len(bad) <= max(1, len(results) // 20):
+        for err in bad:
+            log.warning("skipped a scene that cannot be used: %s", err)
+        return [r for r in results if not isinstance(r, StudioError)]
+    if bad:
+        raise bad[0]
+    return results  # type: ignore[return-value]
 
 
 def _maybe_tqdm(it, total: int, enabled: bool, desc: str):

@@ -527,9 +527,15 @@ def train(cfg: TrainConfig, log: Callable[[str], None] | None = None) -> dict[st
             f"{info.world_size} process(es) on {info.device}")
     t0 = time.perf_counter()
     min_hw = cfg.crop_hw or (0, 0)
-    samples = load_samples(train_paths + val_paths, cfg.size, cfg.labels, cfg.label_workers,
-                           progress=cfg.progress and info.is_main, px_per_mm=cfg.px_per_mm,
-                           min_hw=(int(min_hw[0]), int(min_hw[1])))
+    train_samples = load_samples(train_paths, cfg.size, cfg.labels, cfg.label_workers,
+                                 progress=cfg.progress and info.is_main, px_per_mm=cfg.px_per_mm,
+                                 min_hw=(int(min_hw[0]), int(min_hw[1])), skip_bad=True)
+    val_samples = load_samples(val_paths, cfg.size, cfg.labels, cfg.label_workers,
+                               progress=cfg.progress and info.is_main, px_per_mm=cfg.px_per_mm,
+                               min_hw=(int(min_hw[0]), int(min_hw[1])), skip_bad=True)
     if info.is_main:
-        log(f"labelled {len(samples)} scenes in {time.perf_counter() - t0:.0f} s")
-    return train_on_samples(samples[:len(train_paths)], samples[len(train_paths):], cfg, info, log)
+        skipped = len(train_paths) + len(val_paths) - len(train_samples) - len(val_samples)
+        log(f"labelled {len(train_samples) + len(val_samples)} scenes in "
+            f"{time.perf_counter() - t0:.0f} s" + (f" ({skipped} unusable scenes skipped)"
+                                                   if skipped else ""))
+    return train_on_samples(train_samples, val_samples, cfg, info, log)
