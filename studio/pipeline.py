@@ -167,8 +167,13 @@ def _fit_size(scene: Scene, max_side_px: int | None) -> Scene:
     return scene.resized(max(1, round(w * f)), max(1, round(h * f)))
 
 
-def prepare(scene: Scene, params: DetectParams = DetectParams(), quality_source=None) -> Prepared:
-    """Pre-process depth, compute geometry and Q for a scene (footprint independent)."""
+def prepare(scene: Scene, params: DetectParams = DetectParams(), quality_source=None,
+            workspace: Workspace | None = None) -> Prepared:
+    """Pre-process depth, compute geometry and Q for a scene (footprint independent).
+
+    ``workspace`` (e.g. one edited in the dashboard) is used as given instead of resolving
+    ``params.workspace`` / ``params.workspace_file``; an empty one restricts nothing.
+    """
     t0 = time.perf_counter()
     validate_scene(scene)
     captured_w = scene.shape[1]
@@ -185,8 +190,9 @@ def prepare(scene: Scene, params: DetectParams = DetectParams(), quality_source=
     t2 = time.perf_counter()
     messages = []
     trusted = ~prep.large_holes & (prep.depth_m > 0)
-    ws = resolve_workspace(scene, geometry.points_m, geometry.normals, trusted, params.workspace,
-                           params.workspace_file)
+    ws = workspace if workspace is not None else resolve_workspace(
+        scene, geometry.points_m, geometry.normals, trusted, params.workspace,
+        params.workspace_file)
     ws_mask = None if ws.empty else ws.mask(geometry.points_m, geometry.normals, trusted,
                                             params.region, scene.shape[1] / captured_w)
     if not ws.empty:

@@ -174,3 +174,29 @@ def test_max_side_resamples_and_keeps_scale(real_scenes):
     half = studio.detect(d, quality="analytic", px_per_mm=1.8, rotation_step_deg=30, max_side_px=640)
     assert half.prepared.scene.shape == (360, 640)
     assert half.match.params.px_per_mm == pytest.approx(full.match.params.px_per_mm / 2)
+
+
+def test_prepare_uses_a_given_workspace_instead_of_the_file(tmp_path):
+    from studio.pipeline import prepare
+    from studio.scene_io import save_scene
+    from studio.workspace import Box, Workspace, save_workspace
+
+    scene_dir = save_scene(box_scene(), tmp_path / "box")
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])  # z up towards the camera
+    T[:3, 3] = (0.0, 0.0, 1.0)  # floor centre under the optical axis
+    whole = Workspace(box=Box(T, (2.0, 2.0, 0.3)), source="whole")
+    save_workspace(whole, scene_dir / "workspace.json")
+    from studio.scene_io import load_scene
+    sc = load_scene(scene_dir)
+    p = DetectParams(quality="analytic")
+    from_file = prepare(sc, p)
+    assert from_file.workspace.box.size_m == (2.0, 2.0, 0.3)
+    T2 = T.copy()
+    T2[:3, 3] = (-0.3, 0.0, 1.0)  # a small box left of the object (cols 60:110 ~ x -0.1..0.15)
+    left = Workspace(box=Box(T2, (0.1, 2.0, 0.3)), source="edited")
+    edited = prepare(sc, p, workspace=left)
+    assert edited.workspace is left and "workspace: edited" in edited.messages
+    assert from_file.quality[40:80, 60:110].max() > 0.5  # the object is graspable with the file
+    assert edited.quality[:, 40:].max() == 0  # ... and outside the edited box
+    assert prepare(sc, p, workspace=Workspace()).workspace_mask is None  # empty: no restriction
