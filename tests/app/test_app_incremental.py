@@ -41,6 +41,13 @@ def assert_same(inc, ref) -> None:
     assert key == [(g.gripper, g.activation_group, tuple(g.pixel), g.yaw_deg) for g in ref.grasps]
     np.testing.assert_allclose([g.score for g in inc.grasps], [g.score for g in ref.grasps],
                                rtol=1e-5)
+    # the collision check runs in the dashboard too: same verdicts, same rejected candidates
+    assert [g.collision_free for g in inc.grasps] == [g.collision_free for g in ref.grasps]
+    assert all(g.collision_free is not None for g in inc.grasps)
+    np.testing.assert_allclose([g.clearance_mm for g in inc.grasps],
+                               [g.clearance_mm for g in ref.grasps], rtol=1e-5)
+    assert [(g.gripper, tuple(g.pixel)) for g in inc.rejected] == \
+        [(g.gripper, tuple(g.pixel)) for g in ref.rejected]
 
 
 @pytest.mark.parametrize("preference", [0.0, 0.1, 0.7])
