@@ -62,7 +62,16 @@ def inspect_grasp(outcome: Outcome, rank: int) -> dict[str, Any]:
         "cup_normal_spread_deg": _max_angle_deg(_cup_normals(prep.geometry.normals, placed)),
         "per_cup": [{"id": c.id, "quality": c.quality, "inside": c.inside} for c in t.cups],
         "per_cup_mode": params.per_cup,
+        "collision_free": g.collision_free, "clearance_mm": g.clearance_mm,
     }
+
+
+def _collision_text(free: bool | None, clearance_mm: float | None) -> tuple[str, str]:
+    """(collision free, clearance) cells of the inspector table."""
+    if free is None:
+        return "not checked", "-"
+    return ("yes" if free else "no (collides)",
+            "-" if clearance_mm is None else f"{clearance_mm:.1f} mm")
 
 
 def inspection_markdown(info: dict[str, Any] | None) -> str:
@@ -84,6 +93,8 @@ def inspection_markdown(info: dict[str, Any] | None) -> str:
         ("pixel (u, v)", f"{info['pixel'][0]}, {info['pixel'][1]}"),
         ("position (m, camera)", ", ".join(f"{x:.3f}" for x in info["position_m"])),
     ]
+    free, clearance = _collision_text(info.get("collision_free"), info.get("clearance_mm"))
+    rows += [("collision free", free), ("clearance (gripper to scene)", clearance)]
     lines = [f"**Grasp #{info['rank']}**", "", "| | |", "|---|---|"]
     lines += [f"| {k} | {v} |" for k, v in rows]
     lines += ["", "| cup | Q under cup | inside image |", "|---|---|---|"]

@@ -8,6 +8,7 @@ poses, and its :class:`IncrementalMatcher` re-matches only the grippers that cha
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from collections import OrderedDict
@@ -22,6 +23,7 @@ from ..matching import MatchParams, match_footprints
 from ..pipeline import Detection, DetectParams, Prepared, prepare
 from ..poses import Grasp
 from ..scene_io import load_scene
+from ..workspace import Workspace, workspace_to_dict
 from .incremental import IncrementalMatcher
 
 __all__ = ["Request", "Outcome", "Recomputer", "edge_wrap_changes", "warm_up_steps"]
@@ -40,6 +42,8 @@ class Request:
     """Also match without the F_Std penalty (edge-wrapping debug mode)."""
     submitted_s: float
     """time.perf_counter() when the change was made."""
+    workspace: Workspace | None = None
+    """A workspace edited in the dashboard (overrides the file / estimate); None = resolve."""
 
 
 @dataclass
@@ -75,19 +79,21 @@ class Recomputer:
         self._matcher_no_penalty = IncrementalMatcher()
 
     @staticmethod
-    def _key(scene_path: Path, p: DetectParams) -> tuple:
-        """Cache key: everything :func:`prepare` depends on."""
+    def _key(scene_path: Path, p: DetectParams, workspace: Workspace | None = None) -> tuple:
+        """Cache key: everything :func:`prepare` depends on (an edited workspace by content)."""
+        ws = None if workspace is None else json.dumps(workspace_to_dict(workspace))
         return (str(Path(scene_path).resolve()), p.quality, p.checkpoint, p.max_side_px,
-                p.preprocess, p.geometry)
+                p.preprocess, p.geometry, p.workspace, p.workspace_file, p.region, ws)
 
-    def prepared(self, scene_path: Path, params: DetectParams) -> Prepared:
-        """Load and prepare a scene, or return the cached preparation."""
-        key = self._key(scene_path, params)
+    def prepared(self, scene_path: Path, params: DetectParams,
+                 workspace: Workspace | None = None) -> Prepared:
+        """Load and prepare a scene (with an edited workspace), or return the cached one."""
+        key = self._key(scene_path, params, workspace)
         hit = self._cache.get(key)
         if hit is not None:
             self._cache.move_to_end(key)
             return hit
-        prep = prepare(load_scene(scene_path), params)
+        prep = prepare(load_scene(scene_path), params, workspace=workspace)
         self._cache[key] = prep
         while len(self._cache) > self._cache_size:
             self._cache.popitem(last=False)
@@ -102,7 +108,7 @@ class Recomputer:
     def run(self, req: Request) -> Outcome:
         """Prepare (cached), match and pose; in debug mode also without the F_Std penalty."""
         t0 = time.perf_counter()
-        prep = self.prepared(req.scene_path, req.params)
+        prep = self.prepared(req.scene_path, req.params, req.workspace)
         det = self.matcher.match_and_pose(prep, req.grippers, req.params)
         no_pen = None
         if req.debug_edge and req.params.edge_sigma > 0:

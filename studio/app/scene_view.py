@@ -36,6 +36,9 @@ MAX_NORMALS = 2500
 ALT_COLOR = (255, 40, 200)
 """Colour of the grasps that would win without the F_Std penalty (debug mode)."""
 INACTIVE_COLOR = (110, 110, 115)
+GHOST_COLOR = (230, 30, 30)
+"""Colour of the candidates the collision check rejected (collision debug view)."""
+GHOST_OPACITY = 0.35
 
 
 def _unit_cylinder() -> tuple[np.ndarray, np.ndarray]:
@@ -266,7 +269,7 @@ class SceneView:
             lod="off", flat_shading=False, cast_shadow=False, receive_shadow=False)
         owners = np.array(inst.owner, np.int64)
         self._owners[name] = owners
-        if self.on_pick is not None and not name.startswith("/debug"):
+        if self.on_pick is not None and name.startswith("/grasps"):
             @handle.on_click
             def _(event: viser.SceneNodePointerEvent, owners: np.ndarray = owners) -> None:
                 i = event.instance_index
@@ -287,6 +290,15 @@ class SceneView:
         self._set_batch("/debug/cups", acyl, self._cyl_mesh)
         self._set_batch("/debug/pads", abox, self._box_mesh)
         self._set_labels(grasps, grippers)
+
+    def set_ghosts(self, outcome: Outcome | None) -> None:
+        """Draw the rejected (colliding) candidates as red translucent grippers; None hides."""
+        rejected = outcome.detection.rejected if outcome is not None else []
+        grippers = outcome.grippers_by_name if outcome is not None else {}
+        cyl, box = _gripper_instances(rejected, grippers, lambda g: GHOST_COLOR,
+                                      opacity=GHOST_OPACITY, bodies=True, active_only=False)
+        self._set_batch("/ghosts/cups", cyl, self._cyl_mesh)
+        self._set_batch("/ghosts/boxes", box, self._box_mesh)
 
     def _set_labels(self, grasps: Sequence[Grasp], grippers: dict[str, Gripper]) -> None:
         """Rank labels above each gripper; labels of vanished ranks are removed."""

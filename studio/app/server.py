@@ -35,6 +35,8 @@ from .recompute import Outcome, Recomputer, Request, edge_wrap_changes, warm_up_
 from .scene_view import SceneView
 from .state import COLOR_MODES, AppConfig, AppState, SceneEntry, scene_labels
 from .uploads import UploadLimits, extract_scene_zip
+from .workspace_actions import WorkspaceActions
+from .workspace_panel import WorkspacePanel, WorkspaceView
 
 __all__ = ["StudioApp"]
 
@@ -43,7 +45,7 @@ log = logging.getLogger(__name__)
 MATCH_COLOR_MODES = ("O_Q", "best gripper")
 
 
-class StudioApp(EditorActions):
+class StudioApp(EditorActions, WorkspaceActions):
     """The Suction Studio dashboard on one viser server (see the module docstring)."""
 
     def __init__(self, server: viser.ViserServer, config: AppConfig, *,
@@ -77,6 +79,7 @@ class StudioApp(EditorActions):
         server.gui.set_panel_label("Suction Studio")
         self.view = SceneView(server, max_points=config.max_points,
                               on_pick=lambda rank: self._picked(rank))
+        self.ws_view = WorkspaceView(server)
         self.status = StatusPanel(self)
         tabs = server.gui.add_tab_group()
         with tabs.add_tab("Scene"):
@@ -87,6 +90,8 @@ class StudioApp(EditorActions):
             self.editor = EditorPanel(self)
         with tabs.add_tab("Grasps"):
             self.inspector = InspectorPanel(self)
+        with tabs.add_tab("Workspace"):
+            self.ws_panel = WorkspacePanel(self)
         with self.syncing():
             self.editor.sync(self.state.edited, self.state.gripper_names(), self.state.match_scope)
         server.on_client_connect(self._client_connected)
@@ -207,7 +212,7 @@ class StudioApp(EditorActions):
     def _run(self, req: Request) -> None:
         """Worker body: prepare (new scene: show it first), match, publish; errors keep state."""
         try:
-            prepared = self.recomputer.prepared(req.scene_path, req.params)
+            prepared = self.recomputer.prepared(req.scene_path, req.params, req.workspace)
             if prepared is not self._shown_prepared:
                 self._publish_scene(prepared)
             # until the background warm-up has compiled the kernels, match eagerly (same maths)
@@ -238,6 +243,7 @@ class StudioApp(EditorActions):
             self.view.set_colors(self.state.color_mode, prepared, None)
             self.views.show_scene(prepared)
             self._shown_prepared = prepared
+            self._sync_workspace()
 
     def _publish(self, out: Outcome, changes: list | None) -> None:
         """Send a finished result to the browser in one atomic update."""
@@ -249,6 +255,8 @@ class StudioApp(EditorActions):
             if st.color_mode in MATCH_COLOR_MODES:  # RGB and Q were sent with the scene
                 self.view.set_colors(st.color_mode, out.prepared, out)
             self.view.set_grasps(out, alts)
+            self.view.set_ghosts(out if st.show_ghosts else None)
+            self.ws_panel.show_ghost_count(len(out.detection.rejected), st.show_ghosts)
             self.view.set_selected(out.grasps[st.selected] if n else None)
             self.views.show_result(out, alts if st.debug_edge else None)
             self._changes = changes

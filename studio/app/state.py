@@ -16,6 +16,7 @@ from pathlib import Path
 from ..errors import StudioError
 from ..footprints import Gripper
 from ..pipeline import DetectParams
+from ..workspace import Workspace
 from .recompute import Outcome, Request
 
 __all__ = ["COLOR_MODES", "MATCH_SCOPES", "SceneEntry", "AppConfig", "AppState", "scene_labels"]
@@ -93,6 +94,13 @@ class AppState:
     """Message of the last failed edit or recompute (None after a success)."""
     warm: bool = False
     """True once the matching kernels have been compiled."""
+    workspace_edits: dict[Path, Workspace] = field(default_factory=dict)
+    """Workspaces edited or reloaded in the dashboard, by scene folder (they override the
+    scene's file / estimate until the workspace mode changes)."""
+    editing_box: bool = False
+    """Transform controls on the workspace box."""
+    show_ghosts: bool = False
+    """Draw the candidates the collision check rejected (red ghosts)."""
     lock: threading.RLock = field(default_factory=threading.RLock, repr=False)
 
     def __post_init__(self) -> None:
@@ -142,7 +150,12 @@ class AppState:
         """Snapshot the state as a new, numbered recompute request."""
         self.generation += 1
         return Request(self.generation, self.scene.path, self.matched_grippers(), self.params,
-                       self.debug_edge, time.perf_counter())
+                       self.debug_edge, time.perf_counter(), self.workspace_edit)
+
+    @property
+    def workspace_edit(self) -> Workspace | None:
+        """The edited workspace of the scene shown now (None: the file / estimate / none)."""
+        return self.workspace_edits.get(self.scene.path)
 
     def wait_generation(self, generation: int, timeout_s: float = 60.0) -> bool:
         """Block until ``generation`` was published or failed; False on timeout."""
