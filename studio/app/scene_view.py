@@ -36,9 +36,9 @@ MAX_NORMALS = 2500
 ALT_COLOR = (255, 40, 200)
 """Colour of the grasps that would win without the F_Std penalty (debug mode)."""
 INACTIVE_COLOR = (110, 110, 115)
-GHOST_COLOR = (230, 30, 30)
+GHOST_COLOR = (255, 20, 20)
 """Colour of the candidates the collision check rejected (collision debug view)."""
-GHOST_OPACITY = 0.35
+GHOST_OPACITY = 0.55
 
 
 def _unit_cylinder() -> tuple[np.ndarray, np.ndarray]:

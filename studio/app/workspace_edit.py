@@ -61,7 +61,8 @@ def default_box(prepared: Prepared) -> Box:
     T = np.eye(4)
     T[:3, :3], T[:3, 3] = R, centre
     size = (float(hi[0] - lo[0]), float(hi[1] - lo[1]), float(max(hi[2], 0.05)))
-    return Box(T, tuple(min(max(s, 0.01), MAX_SIDE_M) for s in size))  # type: ignore[arg-type]
+    return Box(T, tuple(round(min(max(s, 0.01), MAX_SIDE_M), 3)  # whole millimetres
+                        for s in size))  # type: ignore[arg-type]
 
 
 def moved_box(box: Box, position: np.ndarray, wxyz: np.ndarray) -> Box:

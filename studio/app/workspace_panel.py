@@ -46,7 +46,7 @@ class WorkspacePanel:
             "Edit box", initial_value=False,
             hint="Transform controls on the box in the 3D view: move it, turn it about its "
                  "vertical axis. A workspace without a box gets one around the scene.")
-        self.sizes = [gui.add_number(label, initial_value=0.0, min=0.0, max=20000.0, step=1.0)
+        self.sizes = [gui.add_number(label, initial_value=0.0, min=0.0, max=20000.0, step=0.1)
                       for label, _ in SIZE_FIELDS]
         self.save = gui.add_button("Save workspace",
                                    hint="Write <scene>/workspace.json (the old file is kept "

@@ -1,0 +1,175 @@
+"""The Workspace tab in headless Chromium against the real app on a real viser server.
+
+The app runs in this process (so the tests can read its state and the workspace file), the
+browser drives the real GUI: the collision-ghost checkbox, the box size fields, Save and Reload.
+The scene is a generated 240x180 bin (43k points: software WebGL is slow).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from studio.app.demo_scene import write_demo_scene
+from studio.workspace import read_workspace
+from tests import serving
+
+pytestmark = pytest.mark.browser
+
+VIEWPORT = {"width": 1100, "height": 720}
+UPDATE_RE = re.compile(r"update #(\d+)")
+
+
+@pytest.fixture(scope="module")
+def app(tmp_path_factory: pytest.TempPathFactory):
+    """The dashboard on one generated bin (analytic Q, 240 px), first result published."""
+    import shutil
+
+    import viser
+
+    from studio.app.server import StudioApp
+    from studio.app.state import AppConfig
+    from studio.footprints import default_library_dir
+
+    root = tmp_path_factory.mktemp("ws-browser")
+    scene = write_demo_scene(root / "scenes" / "bin", 240, 180, seed=0)
+    lib = root / "footprints"
+    shutil.copytree(default_library_dir(), lib)
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    app = StudioApp(server, AppConfig((scene,), lib, root / "uploads", max_side_px=240,
+                                      quality="analytic")).start()
+    assert app.wait_ready(120.0, warm=False)
+    yield app
+    app.stop()
+    server.stop()
+
+
+@pytest.fixture(scope="module")
+def page(app):
+    """One Chromium tab on the app (shaders compile once per tab), on the Workspace tab."""
+    with serving.chromium() as browser:
+        pg = browser.new_page(viewport=VIEWPORT)
+        pg.goto(f"http://127.0.0.1:{app.server.get_port()}")
+        pg.wait_for_function("() => /update #\\d+/.test(document.body.innerText)",
+                             timeout=45_000)
+        pg.get_by_role("tab", name="Workspace").click()
+        yield pg
+        pg.close()
+
+
+def _update(page) -> int:
+    """The status line's update counter."""
+    return int(UPDATE_RE.search(page.inner_text("body")).group(1))
+
+
+def _wait_update(page, after: int) -> None:
+    """Wait until the page shows an update newer than ``after``."""
+    page.wait_for_function(
+        f"() => {{ const m = /update #(\\d+)/.exec(document.body.innerText);"
+        f" return m && Number(m[1]) > {after}; }}", timeout=60_000)
+
+
+def _reddened(before: bytes, after: bytes) -> int:
+    """Pixels of the 3D view part of two screenshots that turned markedly redder."""
+    a, b = (cv2.imdecode(np.frombuffer(x, np.uint8), cv2.IMREAD_COLOR).astype(np.int32)
+            for x in (before, after))
+    w = int(a.shape[1] * 0.6)
+    red = lambda img: img[:, :w, 2] - np.maximum(img[:, :w, 0], img[:, :w, 1])  # noqa: E731
+    return int((red(b) - red(a) > 40).sum())
+
+
+def _settled_screenshot(page, tmp_path: Path, name: str) -> bytes:
+    """A screenshot once two in a row agree (the scene has finished drawing)."""
+    last = b""
+    for _ in range(10):
+        time.sleep(1.0)
+        png = page.screenshot()
+        if png == last:
+            break
+        last = png
+    (tmp_path / name).write_bytes(last)
+    return last
+
+
+def test_ghost_toggle_draws_red_ghosts(app, page, tmp_path: Path) -> None:
+    rejected = app.state.good.detection.rejected
+    assert rejected, "the generated bin should have colliding candidates"
+    page.get_by_text(f"{len(rejected)} colliding candidate(s).").wait_for(timeout=10_000)
+    before = _settled_screenshot(page, tmp_path, "before.png")
+    page.get_by_label("Show colliding candidates").check()
+    page.get_by_text(f"{len(rejected)} colliding candidate(s) shown in red.").wait_for(
+        timeout=10_000)
+    assert app.state.show_ghosts and app.view.instance_owners("/ghosts/cups").size > 0
+    after = _settled_screenshot(page, tmp_path, "after.png")
+    n_red = _reddened(before, after)
+    assert n_red > 300, f"only {n_red} pixels turned red (screenshots in {tmp_path})"
+    page.get_by_label("Show colliding candidates").uncheck()
+    page.get_by_text(f"{len(rejected)} colliding candidate(s).").wait_for(timeout=10_000)
+
+
+def test_shrinking_the_box_in_the_size_fields_drops_the_grasps_outside(app, page,
+                                                                       tmp_path: Path) -> None:
+    before = list(app.state.good.grasps)
+    page.get_by_label("Edit box").check()
+    page.wait_for_function("() => !document.body.innerText.includes('(auto): none')",
+                           timeout=30_000)
+    for _ in range(100):  # the gizmo appears with the default box
+        if app.ws_view.gizmo is not None:
+            break
+        time.sleep(0.1)
+    box = app.state.workspace_edit.box
+    assert box.contains(np.array([g.position for g in before])).all()
+    length = page.get_by_label("Box length (mm)")
+    assert float(length.input_value()) == pytest.approx(1000 * box.size_m[0], abs=0.1)
+    n = _update(page)
+    length.fill("120")
+    length.press("Enter")
+    _wait_update(page, n)
+    page.wait_for_function("() => document.body.innerText.includes('120 x')", timeout=30_000)
+    for _ in range(200):  # the latest edit is published
+        if app.state.good.prepared.workspace.box.size_m[0] == pytest.approx(0.12):
+            break
+        time.sleep(0.1)
+    edited = app.state.good.prepared.workspace.box
+    assert edited.size_m[0] == pytest.approx(0.12)
+    after = app.state.good.grasps
+    assert after, "the middle of the bin still has grasps"
+    assert edited.contains(np.array([g.position for g in after])).all()
+    outside = ~edited.contains(np.array([g.position for g in before]))
+    assert outside.any(), "some grasps were outside the narrow box"
+    _settled_screenshot(page, tmp_path, "narrow-box.png")  # for a look when it fails
+
+
+def test_save_then_reload_round_trips_the_file(app, page) -> None:
+    path = app.state.scene.path / "workspace.json"
+    assert not path.exists()
+    page.get_by_role("button", name="Save workspace").click()
+    for _ in range(100):
+        if path.exists():
+            break
+        time.sleep(0.1)
+    saved = read_workspace(path)
+    assert saved.box.size_m[0] == pytest.approx(0.12)
+    page.get_by_text(str(path)).first.wait_for(timeout=10_000)  # the source is the file now
+    data = json.loads(path.read_text())
+    data["roi_box"]["size_m"][1] = 0.2  # another width, written by someone else
+    path.write_text(json.dumps(data))
+    n = _update(page)
+    page.get_by_role("button", name="Reload").click()
+    _wait_update(page, n)
+    width = page.get_by_label("Box width (mm)")
+    page.wait_for_function("() => document.body.innerText.includes('120 x 200')",
+                           timeout=30_000)
+    assert float(width.input_value()) == pytest.approx(200.0)
+    page.get_by_role("button", name="Save workspace").click()  # saving again keeps a .bak
+    for _ in range(100):
+        if Path(f"{path}.bak").exists():
+            break
+        time.sleep(0.1)
+    assert read_workspace(f"{path}.bak").box.size_m[1] == pytest.approx(0.2)
