@@ -35,7 +35,7 @@ from .recompute import Outcome, Recomputer, Request, edge_wrap_changes, warm_up_
 from .scene_view import SceneView
 from .state import COLOR_MODES, AppConfig, AppState, SceneEntry, scene_labels
 from .uploads import UploadLimits, extract_scene_zip
-from .workspace_actions import WorkspaceActions
+from .workspace_actions import WorkspaceActions, workspace_hint
 from .workspace_panel import WorkspacePanel, WorkspaceView
 
 __all__ = ["StudioApp"]
@@ -222,7 +222,7 @@ class StudioApp(EditorActions, WorkspaceActions):
                 if out.no_penalty is not None else None
             self._publish(out, changes)
         except StudioError as exc:
-            self._failed(req, str(exc))
+            self._failed(req, workspace_hint(exc))
         except Exception as exc:
             log.exception("recompute failed")
             self._failed(req, f"internal error while matching ({type(exc).__name__}); the "

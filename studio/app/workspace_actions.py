@@ -28,7 +28,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from .state import AppState
     from .workspace_panel import WorkspacePanel, WorkspaceView
 
-__all__ = ["WorkspaceActions"]
+__all__ = ["WorkspaceActions", "workspace_hint"]
 
 
 class WorkspaceActions:
@@ -76,11 +76,12 @@ class WorkspaceActions:
         """The transform controls' callback: move the box (and snap the gizmo at release)."""
 
         def moved(event: viser.TransformControlsEvent) -> None:
+            self.ws_view.dragging = event.phase != "end"  # no pose echoes while dragging
             if event.phase == "start":
                 return
             self.move_box(np.asarray(event.target.position), np.asarray(event.target.wxyz))
             if event.phase == "end":
-                self._sync_workspace()
+                self._sync_workspace()  # snap the gizmo to the box (tilt dropped)
 
         return self.gui_callback(moved)
 
@@ -193,3 +194,10 @@ class WorkspaceActions:
             n = len(good.detection.rejected) if good is not None else None
             self.ws_panel.show_ghost_count(n, self.state.show_ghosts)
 
+
+def workspace_hint(exc: StudioError) -> str:
+    """The message of a failed preparation; for a bad workspace.json, how to get past it."""
+    if exc.file is not None and exc.file.name == WORKSPACE_FILE:
+        return (f"{exc} · fix the file and press Reload, or choose Workspace mode 'off' "
+                "(Workspace tab) to ignore it")
+    return str(exc)

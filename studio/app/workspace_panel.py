@@ -98,6 +98,8 @@ class WorkspaceView:
         self._gizmo: viser.TransformControlsHandle | None = None
         self._n_walls = 0
         self._shape: tuple | None = None
+        self.dragging = False
+        """True while the user drags the gizmo: its pose is then not written back."""
 
     def show(self, box: Box | None) -> None:
         """Draw ``box`` (None: remove it); only its pose is sent when the shape is unchanged."""
@@ -140,11 +142,12 @@ class WorkspaceView:
         if box is None:
             if self._gizmo is not None:
                 self._gizmo.remove()
-                self._gizmo = None
+                self._gizmo, self.dragging = None, False
             return
         wxyz, pos = box_wxyz(box), tuple(float(v) for v in box.T_camera_box[:3, 3])
         if self._gizmo is not None:
-            self._gizmo.wxyz, self._gizmo.position = wxyz, pos
+            if not self.dragging:
+                self._gizmo.wxyz, self._gizmo.position = wxyz, pos
             return
         scale = float(np.clip(0.4 * max(box.size_m[:2]), 0.05, 1.0))
         self._gizmo = self.server.scene.add_transform_controls(

@@ -67,10 +67,12 @@ def test_editing_the_box_reruns_the_scene_and_drops_grasps_outside(make_app, sce
     left = box.T_camera_box[:3, 3] + (-0.18, 0.0, 0.0)  # on the floor, left of the centre
     gizmo = app.ws_view.gizmo
     gizmo.position = tuple(left)
-    event = viser.TransformControlsEvent(client=None, client_id=None, target=gizmo,
-                                         phase="update")
-    for cb in gizmo._impl_aux.update_cb:  # what viser runs for a client's drag message
-        cb(event)
+    for phase in ("start", "update", "end"):  # what viser runs for a client's drag gesture
+        event = viser.TransformControlsEvent(client=None, client_id=None, target=gizmo,
+                                             phase=phase)
+        for cb in gizmo._impl_aux.update_cb:
+            cb(event)
+        assert app.ws_view.dragging == (phase != "end")
     gen = app.resize_box(0.12, 0.0, 0.0, 0.0)
     _wait(app, gen)
     edited = app.state.workspace_edit.box
@@ -81,6 +83,14 @@ def test_editing_the_box_reruns_the_scene_and_drops_grasps_outside(make_app, sce
     assert not _inside(edited, before).all()  # grasps outside the box are gone
     assert app.state.good.prepared.workspace.box.size_m[0] == pytest.approx(0.12)
     assert "edited" in app.ws_panel.text.content
+    np.testing.assert_allclose(app.ws_view.gizmo.position, left, atol=1e-6)
+    # another scene has its own workspace; coming back finds the edit again
+    other = write_demo_scene(scene.parent / "other-bin", *SIZE, seed=4)
+    i = app.state.add_scene(other)
+    _wait(app, app.select_scene(i))
+    assert app.state.good.prepared.workspace.empty and app.ws_view.gizmo is None
+    _wait(app, app.select_scene(0))
+    assert app.state.good.prepared.workspace.box.size_m[0] == pytest.approx(0.12)
 
 
 def test_save_reload_and_failed_save(make_app, scene, monkeypatch):
@@ -130,6 +140,7 @@ def test_broken_workspace_file_is_an_error_in_the_status(make_app, scene, conten
     assert app.state.wait_generation(1, 120.0)
     assert app.state.good is None and words in app.state.error
     assert words in app.status.text.content and "workspace.json" in app.status.text.content
+    assert "Workspace mode 'off'" in app.status.text.content  # the way out is named
     app.gui_callback(lambda e: app.reload_workspace())(None)  # reload: the same clear error
     assert words in app.notices[-1][1]
     _wait(app, app.set_workspace_mode("off"))  # the way out: ignore the file
@@ -160,3 +171,24 @@ def test_default_box_stands_on_the_support_plane(make_app, scene):
     np.testing.assert_allclose(box.T_camera_box[:3, 2], prepared.workspace.plane.normal,
                                atol=1e-6)
     assert prepared.workspace.plane.height(box.T_camera_box[:3, 3]) == pytest.approx(0, abs=1e-6)
+
+
+def test_preparation_cache_follows_the_workspace(scenes_root):
+    from studio.app.recompute import Recomputer
+    from studio.pipeline import DetectParams
+    from studio.workspace import Workspace
+
+    rc = Recomputer()
+    p = DetectParams(quality="analytic", max_side_px=120)
+    a = rc.prepared(scenes_root / "bin-a", p)
+    assert rc.prepared(scenes_root / "bin-a", p) is a
+    assert rc.prepared(scenes_root / "bin-a", p.replace(workspace="off")) is not a
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = np.diag([1.0, -1.0, -1.0]), (0.0, 0.0, 0.8)
+    ws = Workspace(box=Box(T, (0.2, 0.2, 0.1)), source="edited")
+    b = rc.prepared(scenes_root / "bin-a", p, ws)
+    assert b is not a and b.workspace is ws
+    same = Workspace(box=Box(T.copy(), (0.2, 0.2, 0.1)), source="elsewhere")
+    assert rc.prepared(scenes_root / "bin-a", p, same) is b  # keyed by content
+    other = Workspace(box=Box(T, (0.3, 0.2, 0.1)))
+    assert rc.prepared(scenes_root / "bin-a", p, other) is not b
