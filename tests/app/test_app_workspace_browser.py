@@ -1,7 +1,8 @@
 """The Workspace tab in headless Chromium against the real app on a real viser server.
 
 The app runs in this process (so the tests can read its state and the workspace file), the
-browser drives the real GUI: the collision-ghost checkbox, the box size fields, Save and Reload.
+browser drives the real GUI: the collision-ghost checkbox, the box size fields, the transform
+controls' arrow (dragged with the mouse), Save and Reload.
 The scene is a generated 240x180 bin (43k points: software WebGL is slow).
 """
 
@@ -144,6 +145,48 @@ def test_shrinking_the_box_in_the_size_fields_drops_the_grasps_outside(app, page
     outside = ~edited.contains(np.array([g.position for g in before]))
     assert outside.any(), "some grasps were outside the narrow box"
     _settled_screenshot(page, tmp_path, "narrow-box.png")  # for a look when it fails
+
+
+def _screen_point(app, page, p_world: np.ndarray) -> tuple[float, float]:
+    """Where a point of the 3D scene is on the page (pinhole of the tab's viser camera)."""
+    from viser import transforms as vtf
+
+    cam = next(iter(app.server.get_clients().values())).camera
+    pc = vtf.SO3(cam.wxyz).as_matrix().T @ (np.asarray(p_world) - cam.position)
+    f = 0.5 * cam.image_height / np.tan(0.5 * cam.fov)
+    rect = page.locator("canvas").first.bounding_box()
+    u = 0.5 * cam.image_width + f * pc[0] / pc[2]
+    v = 0.5 * cam.image_height + f * pc[1] / pc[2]
+    return (rect["x"] + u * rect["width"] / cam.image_width,
+            rect["y"] + v * rect["height"] / cam.image_height)
+
+
+def test_dragging_the_gizmo_arrow_moves_the_box_and_the_grasps(app, page) -> None:
+    box = app.state.workspace_edit.box
+    before = list(app.state.good.grasps)
+    T, gizmo = box.T_camera_box, app.ws_view.gizmo
+    x, y = _screen_point(app, page, T[:3, 3] + T[:3, 0] * 0.85 * gizmo.scale)  # the x arrow
+    n = _update(page)
+    page.mouse.move(x, y)
+    page.mouse.down()
+    for k in range(1, 11):  # drag the box along its x axis, towards the right of the bin
+        page.mouse.move(x + 8 * k, y, steps=2)
+        time.sleep(0.1)
+    page.mouse.up()
+    _wait_update(page, n)
+    moved = app.state.workspace_edit.box
+    shift = (moved.T_camera_box[:3, 3] - T[:3, 3]) @ T[:3, 0]
+    assert shift > 0.02, f"the box moved {1000 * shift:.0f} mm along x"
+    np.testing.assert_allclose(moved.T_camera_box[:3, 2], T[:3, 2], atol=1e-6)  # still upright
+    for _ in range(200):  # the latest drag position is published
+        shown = app.state.good.prepared.workspace.box
+        if np.allclose(shown.T_camera_box, moved.T_camera_box) and not app.ws_view.dragging:
+            break
+        time.sleep(0.1)
+    assert np.allclose(app.state.good.prepared.workspace.box.T_camera_box, moved.T_camera_box)
+    after = app.state.good.grasps
+    assert after and moved.contains(np.array([g.position for g in after])).all()
+    assert {tuple(g.pixel) for g in after} != {tuple(g.pixel) for g in before}
 
 
 def test_save_then_reload_round_trips_the_file(app, page) -> None:
