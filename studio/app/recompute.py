@@ -23,7 +23,7 @@ from ..matching import MatchParams, match_footprints
 from ..pipeline import Detection, DetectParams, Prepared, prepare
 from ..poses import Grasp
 from ..scene_io import load_scene
-from ..workspace import Workspace, workspace_to_dict
+from ..workspace import Workspace, find_workspace_file, workspace_to_dict
 from .incremental import IncrementalMatcher
 
 __all__ = ["Request", "Outcome", "Recomputer", "edge_wrap_changes", "warm_up_steps"]
@@ -81,7 +81,8 @@ class Recomputer:
     @staticmethod
     def _key(scene_path: Path, p: DetectParams, workspace: Workspace | None = None) -> tuple:
         """Cache key: everything :func:`prepare` depends on (an edited workspace by content)."""
-        ws = None if workspace is None else json.dumps(workspace_to_dict(workspace))
+        ws = _file_stamp(scene_path, p) if workspace is None else \
+            json.dumps(workspace_to_dict(workspace))
         return (str(Path(scene_path).resolve()), p.quality, p.checkpoint, p.max_side_px,
                 p.preprocess, p.geometry, p.workspace, p.workspace_file, p.region, ws)
 
@@ -115,6 +116,21 @@ class Recomputer:
             no_pen = self._matcher_no_penalty.match_and_pose(
                 prep, req.grippers, req.params.replace(edge_sigma=0.0))
         return Outcome(req, prep, det, no_pen, (time.perf_counter() - t0) * 1e3)
+
+
+def _file_stamp(scene_path: Path, p: DetectParams) -> tuple | None:
+    """(path, mtime, size) of the workspace.json a preparation would read: a changed file
+    misses the cache."""
+    if p.workspace == "off":
+        return None
+    f = Path(p.workspace_file) if p.workspace_file else find_workspace_file(scene_path)
+    if f is None:
+        return None
+    try:
+        st = f.stat()
+    except OSError:
+        return (str(f),)
+    return (str(f), st.st_mtime_ns, st.st_size)
 
 
 def _same_grasp(a: Grasp, b: Grasp, yaw_tol_deg: float, px_tol: float) -> bool:

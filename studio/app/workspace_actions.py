@@ -96,7 +96,9 @@ class WorkspaceActions:
         if ws.box is not None:
             return ws, ws.box
         prepared = self._scene_prepared()
-        assert prepared is not None  # current_workspace() came from it
+        if prepared is None:
+            raise StudioError("the scene is not prepared yet: wait for its result",
+                              field="workspace")
         return ws, default_box(prepared)
 
     def _apply_edit(self, ws: Workspace) -> int:

@@ -25,6 +25,7 @@ __all__ = ["EDITED", "default_box", "moved_box", "resized_box", "with_box", "box
 #: ``Workspace.source`` of a workspace edited in the dashboard and not saved yet.
 EDITED = "edited (not saved)"
 MAX_WALL_M = 0.5
+BOX_NOTE = "box edited in the dashboard"
 
 
 def box_wxyz(box: Box) -> tuple[float, float, float, float]:
@@ -95,8 +96,11 @@ def resized_box(box: Box, length_m: float, width_m: float, height_m: float,
 
 
 def with_box(ws: Workspace, box: Box, source: str = EDITED) -> Workspace:
-    """A copy of ``ws`` with another box (and source)."""
-    return replace(ws, box=box, source=source)
+    """A copy of ``ws`` with another box (and source); the estimate's notes on its box go."""
+    notes = tuple(n for n in ws.notes if not n.startswith(("region", "bin")))
+    if BOX_NOTE not in notes:
+        notes += (BOX_NOTE,)
+    return replace(ws, box=box, source=source, notes=notes)
 
 
 def box_edges_local(box: Box) -> np.ndarray:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +13,7 @@ import pytest
 import viser
 
 from studio.app.demo_scene import write_demo_scene
-from studio.app.workspace_edit import default_box, moved_box, resized_box
+from studio.app.workspace_edit import EDITED, default_box, moved_box, resized_box, with_box
 from studio.errors import StudioError
 from studio.workspace import Box, read_workspace
 
@@ -171,24 +172,40 @@ def test_default_box_stands_on_the_support_plane(make_app, scene):
     np.testing.assert_allclose(box.T_camera_box[:3, 2], prepared.workspace.plane.normal,
                                atol=1e-6)
     assert prepared.workspace.plane.height(box.T_camera_box[:3, 3]) == pytest.approx(0, abs=1e-6)
+    notes = prepared.workspace.notes
+    assert any(n.startswith("support plane") for n in notes)
+    edited = with_box(prepared.workspace, box)
+    assert edited.plane == prepared.workspace.plane and edited.source == EDITED
+    assert edited.notes == tuple(n for n in notes if not n.startswith(("region", "bin"))) + (
+        "box edited in the dashboard",)
 
 
-def test_preparation_cache_follows_the_workspace(scenes_root):
+def test_preparation_cache_follows_the_workspace(scene):
     from studio.app.recompute import Recomputer
     from studio.pipeline import DetectParams
     from studio.workspace import Workspace
 
     rc = Recomputer()
     p = DetectParams(quality="analytic", max_side_px=120)
-    a = rc.prepared(scenes_root / "bin-a", p)
-    assert rc.prepared(scenes_root / "bin-a", p) is a
-    assert rc.prepared(scenes_root / "bin-a", p.replace(workspace="off")) is not a
+    a = rc.prepared(scene, p)
+    assert rc.prepared(scene, p) is a
+    assert rc.prepared(scene, p.replace(workspace="off")) is not a
     T = np.eye(4)
     T[:3, :3], T[:3, 3] = np.diag([1.0, -1.0, -1.0]), (0.0, 0.0, 0.8)
     ws = Workspace(box=Box(T, (0.2, 0.2, 0.1)), source="edited")
-    b = rc.prepared(scenes_root / "bin-a", p, ws)
+    b = rc.prepared(scene, p, ws)
     assert b is not a and b.workspace is ws
     same = Workspace(box=Box(T.copy(), (0.2, 0.2, 0.1)), source="elsewhere")
-    assert rc.prepared(scenes_root / "bin-a", p, same) is b  # keyed by content
+    assert rc.prepared(scene, p, same) is b  # keyed by content
     other = Workspace(box=Box(T, (0.3, 0.2, 0.1)))
-    assert rc.prepared(scenes_root / "bin-a", p, other) is not b
+    assert rc.prepared(scene, p, other) is not b
+
+    # a workspace.json changed on disk misses the cache (mode auto reads it again)
+    from studio.workspace import save_workspace
+    f = save_workspace(ws, scene / "workspace.json")
+    c = rc.prepared(scene, p)
+    assert c is not a and c.workspace.box.size_m == (0.2, 0.2, 0.1)
+    save_workspace(other, f)
+    os.utime(f, ns=(1, 1))  # a different stamp even on a coarse clock
+    d = rc.prepared(scene, p)
+    assert d is not c and d.workspace.box.size_m == (0.3, 0.2, 0.1)
