@@ -163,9 +163,10 @@ class WorkspaceActions:
             path = self._scene_file()
             try:
                 save_workspace(ws, path)
-            except OSError as exc:
-                raise StudioError(f"could not save the workspace ({exc.strerror or exc}); the "
-                                  "edit is kept", file=path) from exc
+            except (OSError, StudioError) as exc:  # read-only folder, disk full, ...
+                why = exc.problem if isinstance(exc, StudioError) else exc.strerror or str(exc)
+                raise StudioError(f"could not save the workspace ({why}); nothing changed on "
+                                  "disk and the edit is kept", file=path) from exc
             self.state.workspace_edits[self.state.scene.path] = ws.with_source(str(path))
             self._sync_workspace()
         self.notify("Workspace saved", str(path), client)

@@ -124,9 +124,9 @@ def workspace_summary(ws: Workspace | None, mode: str) -> str:
         parts.append(f"support plane {ws.plane.d:.3f} m from the camera")
     if ws.box is not None:
         L, W, H = (1000 * s for s in ws.box.size_m)
-        kind = f"bin, walls {1000 * ws.box.wall_thickness_m:.0f} mm" if ws.box.is_bin \
-            else "region box"
-        parts.append(f"{kind} {L:.0f} x {W:.0f} x {H:.0f} mm")
+        walls = f" (walls {1000 * ws.box.wall_thickness_m:.0f} mm)" if ws.box.is_bin else ""
+        kind = "bin" if ws.box.is_bin else "region box"
+        parts.append(f"{kind} {L:.0f} x {W:.0f} x {H:.0f} mm{walls}")
     if ws.polygon_px is not None:
         parts.append(f"image polygon of {len(ws.polygon_px)} points")
     lines = [f"**Workspace** ({mode}) · source: `{ws.source}`", "; ".join(parts)]

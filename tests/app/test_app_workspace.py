@@ -126,6 +126,15 @@ def test_save_reload_and_failed_save(make_app, scene, monkeypatch):
     assert "could not save" in app.status.text.content
     assert path.read_text() == on_disk
     assert app.state.workspace_edit.box.size_m[0] == pytest.approx(0.25)
+    # a real failure (root can write anywhere: a folder where the file should be)
+    monkeypatch.undo()
+    other = write_demo_scene(scene.parent / "blocked-bin", *SIZE, seed=5)
+    (other / "workspace.json").mkdir()
+    _wait(app, app.select_scene(app.state.add_scene(other)))
+    app.set_box_editing(True)
+    app.gui_callback(lambda e: app.save_workspace())(None)
+    assert "could not save" in app.state.error and "edit is kept" in app.state.error
+    assert (other / "workspace.json").is_dir() and app.state.workspace_edit is not None
 
 
 @pytest.mark.parametrize("content, words", [
