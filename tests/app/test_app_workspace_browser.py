@@ -216,3 +216,26 @@ def test_save_then_reload_round_trips_the_file(app, page) -> None:
             break
         time.sleep(0.1)
     assert read_workspace(f"{path}.bak").box.size_m[1] == pytest.approx(0.2)
+
+
+def _choose(page, label: str, option: str) -> None:
+    """Pick an option of a viser dropdown (a Mantine combobox, not a <select>)."""
+    page.get_by_label(label).click()
+    page.get_by_role("option", name=option, exact=True).click()
+
+
+def test_workspace_mode_dropdown_reprepares_the_scene(app, page) -> None:
+    path = app.state.scene.path / "workspace.json"
+    assert path.is_file()  # saved by the test before
+    n = _update(page)
+    _choose(page, "Workspace mode", "off")
+    _wait_update(page, n)
+    page.wait_for_function("() => document.body.innerText.includes('(off): off')",
+                           timeout=30_000)
+    assert app.state.params.workspace == "off" and app.state.workspace_edit is None
+    assert app.state.good.prepared.workspace.empty and app.ws_view.gizmo is None
+    n = _update(page)
+    _choose(page, "Workspace mode", "auto")  # the saved file again
+    _wait_update(page, n)
+    page.get_by_text(str(path)).first.wait_for(timeout=30_000)
+    assert app.state.good.prepared.workspace.source == str(path)
