@@ -29,7 +29,7 @@ from .scene_io import Scene, load_scene, validate_scene
 from .workspace import WORKSPACE_MODES, Workspace, WorkspaceParams, resolve_workspace
 
 __all__ = ["DetectParams", "Prepared", "Detection", "prepare", "match_params", "match_and_pose", "detect",
-           "footprints_of", "collision_checker"]
+           "footprints_of", "collision_checker", "pose_grasps"]
 
 #: Smallest and largest working resolution (longer image side, pixels) of ``max_side_px``.
 MIN_SIDE_PX, MAX_SIDE_PX = 32, 8192
@@ -246,16 +246,23 @@ def match_and_pose(
     mp = match_params(prepared, params)
     match = match_footprints(prepared.quality, prepared.geometry.normals, footprints_of(grippers), mp)
     t1 = time.perf_counter()
+    grasps, rejected = pose_grasps(prepared, match, params)
+    t2 = time.perf_counter()
+    timings = dict(prepared.timings_ms)
+    timings.update({"matching": (t1 - t0) * 1e3, "poses": (t2 - t1) * 1e3})
+    return Detection(grasps, prepared, match, params, timings, rejected)
+
+
+def pose_grasps(prepared: Prepared, match: MatchResult,
+                params: DetectParams) -> tuple[list[Grasp], list[Grasp]]:
+    """Pixel to pose with the collision check: (grasps best first, rejected candidates)."""
     rejected: list[Grasp] = []
     cp = params.collision
     check = collision_checker(prepared, cp) if cp.collision_check else None
     grasps = grasps_from_matches(match, prepared.quality, prepared.geometry.points_m,
                                  prepared.geometry.normals, prepared.prep.measured, params.poses,
                                  check, cp.candidates_per_area, rejected)
-    t2 = time.perf_counter()
-    timings = dict(prepared.timings_ms)
-    timings.update({"matching": (t1 - t0) * 1e3, "poses": (t2 - t1) * 1e3})
-    return Detection(grasps, prepared, match, params, timings, rejected)
+    return grasps, rejected
 
 
 def collision_checker(prepared: Prepared, params: CollisionParams) -> CollisionCheck:

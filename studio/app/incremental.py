@@ -22,8 +22,7 @@ import numpy as np
 
 from ..footprints import Gripper
 from ..matching import MatchResult, match_footprints
-from ..pipeline import Detection, DetectParams, Prepared, collision_checker, match_params
-from ..poses import Grasp, grasps_from_matches
+from ..pipeline import Detection, DetectParams, Prepared, match_params, pose_grasps
 
 __all__ = ["IncrementalMatcher", "combine_results"]
 
@@ -92,12 +91,7 @@ class IncrementalMatcher:
         self._cache = keep
         match = combine_results(parts, mp.footprint_preference)
         t1 = time.perf_counter()
-        rejected: list[Grasp] = []  # the collision check as in pipeline.match_and_pose
-        cp = params.collision
-        check = collision_checker(prepared, cp) if cp.collision_check else None
-        grasps = grasps_from_matches(match, prepared.quality, prepared.geometry.points_m,
-                                     prepared.geometry.normals, prepared.prep.measured,
-                                     params.poses, check, cp.candidates_per_area, rejected)
+        grasps, rejected = pose_grasps(prepared, match, params)  # as match_and_pose does
         t2 = time.perf_counter()
         timings = dict(prepared.timings_ms)
         timings.update({"matching": (t1 - t0) * 1e3, "poses": (t2 - t1) * 1e3})
