@@ -13,11 +13,19 @@ Per scene, with GT quality G (0..1) and instance ids I (0 = bin):
   span an edge: cups on different objects (or one on the bin), a cup-to-cup segment crossing
   another object or the bin, or, on one graspable object, some cups on graspable surface and
   others not (a cup over an edge or off the face). Cups all on an object with no graspable
-  surface at all (buried, transparent) are infeasible but not counted as wrapping.
+  surface at all (buried, transparent) are infeasible but not counted as wrapping;
+* On obj = % of grasps whose pixel lies on an object (instance id > 0);
+* Collide = % of grasps whose swept gripper intersects an exact scene mesh (bin, table, room
+  or object; synthetic scenes only, see :mod:`studio.gt_collision` for the rule and its
+  sampling bound); each method runs with the collision check on and, if asked, off.
+
+Scenes of a scene type other than the original bin are their own category
+``<scene type>:<category>`` (e.g. ``tabletop:typical``); named slices keep their label.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -29,9 +37,9 @@ import numpy as np
 
 from .errors import StudioError
 from .footprints import Gripper, load_library
-from .matching import MatchResult
+from .gt_collision import GTMeshes, grasp_intersects, scene_meshes
 from .pipeline import DetectParams, Prepared, match_and_pose, prepare
-from .poses import Grasp, grasps_top_pixels
+from .poses import Grasp, grasps_from_matches, grasps_top_pixels
 from .quality import get_quality_source
 from .scene_io import Scene, find_scenes, load_scene
 
@@ -40,6 +48,7 @@ __all__ = [
     "GraspOutcome",
     "SceneResult",
     "judge_grasp",
+    "scene_category",
     "scene_metrics",
     "aggregate",
     "evaluate",
@@ -56,6 +65,9 @@ METHODS = {
     "ours-no-penalty": "ours without the F_Std edge-wrapping penalty (edge_sigma = 0)",
 }
 
+#: Methods without a collision stage: run once, unchecked, whatever the collision modes.
+UNCHECKED_METHODS = frozenset({"top-k-pixels"})
+
 
 @dataclass(frozen=True)
 class GraspOutcome:
@@ -66,6 +78,8 @@ class GraspOutcome:
     object_id: int
     n_cups: int
     wrapped: bool
+    collides: bool | None = None
+    """The swept gripper intersects an exact scene mesh (None: no meshes for this scene)."""
 
 
 @dataclass
@@ -78,6 +92,16 @@ class SceneResult:
     outcomes: list[GraspOutcome]
     graspable_objects: int
     time_ms: float = 0.0
+    collision_check: bool = True
+    """Whether the method ran with the collision check."""
+
+    @property
+    def label(self) -> str:
+        """The method's row name: ``method``, or ``method, no check`` without the check (methods
+        without a collision stage keep their name)."""
+        if self.collision_check or self.method in UNCHECKED_METHODS:
+            return self.method
+        return f"{self.method}, no check"
 
 
 def _segment_pixels(a: Sequence[int], b: Sequence[int]) -> np.ndarray:
@@ -132,7 +156,12 @@ def scene_metrics(results: Sequence[SceneResult]) -> dict[str, float]:
         multi.extend(per_obj.values())
         none += not per_obj
     mc = [o for r in results for o in r.outcomes if o.n_cups > 1]
+    known = [o.collides for r in results for o in r.outcomes if o.collides is not None]
     return {
+        "on_objects": 100.0 * sum(o.object_id > 0 for r in results for o in r.outcomes) / total
+        if total else float("nan"),
+        "collide": 100.0 * sum(known) / len(known) if known else float("nan"),
+        "grasps_per_scene": total / len(results) if results else 0.0,
         "quality": float(np.mean([o.gt_quality for o in feas])) if feas else 0.0,
         "success": 100.0 * len(feas) / total if total else 0.0,
         "objects": 100.0 * objects_hit / objects_all if objects_all else 0.0,
@@ -153,8 +182,8 @@ def aggregate(results: Sequence[SceneResult]) -> dict[str, dict[str, dict[str, f
     cats = sorted({r.category for r in results}, key=_category_order)
     for c in cats:
         out[c] = {}
-        for m in dict.fromkeys(r.method for r in results):
-            sel = [r for r in results if r.category == c and r.method == m]
+        for m in dict.fromkeys(r.label for r in results):
+            sel = [r for r in results if r.category == c and r.label == m]
             if sel:
                 out[c][m] = scene_metrics(sel)
     return out
@@ -166,6 +195,15 @@ def _category_order(c: str) -> tuple[int, str]:
     return (order.get(c.lower(), 3), c)
 
 
+def scene_category(meta: dict[str, Any]) -> str:
+    """The evaluation category of a scene: its label, prefixed by a non-bin scene type."""
+    cat = str(meta.get("category", "uncategorised"))
+    scene_type = str((meta.get("synth") or {}).get("scene_type", "bin"))
+    if scene_type != "bin" and cat in ("simple", "typical", "complex"):
+        return f"{scene_type}:{cat}"
+    return cat
+
+
 def _single_cup(grippers: Sequence[Gripper]) -> list[Gripper]:
     """The library's single-cup grippers (one cup, one group)."""
     single = [g for g in grippers if len(g.cups) == 1]
@@ -174,22 +212,62 @@ def _single_cup(grippers: Sequence[Gripper]) -> list[Gripper]:
     return single[:1]
 
 
+def _grasps_both(prep: Prepared, grippers: list[Gripper], params: DetectParams,
+                 modes: Sequence[bool]) -> dict[bool, tuple[list[Grasp], float]]:
+    """{collision_check: (grasps, ms)} of the clustered method, one matching for both modes."""
+    t0 = time.perf_counter()
+    det = match_and_pose(prep, grippers, params.replace(collision_check=True))
+    out = {True: (det.grasps, (time.perf_counter() - t0) * 1e3)}
+    if False in modes:
+        t1 = time.perf_counter()
+        g = grasps_from_matches(det.match, prep.quality, prep.geometry.points_m,
+                                prep.geometry.normals, prep.prep.measured, params.poses)
+        out[False] = (g, det.timings_ms["matching"] + (time.perf_counter() - t1) * 1e3)
+    return {k: v for k, v in out.items() if k in modes}
+
+
 def _run_method(method: str, prep: Prepared, prep_analytic: Prepared, grippers: list[Gripper],
-                params: DetectParams) -> list[Grasp]:
-    """The grasps of one method on a prepared scene."""
+                params: DetectParams, modes: Sequence[bool] = (True,)
+                ) -> dict[bool, tuple[list[Grasp], float]]:
+    """{collision_check: (grasps, ms)} of one method on a prepared scene; top-k-pixels has no
+    collision stage and is returned once, as unchecked."""
     if method == "ours":
-        return match_and_pose(prep, grippers, params).grasps
+        return _grasps_both(prep, grippers, params, modes)
     if method == "single-cup":
-        return match_and_pose(prep, _single_cup(grippers), params).grasps
+        return _grasps_both(prep, _single_cup(grippers), params, modes)
     if method == "analytic":
-        return match_and_pose(prep_analytic, grippers, params).grasps
+        return _grasps_both(prep_analytic, grippers, params, modes)
     if method == "ours-no-penalty":
-        return match_and_pose(prep, grippers, params.replace(edge_sigma=0.0)).grasps
+        return _grasps_both(prep, grippers, params.replace(edge_sigma=0.0), modes)
     if method == "top-k-pixels":
-        det = match_and_pose(prep, _single_cup(grippers), params)
-        return grasps_top_pixels(det.match, prep.quality, prep.geometry.points_m,
-                                 prep.geometry.normals, prep.prep.measured, params.poses.top_k)
+        t0 = time.perf_counter()
+        det = match_and_pose(prep, _single_cup(grippers), params.replace(collision_check=False))
+        g = grasps_top_pixels(det.match, prep.quality, prep.geometry.points_m,
+                              prep.geometry.normals, prep.prep.measured, params.poses.top_k)
+        return {False: (g, (time.perf_counter() - t0) * 1e3)}
     raise StudioError("unknown method", field="methods", expected=", ".join(METHODS), actual=method)
+
+
+def _judge_all(grasps: Sequence[Grasp], gt: np.ndarray, inst: np.ndarray,
+               meshes: GTMeshes | None, params: DetectParams) -> list[GraspOutcome]:
+    """Judge every grasp; with meshes, also whether its swept gripper intersects them."""
+    out = []
+    for g in grasps:
+        o = judge_grasp(g, gt, inst)
+        if meshes is not None and g.footprint is not None:
+            hit, _ = grasp_intersects(np.asarray(g.position), g.rotation, g.footprint, meshes,
+                                      params.collision)
+            o = dataclasses.replace(o, collides=hit)
+        out.append(o)
+    return out
+
+
+def _load_for_eval(d: Path, background: bool) -> Scene:
+    """A scene with ground truth; without ``background`` its empty-scene image is dropped."""
+    sc = load_scene(d)
+    if sc.quality_gt is None or sc.instances is None:
+        raise StudioError("evaluation needs quality_gt.png and instances.png", file=d)
+    return sc if background else dataclasses.replace(sc, background_depth_m=None)
 
 
 def evaluate(
@@ -199,9 +277,22 @@ def evaluate(
     grippers: Sequence[Gripper] | None = None,
     params: DetectParams = DetectParams(),
     progress: Callable[[int, int, str], None] | None = None,
+    collision_modes: Sequence[bool] | None = None,
+    gt_collision: bool = True,
+    background: bool = True,
 ) -> list[SceneResult]:
-    """Run every method on every scene with ground truth; return the judged grasps."""
+    """Run every method on every scene with ground truth; return the judged grasps.
+
+    ``collision_modes``: the collision check settings to run (default: that of ``params``);
+    ``gt_collision``: test grasps against the exact meshes of synthetic scenes;
+    ``background``: use the scenes' empty-scene depth images (False: ignore them).
+    """
     params.validate()
+    modes = tuple(dict.fromkeys(collision_modes if collision_modes is not None
+                                else (params.collision.collision_check,)))
+    if not modes or any(not isinstance(m, bool) for m in modes):
+        raise StudioError("collision modes must be True and/or False", field="collision",
+                          actual=collision_modes)
     for m in methods:
         if m not in METHODS:
             raise StudioError("unknown method", field="methods", expected=", ".join(METHODS), actual=m)
@@ -213,25 +304,28 @@ def evaluate(
     analytic, _ = get_quality_source("analytic")
     results: list[SceneResult] = []
     for i, d in enumerate(dirs):
-        sc = load_scene(d)
-        if sc.quality_gt is None or sc.instances is None:
-            raise StudioError("evaluation needs quality_gt.png and instances.png", file=d)
+        sc = _load_for_eval(d, background)
         if progress:
             progress(i, len(dirs), sc.name)
         prep = prepare(sc, params, source)
         prep_a = prep if source.name == "analytic" else prepare(sc, params, analytic)
         gt, inst = prep.scene.quality_gt, prep.scene.instances
+        meshes = scene_meshes(sc) if gt_collision and sc.meta.get("source") == "studio synth" \
+            else None
         n_obj = graspable_objects(gt, inst)
-        cat = str(sc.meta.get("category", "uncategorised"))
+        cat = scene_category(sc.meta)
         for m in methods:
-            t0 = time.perf_counter()
-            grasps = _run_method(m, prep, prep_a, grippers, params)
-            dt = (time.perf_counter() - t0) * 1e3
-            results.append(SceneResult(sc.name, cat, m, [judge_grasp(g, gt, inst) for g in grasps],
-                                       n_obj, dt))
+            for cc, (grasps, dt) in _run_method(m, prep, prep_a, grippers, params, modes).items():
+                results.append(SceneResult(sc.name, cat, m, _judge_all(grasps, gt, inst, meshes,
+                                                                       params), n_obj, dt, cc))
     if progress:
         progress(len(dirs), len(dirs), "done")
     return results
+
+
+def _pct(v: float) -> str:
+    """A percentage with one decimal, or a dash when unknown (NaN)."""
+    return f"{v:.1f}%" if math.isfinite(v) else "-"
 
 
 def markdown_report(table: dict[str, dict[str, dict[str, float]]], *, title: str = "",
@@ -240,11 +334,13 @@ def markdown_report(table: dict[str, dict[str, dict[str, float]]], *, title: str
     lines = [f"## {title}" if title else "", ""]
     lines += list(notes) + ([""] if notes else [])
     for cat, rows in table.items():
-        lines += [f"| **{cat.capitalize()}** | Quality | Success | Objects | Multi | None |",
-                  "|---|---:|---:|---:|---:|---:|"]
+        lines += [f"| **{cat.capitalize()}** | Quality | Success | Objects | Multi | None |"
+                  " On obj | Collide | Grasps/scene |",
+                  "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
         for m, r in rows.items():
             lines.append(f"| {m} | {r['quality']:.3f} | {r['success']:.1f}% | {r['objects']:.1f}% |"
-                         f" {r['multi']:.2f} | {r['none']:.0f}% |")
+                         f" {r['multi']:.2f} | {r['none']:.0f}% | {_pct(r['on_objects'])} |"
+                         f" {_pct(r['collide'])} | {r['grasps_per_scene']:.1f} |")
         lines.append("")
     lines += ["| Category | method | multi-cup grasps | feasible | edge wrapping |",
               "|---|---|---:|---:|---:|"]
@@ -303,5 +399,6 @@ def results_to_json(results: Sequence[SceneResult]) -> list[dict[str, Any]]:
     out = []
     for r in results:
         m = scene_metrics([r])
-        out.append({"scene": r.scene, "category": r.category, "method": r.method, **m})
+        out.append({"scene": r.scene, "category": r.category, "method": r.method,
+                    "collision_check": r.collision_check, **m})
     return out

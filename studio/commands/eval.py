@@ -31,6 +31,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--top", type=int, default=20, help="grasps per scene (default 20)")
     p.add_argument("--max-side", type=int, default=None,
                    help="resample scenes so that the longer side is at most this (pixels)")
+    p.add_argument("--collision", choices=["on", "off", "both"], default="both",
+                   help="run the methods with the collision check on, off or both (rows "
+                   "'METHOD' and 'METHOD, no check'; default both)")
+    p.add_argument("--no-gt-collision", action="store_true",
+                   help="skip the Collide %% column (the swept gripper against the exact meshes "
+                   "of synthetic scenes, regenerated from scene.json)")
+    p.add_argument("--workspace", choices=["auto", "estimate", "file", "off"], default="auto",
+                   help="workspace of each scene, as in `studio detect` (default auto)")
+    p.add_argument("--no-background", action="store_true",
+                   help="ignore the scenes' background_depth.png (the analytic Q then uses the "
+                   "workspace or plane fits for its foreground)")
     p.add_argument("--out", default=None, help="write the Markdown report here")
     p.add_argument("--chart", default=None, help="write a bar chart PNG here (default: beside --out)")
     p.add_argument("--json", default=None, help="write per-scene metrics as JSON here")
@@ -48,7 +59,8 @@ def run(args: argparse.Namespace) -> int:
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     params = DetectParams(quality=args.quality, checkpoint=args.checkpoint,
-                          max_side_px=args.max_side).replace(top_k=args.top)
+                          max_side_px=args.max_side, workspace=args.workspace).replace(top_k=args.top)
+    modes = {"on": (True,), "off": (False,), "both": (True, False)}[args.collision]
     params.validate()  # before the progress bar: an error is then one clean line
     _, msg = get_quality_source(args.quality, args.checkpoint)
     bar = tqdm(total=0, unit="scene", file=sys.stderr)
@@ -61,16 +73,22 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         results = evaluate(args.scenes, methods, grippers=load_library(args.footprints),
-                           params=params, progress=progress)
+                           params=params, progress=progress, collision_modes=modes,
+                           gt_collision=not args.no_gt_collision,
+                           background=not args.no_background)
     finally:
         bar.close()
     table = aggregate(results)
     n_scenes = len({(r.scene, r.category) for r in results})
     report = markdown_report(table, title="Grasp evaluation", notes=[
-        f"{n_scenes} scenes, top {args.top} grasps per scene, {msg}.",
+        f"{n_scenes} scenes, top {args.top} grasps per scene, {msg}, workspace {args.workspace}"
+        + (", background images ignored" if args.no_background else "") + ".",
         "Quality: mean GT quality of feasible grasps; Success: % feasible; Objects: % of "
         "graspable objects (<= 20 per scene) with a feasible grasp; Multi: feasible grasps per "
-        "grasped object; None: % scenes without a feasible grasp.",
+        "grasped object; None: % scenes without a feasible grasp; On obj: % grasps on an object "
+        "(instance > 0); Collide: % grasps whose swept gripper intersects an exact scene mesh "
+        "(synthetic scenes); 'METHOD, no check': without the collision check (top-k-pixels has "
+        "none).",
     ])
     print(report)
     if args.out:
