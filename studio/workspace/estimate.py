@@ -4,9 +4,11 @@
 2. The **support plane** is the plane facing the camera (within ``max_facing_angle_deg``) with
    the largest share of inliers x cos(angle to the camera): a bin's floor, a tabletop, or the
    back of a shelf bin seen from the front; a nearer parallel plane that holds things wins over
-   it (a table over the room's floor, a bin's floor over the ground). If it covers most of the view with almost nothing
-   above it (a packed layer of boxes hides the floor), the support is moved parallel to it
-   below the lowest points.
+   it (a table over the room's floor, a bin's floor over the ground), unless the farther
+   plane is seen through it (inside the outline of its pixels: then it only joins the tops of
+   objects standing on the farther plane). If the support covers most of the view with almost
+   nothing above it and nothing standing inside its outline (a packed layer of boxes hides the
+   floor), the support is moved parallel to it below the lowest points.
 3. **Bin walls**: planes standing on the support plane (tilted by more than 60 degrees from it)
    bound a rectangle; their inner faces give its sides and their tops its height. Sides without
    a wall take the extent of the supported points. Without any wall the region of interest is
@@ -48,6 +50,11 @@ class EstimateParams:
     layer_fraction: float = 0.6
     """A support candidate covering more than this share of the points with (almost) nothing
     above it is a packed layer of objects, not the support."""
+    max_seen_through: float = 0.1
+    """A nearer parallel plane is not the support if more than this share of the pixels inside
+    its outline (convex hull) are the farther plane's: that plane is seen through it."""
+    min_object_px: float = 5e-4
+    """Smallest object standing inside a plane's outline (share of the image's pixels)."""
 
 
 def _inlier_distance(points: np.ndarray, params: EstimateParams) -> float:
@@ -238,13 +245,44 @@ def view_dir(points: np.ndarray) -> np.ndarray:
     return -c / max(float(np.linalg.norm(c)), 1e-9)
 
 
+def seen_through(near: _Candidate, far: _Candidate) -> float:
+    """Share of the pixels inside the outline (convex hull) of ``near``'s region that belong to
+    ``far``'s region: 0 for a table over the floor, large for object tops over a table."""
+    hull = _hull_mask(near.region)
+    n = int(hull.sum())
+    return float((hull & far.region).sum()) / n if n else 1.0
+
+
+def objects_inside(plane: Plane, region: np.ndarray, points_m: np.ndarray, trusted: np.ndarray,
+                   tol: float, params: EstimateParams) -> bool:
+    """True if something stands on the plane inside its region's outline: a blob of pixels
+    above it (3 tol .. max_object_height_m) off the image border, inside the region's convex
+    hull shrunk by 2 % of the image (so that rims along the outline do not count)."""
+    h = plane.height(points_m)
+    H, W = region.shape
+    m = max(2, int(0.02 * min(H, W)))
+    hull = cv2.erode(_hull_mask(region).astype(np.uint8), np.ones((2 * m + 1, 2 * m + 1), np.uint8))
+    above = trusted & (h > 3 * tol) & (h < params.max_object_height_m) & hull.astype(bool)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(above.astype(np.uint8), connectivity=8)
+    x0, y0 = stats[1:, cv2.CC_STAT_LEFT], stats[1:, cv2.CC_STAT_TOP]
+    x1, y1 = x0 + stats[1:, cv2.CC_STAT_WIDTH], y0 + stats[1:, cv2.CC_STAT_HEIGHT]
+    inner = (x0 > m) & (y0 > m) & (x1 < W - m) & (y1 < H - m)
+    big = stats[1:, cv2.CC_STAT_AREA] >= max(20, params.min_object_px * H * W)
+    return bool((inner & big).any())
+
+
 def _choose_support(cands: list[_Candidate], pts: np.ndarray, towards_camera: np.ndarray,
-                    tol: float, params: EstimateParams) -> tuple[_Candidate, list[str]]:
+                    tol: float, params: EstimateParams, points_m: np.ndarray,
+                    trusted: np.ndarray) -> tuple[_Candidate, list[str]]:
     """The support: the plane with the largest inlier share x facing (cos to the camera).
 
-    A plane that covers most of the view with almost nothing above it is a packed layer of
-    objects; the support then lies below the lowest points, parallel to that layer.
+    A plane that covers most of the view with almost nothing above it and nothing standing
+    inside its outline is a packed layer of objects; the support then lies below the lowest
+    points, parallel to that layer.
     """
+    def stands_inside(c: _Candidate) -> bool:
+        return objects_inside(c.plane, c.region, points_m, trusted, tol, params)
+
     def inliers(c: _Candidate) -> float:
         return float((np.abs(c.plane.height(pts)) < tol).mean())
 
@@ -253,18 +291,21 @@ def _choose_support(cands: list[_Candidate], pts: np.ndarray, towards_camera: np
 
     best = max(cands, key=lambda c: inliers(c) * facing(c))
     # a nearer parallel plane that holds things is the support, the farther one lies beyond
-    # it (a table over the room's floor, a bin's floor over the ground around the bin)
+    # it (a table over the room's floor, a bin's floor over the ground around the bin); one
+    # through which the farther plane is seen only joins the tops of objects standing on it
     n_b = np.asarray(best.plane.normal)
     nearer = [c for c in cands if c is not best
               and float(np.asarray(c.plane.normal) @ n_b) > math.cos(math.radians(10))
               and c.plane.d < best.plane.d - 0.03
               and len(c.supported) >= params.min_supported_fraction * len(pts)
-              and inliers(c) >= 0.25 * inliers(best)]
+              and inliers(c) >= 0.25 * inliers(best)
+              and seen_through(c, best) <= params.max_seen_through]
     if nearer:
         best = min(nearer, key=lambda c: c.plane.d)
     h = best.plane.height(pts)
     above = float(((h > 3 * tol) & (h < params.max_object_height_m)).mean())
-    if inliers(best) > params.layer_fraction and above < params.min_supported_fraction * 3:
+    if inliers(best) > params.layer_fraction and above < params.min_supported_fraction * 3 \
+            and not stands_inside(best):
         low = float(np.percentile(h, 1.0))
         pl = Plane.make(np.asarray(best.plane.normal), best.plane.d - low + 2 * tol)
         hh = pl.height(pts)
@@ -304,7 +345,7 @@ def estimate_workspace(points_m: np.ndarray, normals: np.ndarray, trusted: np.nd
     if not cands:
         return Workspace(source="auto", notes=("no plane faces the camera: the whole view is "
                                                "the workspace",))
-    support, notes = _choose_support(cands, pts, view_dir(pts), tol, params)
+    support, notes = _choose_support(cands, pts, view_dir(pts), tol, params, points_m, trusted)
     n_s = np.asarray(support.plane.normal)
     cos_wall = math.cos(math.radians(params.wall_angle_deg))
     walls = []

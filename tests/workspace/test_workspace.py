@@ -24,9 +24,14 @@ def _rot_x(deg: float) -> np.ndarray:
     return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
 
 
-def tabletop_cloud(tilt_deg: float = 30.0, table_dist_m: float = 0.8):
-    """Ray-cast depth (H, W) of a table (0.6 x 0.4 m) with two boxes, the floor 0.7 m below
-    it and beyond its edges, seen from a camera tilted by ``tilt_deg``; and the table frame."""
+BOXES = ((-0.1, 0.0, 0.08, 0.06, 0.05), (0.12, 0.05, 0.06, 0.06, 0.1))
+
+
+def tabletop_cloud(tilt_deg: float = 30.0, table_dist_m: float = 0.8, boxes=BOXES,
+                   table_half=(0.3, 0.2)):
+    """Ray-cast depth (H, W) of a table (0.6 x 0.4 m) with two boxes (cx, cy, sx, sy, height),
+    the floor 0.7 m below it and beyond its edges, seen from a camera tilted by ``tilt_deg``;
+    and the table frame."""
     R = _rot_x(-tilt_deg)  # table frame -> camera: table normal tilted towards the camera
     n = R @ np.array([0.0, 0.0, -1.0])  # table 'up' in the camera frame (towards the camera)
     o = np.array([0.0, 0.0, table_dist_m])  # table centre
@@ -45,9 +50,10 @@ def tabletop_cloud(tilt_deg: float = 30.0, table_dist_m: float = 0.8):
         q = pts - o
         return q @ e1, q @ e2, q @ n
 
-    hit_plane(o, n, lambda p: (np.abs(local(p)[0]) <= 0.3) & (np.abs(local(p)[1]) <= 0.2))
+    hit_plane(o, n, lambda p: (np.abs(local(p)[0]) <= table_half[0])
+              & (np.abs(local(p)[1]) <= table_half[1]))
     hit_plane(o - 0.7 * n, n, lambda p: np.ones(p.shape[:2], bool))  # the floor
-    for cx, cy, sx, sy, hz in ((-0.1, 0.0, 0.08, 0.06, 0.05), (0.12, 0.05, 0.06, 0.06, 0.1)):
+    for cx, cy, sx, sy, hz in boxes:
         c = o + cx * e1 + cy * e2
         hit_plane(c + hz * n, n, lambda p, c=c, sx=sx, sy=sy: (np.abs((p - c) @ e1) <= sx / 2)
                   & (np.abs((p - c) @ e2) <= sy / 2))  # box tops
@@ -84,6 +90,41 @@ def test_tabletop_support_is_the_table_not_the_floor_behind_it():
     assert mask[on_objects].mean() > 0.85
     assert not mask[floor].any()
     assert mask[table].mean() < 0.02
+
+
+def _support_offset(boxes, **kw):
+    """Height (m) of the table centre above the estimated support plane, and the masks."""
+    depth, n_true, o = tabletop_cloud(boxes=boxes, **kw)
+    pts, nrm = _cloud(depth)
+    trusted = depth > 0
+    ws = estimate_workspace(pts, nrm, trusted, K)
+    assert ws.plane is not None
+    h_true = (pts - o) @ n_true
+    return ws.plane.height(o[None])[0], ws.mask(pts, nrm, trusted), trusted, h_true, ws
+
+
+def test_coplanar_box_tops_are_not_a_support_above_the_table():
+    # four flat boxes (5 cm) whose tops are one plane, a tall box standing among them: the
+    # table is seen between the tops, so the tops' plane is not the support
+    flat = [(sx * 0.14, sy * 0.1, 0.14, 0.1, 0.05) for sx in (-1, 1) for sy in (-1, 1)]
+    off, mask, trusted, h, _ = _support_offset(flat + [(0.0, 0.0, 0.06, 0.06, 0.15)],
+                                               table_half=(0.6, 0.45), table_dist_m=0.6)
+    assert abs(off) < 0.01
+    tops = trusted & (np.abs(h - 0.05) < 0.002)
+    assert mask[tops].mean() > 0.85  # the flat boxes are objects, not the support surface
+
+
+def test_a_table_filling_the_view_with_small_objects_is_no_packed_layer():
+    few = ((-0.05, 0.0, 0.05, 0.04, 0.04), (0.08, 0.03, 0.04, 0.04, 0.06))
+    off, mask, trusted, h, ws = _support_offset(few, table_half=(2.0, 2.0))
+    assert abs(off) < 0.01, ws.notes
+    assert mask[trusted & (np.abs(h) < 0.002)].mean() < 0.02  # the table is not foreground
+    assert mask[trusted & (h > 0.01)].mean() > 0.8
+
+
+def test_a_packed_layer_filling_the_view_moves_the_support_below_it():
+    off, _, _, _, ws = _support_offset((), table_half=(2.0, 2.0))  # nothing stands on it
+    assert off > 0.0 and "packed layer" in " ".join(ws.notes)
 
 
 def test_workspace_file_round_trip_and_backup(tmp_path):
