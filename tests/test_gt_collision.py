@@ -148,3 +148,16 @@ def test_evaluate_reports_collide_with_and_without_the_check(synth_scene, tmp_pa
     for r in rows.values():
         assert 0.0 <= r["collide"] <= 100.0 and 0.0 <= r["on_objects"] <= 100.0
     assert all(o.collides is not None for r in res for o in r.outcomes)
+
+
+def test_scene_category_and_bad_collision_modes(tmp_path):
+    from studio.evaluation import evaluate, scene_category
+
+    assert scene_category({"category": "typical"}) == "typical"
+    assert scene_category({"category": "typical", "synth": {"scene_type": "bin"}}) == "typical"
+    assert scene_category({"category": "simple", "synth": {"scene_type": "tabletop"}}) == \
+        "tabletop:simple"
+    assert scene_category({"category": "closerange", "synth": {"scene_type": "tote"}}) == \
+        "closerange"
+    with pytest.raises(StudioError, match="collision modes"):
+        evaluate([tmp_path], collision_modes=())

@@ -17,8 +17,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="evaluate grasp methods on scenes with ground truth",
         description="Run each method on every scene (folders with quality_gt.png and "
         "instances.png, e.g. from `studio synth`) and report, per category, the paper's metrics "
-        "over the top-k grasps: Quality, Success, Objects, Multi, None; plus, for multi-cup "
-        "grasps, the feasibility and edge-wrapping rates. Methods: "
+        "over the top-k grasps: Quality, Success, Objects, Multi, None, On obj (grasps on an "
+        "object) and, on synthetic scenes, Collide (the swept gripper of the collision check "
+        "intersects the exact bin, table, room or object meshes, regenerated from scene.json); "
+        "with the collision check on and off; plus, for multi-cup grasps, the feasibility and "
+        "edge-wrapping rates. Scene types other than the original bin (tote, tabletop, shelf) "
+        "are categories of their own, e.g. tabletop:typical. Methods: "
         + "; ".join(f"{k} = {v}" for k, v in METHODS.items()) + ".",
     )
     p.add_argument("scenes", nargs="+", help="scene folders or folders of scene folders")
