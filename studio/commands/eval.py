@@ -63,7 +63,8 @@ def run(args: argparse.Namespace) -> int:
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     params = DetectParams(quality=args.quality, checkpoint=args.checkpoint,
-                          max_side_px=args.max_side, workspace=args.workspace).replace(top_k=args.top)
+                          max_side_px=args.max_side,
+                          workspace=args.workspace).replace(top_k=args.top)
     modes = {"on": (True,), "off": (False,), "both": (True, False)}[args.collision]
     params.validate()  # before the progress bar: an error is then one clean line
     _, msg = get_quality_source(args.quality, args.checkpoint)
