@@ -262,6 +262,15 @@ def _judge_all(grasps: Sequence[Grasp], gt: np.ndarray, inst: np.ndarray,
     return out
 
 
+def _meshes_of(sc: Scene) -> GTMeshes:
+    """The exact meshes of a synthetic scene; the error says how to skip the Collide column."""
+    try:
+        return scene_meshes(sc)
+    except StudioError as exc:
+        raise StudioError(f"{exc.problem} (--no-gt-collision / gt_collision=False skips the "
+                          "Collide column)", file=exc.file, field=exc.field) from exc
+
+
 def _load_for_eval(d: Path, background: bool) -> Scene:
     """A scene with ground truth; without ``background`` its empty-scene image is dropped."""
     sc = load_scene(d)
@@ -310,7 +319,7 @@ def evaluate(
         prep = prepare(sc, params, source)
         prep_a = prep if source.name == "analytic" else prepare(sc, params, analytic)
         gt, inst = prep.scene.quality_gt, prep.scene.instances
-        meshes = scene_meshes(sc) if gt_collision and sc.meta.get("source") == "studio synth" \
+        meshes = _meshes_of(sc) if gt_collision and sc.meta.get("source") == "studio synth" \
             else None
         n_obj = graspable_objects(gt, inst)
         cat = scene_category(sc.meta)

@@ -161,3 +161,20 @@ def test_scene_category_and_bad_collision_modes(tmp_path):
         "closerange"
     with pytest.raises(StudioError, match="collision modes"):
         evaluate([tmp_path], collision_modes=())
+
+
+def test_evaluate_names_the_switch_when_meshes_cannot_be_regenerated(synth_scene, tmp_path):
+    import copy
+
+    from studio.evaluation import evaluate
+    from studio.pipeline import DetectParams
+    from studio.scene_io import save_scene
+
+    sc = copy.deepcopy(synth_scene)
+    sc.meta["objects"][0]["T_bin_object"][0][3] += 0.01
+    d = save_scene(sc, tmp_path / "tt_bad")
+    p = DetectParams(quality="analytic", rotation_step_deg=30)
+    with pytest.raises(StudioError, match="no-gt-collision"):
+        evaluate([d], ["single-cup"], params=p)
+    res = evaluate([d], ["single-cup"], params=p, gt_collision=False)
+    assert all(o.collides is None for r in res for o in r.outcomes)
