@@ -178,3 +178,23 @@ def test_evaluate_names_the_switch_when_meshes_cannot_be_regenerated(synth_scene
         evaluate([d], ["single-cup"], params=p)
     res = evaluate([d], ["single-cup"], params=p, gt_collision=False)
     assert all(o.collides is None for r in res for o in r.outcomes)
+
+
+def test_eval_cli_collision_off_and_no_background(tmp_path):
+    import subprocess
+    import sys
+
+    from tests.conftest import REPO
+    from tests.test_evaluation import scene_with_gt
+
+    scene_with_gt(tmp_path)
+    out = tmp_path / "r.md"
+    r = subprocess.run([sys.executable, "-m", "studio", "eval", str(tmp_path), "--quality",
+                        "analytic", "--methods", "ours", "--collision", "off", "--no-background",
+                        "--workspace", "estimate", "--out", str(out)],
+                       capture_output=True, text=True, cwd=REPO, timeout=300)
+    assert r.returncode == 0, r.stderr
+    text = out.read_text()
+    assert "| ours, no check |" in text and "| ours |" not in text
+    assert "workspace estimate, background images ignored" in text
+    assert "| - |" in text  # not a synthetic scene: no Collide figure
