@@ -198,3 +198,11 @@ def test_eval_cli_collision_off_and_no_background(tmp_path):
     assert "| ours, no check |" in text and "| ours |" not in text
     assert "workspace estimate, background images ignored" in text
     assert "| - |" in text  # not a synthetic scene: no Collide figure
+
+
+def test_a_box_between_the_cups_under_the_body_misses_by_two_millimetres():
+    fp = footprint("linear-3cup")  # cups r = 12 at x = 0, 50; body bottom at z = -20 mm
+    gap = box((14, -5, -18), (36, 5, -10))  # 2 mm from both cups and from the body
+    assert hit([gap], fp) == (False, set())
+    assert hit([box((11, -5, -18), (36, 5, -10))], fp)[0]  # 1 mm into the centre cup
+    assert hit([box((14, -5, -21), (36, 5, -10))], fp)[0]  # 1 mm into the body
