@@ -307,6 +307,28 @@ def _wall_clearance(workspace: Workspace | None, R: np.ndarray, t: np.ndarray,
     return best.min(1)
 
 
+def _hidden_gap(pyramid: NearestPyramid, K: Intrinsics, R: np.ndarray, t: np.ndarray,
+                shapes: list[GripperShape], params: CollisionParams) -> np.ndarray:
+    """Per candidate, the smallest (measured depth - depth) along the camera ray over the swept
+    gripper's surface samples (m; negative: a part lies behind the measured surface, in solid
+    or unseen space), less a tolerance of margin + 0.4 % of the depth for sensor noise."""
+    C = len(shapes)
+    surf = _pad([s.surface for s in shapes], 3, np.array([np.nan, np.nan, np.nan]))
+    p = np.einsum("cij,cnj->cni", R, surf) + t[:, None, :]  # camera frame
+    d = pyramid.levels[1]  # 2x2 blocks: the nearest surface of each, a little conservative
+    ok = np.isfinite(p).all(-1) & (np.nan_to_num(p[..., 2]) > 0.02)
+    p = np.where(ok[..., None], p, 1.0)
+    zs = p[..., 2]
+    u = np.floor((K.fx * p[..., 0] / zs + K.cx + 0.5) / 2).astype(np.int64)
+    v = np.floor((K.fy * p[..., 1] / zs + K.cy + 0.5) / 2).astype(np.int64)
+    ok &= (u >= 0) & (u < d.shape[1]) & (v >= 0) & (v < d.shape[0])
+    meas = np.full(zs.shape, np.inf, np.float32)
+    meas[ok] = d[v[ok], u[ok]]
+    gap = np.where(ok & np.isfinite(meas), meas - zs + params.margin_mm * 1e-3 + 0.004 * zs,
+                   np.inf)
+    return gap.min(1) if C else np.zeros(0)
+
+
 def check_collisions(positions_m: np.ndarray, rotations: np.ndarray,
                      footprints: Sequence[Footprint], points_m: np.ndarray, valid: np.ndarray,
                      intrinsics: Intrinsics, workspace: Workspace | None = None,
@@ -329,4 +351,7 @@ def check_collisions(positions_m: np.ndarray, rotations: np.ndarray,
     clear = np.minimum(_cloud_clearance(pyr, intrinsics, R, t, shapes, params, valid.shape),
                        _wall_clearance(workspace, R, t, shapes))
     clear_mm = np.minimum(clear * 1e3, CLEARANCE_CAP_MM)
-    return clear_mm >= params.margin_mm, clear_mm
+    hidden = _hidden_gap(pyr, intrinsics, R, t, shapes, params) < 0
+    # a part hidden behind the measured surface: report how far behind it (negative)
+    clear_mm = np.where(hidden, np.minimum(clear_mm, -params.margin_mm), clear_mm)
+    return (clear_mm >= params.margin_mm) & ~hidden, clear_mm

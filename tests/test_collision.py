@@ -71,6 +71,17 @@ def test_a_low_obstacle_under_the_flange_is_passed_a_high_one_is_hit():
     assert low[0][0] and not high[0][0]
 
 
+def test_a_tall_pillar_whose_top_is_out_of_reach_still_collides():
+    """The camera sees only the top of a 300 mm pillar standing where the body comes down: no
+    measured point lies in the swept body, but the body would be inside the pillar (behind its
+    measured surface)."""
+    pts, valid = _cloud((0.005, 0.05), height_m=0.3)
+    ok, clear = _check(pts, valid)
+    assert not ok[0] and clear[0] < 0
+    beside = _check(*_cloud((0.045, 0.09), height_m=0.3))  # 30 mm beside the body: free
+    assert beside[0][0]
+
+
 def test_approach_length_counts():
     """A tilted approach (45 deg) passes over a pillar whose top lies on its path 250 mm back:
     free without an approach, hit with a 400 mm one."""
