@@ -189,7 +189,9 @@ def bench_collision(scene: str | None = None, candidates: int = 200, repeats: in
     if not 1 <= candidates <= 5000 or not 1 <= repeats <= 100:
         raise StudioError("out of range", field="candidates / repeats",
                           expected="1..5000 / 1..100", actual=(candidates, repeats))
-    path = Path(scene) if scene else Path(__file__).resolve().parent.parent / "sample_scenes" / "typical_0000"
+    from .resources import sample_scenes_dir
+
+    path = Path(scene) if scene else sample_scenes_dir() / "typical_0000"
     sc = load_scene(path)
     sc = sc.resized(640, 480) if sc.shape != (480, 640) else sc
     params = DetectParams(quality="analytic")

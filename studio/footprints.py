@@ -474,11 +474,13 @@ def load_library(path: str | os.PathLike[str] | None = None) -> list[Gripper]:
 
 
 def default_library_dir() -> Path:
-    """The shipped gripper library: ``footprints/`` beside the package (or $STUDIO_FOOTPRINTS)."""
+    """The shipped gripper library (or $STUDIO_FOOTPRINTS): see :mod:`studio.resources`."""
     env = os.environ.get("STUDIO_FOOTPRINTS")
     if env:
         return Path(env)
-    return Path(__file__).resolve().parent.parent / "footprints"
+    from .resources import footprints_dir
+
+    return footprints_dir()
 
 
 # ----------------------------------------------------------------------------------------------

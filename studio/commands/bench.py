@@ -92,6 +92,13 @@ def _emit(result: dict, as_json: bool) -> int:
     return 0
 
 
+def _scenes(args: argparse.Namespace) -> list | None:
+    """The scenes given, else the shipped sample scenes (installed or checkout), else None."""
+    from ..resources import default_scenes
+
+    return args.scenes or default_scenes() or None
+
+
 def run_matching(args: argparse.Namespace) -> int:
     """Execute ``studio bench matching``."""
     from ..benchmarks import bench_matching
@@ -120,7 +127,7 @@ def run_dashboard(args: argparse.Namespace) -> int:
         from ..app.bench import bench_dashboard
     except ImportError as exc:
         raise StudioError(f"the dashboard is unavailable in this build: {exc}") from exc
-    return _emit(bench_dashboard(args.scenes or None, args.edits, args.max_side), args.json)
+    return _emit(bench_dashboard(_scenes(args), args.edits, args.max_side), args.json)
 
 
 def run_collision(args: argparse.Namespace) -> int:
@@ -138,7 +145,7 @@ def run_soak(args: argparse.Namespace) -> int:
         from ..app.soak import bench_soak
     except ImportError as exc:
         raise StudioError(f"the dashboard is unavailable in this build: {exc}") from exc
-    res = bench_soak(args.scenes or None, args.edits, args.seed, args.max_side, args.quality)
+    res = bench_soak(_scenes(args), args.edits, args.seed, args.max_side, args.quality)
     print(f"bench soak: {res['edits']} edits in {res['duration_s']:.0f} s, "
           f"{res['recomputes_published']} recomputes published, {res['expected_errors']} "
           f"expected errors, {res['internal_errors']} internal errors, "

@@ -37,7 +37,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Execute ``studio serve`` (runs until Ctrl-C)."""
     from ..app.launch import serve
+    from ..resources import default_scenes
 
-    return serve(args.scenes, footprints=args.footprints, host=args.host, port=args.port,
+    return serve(args.scenes or default_scenes(), footprints=args.footprints, host=args.host, port=args.port,
                  max_side_px=args.max_side, quality=args.quality, upload_dir=args.upload_dir,
                  threads=args.threads)
