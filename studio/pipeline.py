@@ -22,6 +22,7 @@ from .footprints import Footprint, Gripper, load_library
 from .geometry import Geometry, GeometryParams, compute_geometry
 from .matching import MatchParams, MatchResult, match_footprints
 from .collision import CollisionParams, check_collisions
+from .frames import add_frames, pose_to_tuple, scene_pose
 from .poses import CollisionCheck, Grasp, PoseParams, grasps_from_matches
 from .preprocessing import Preprocessed, PreprocessParams, preprocess_depth
 from .quality import QualityInputs, get_quality_source
@@ -29,7 +30,7 @@ from .scene_io import Scene, load_scene, validate_scene
 from .workspace import WORKSPACE_MODES, Workspace, WorkspaceParams, resolve_workspace
 
 __all__ = ["DetectParams", "Prepared", "Detection", "prepare", "match_params", "match_and_pose", "detect",
-           "footprints_of", "collision_checker", "pose_grasps"]
+           "footprints_of", "collision_checker", "pose_grasps", "base_pose"]
 
 #: Smallest and largest working resolution (longer image side, pixels) of ``max_side_px``.
 MIN_SIDE_PX, MAX_SIDE_PX = 32, 8192
@@ -67,6 +68,14 @@ class DetectParams:
     """Margins of the workspace mask (support surface, walls)."""
     collision: CollisionParams = CollisionParams()
     """Collision check of the gripper body, cups and approach."""
+    T_base_camera: tuple[tuple[float, ...], ...] | None = None
+    """Camera pose in the robot base frame (4x4 rows, metres; a matrix or {"xyz",
+    "quaternion_xyzw"} is accepted and checked); None = scene.json's field, if any."""
+
+    def __post_init__(self) -> None:
+        """Check and freeze ``T_base_camera`` (any accepted form -> tuple of 4 rows)."""
+        if self.T_base_camera is not None:
+            object.__setattr__(self, "T_base_camera", pose_to_tuple(self.T_base_camera))
 
     def replace(self, **overrides: Any) -> "DetectParams":
         """A copy with fields replaced; names of nested fields (``top_k``...) are found too."""
@@ -262,7 +271,15 @@ def pose_grasps(prepared: Prepared, match: MatchResult,
     grasps = grasps_from_matches(match, prepared.quality, prepared.geometry.points_m,
                                  prepared.geometry.normals, prepared.prep.measured, params.poses,
                                  check, cp.candidates_per_area, rejected)
+    add_frames(grasps + rejected, base_pose(prepared.scene, params), cp.approach_mm)
     return grasps, rejected
+
+
+def base_pose(scene: Scene, params: DetectParams) -> np.ndarray | None:
+    """T_base_camera (4x4, metres): the parameter, else the scene.json field, else None."""
+    if params.T_base_camera is not None:
+        return np.array(params.T_base_camera, np.float64)
+    return scene_pose(scene)
 
 
 def collision_checker(prepared: Prepared, params: CollisionParams) -> CollisionCheck:

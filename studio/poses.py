@@ -90,6 +90,13 @@ class Grasp:
     """The swept gripper body, cups and approach clear the cloud and bin walls (None: unchecked)."""
     clearance_mm: float | None = None
     """Smallest distance of the swept gripper to the cloud or walls (mm, capped; None: unchecked)."""
+    position_base: list[float] | None = None
+    """Tool origin in the robot base frame (metres); None without a camera pose (studio.frames)."""
+    quaternion_base: list[float] | None = None
+    """Tool orientation (x, y, z, w) in the robot base frame; None without a camera pose."""
+    pre_grasp: dict[str, Any] | None = None
+    """Pre-grasp pose ``approach_mm`` back along the tool z axis: ``position`` / ``quaternion``
+    (camera frame) and, with a camera pose, ``position_base`` / ``quaternion_base``."""
     footprint: Footprint | None = field(default=None, repr=False, compare=False)
     """The matched footprint (gripper + activation group); None for a grasp read from JSON."""
     footprint_index: int = -1
@@ -102,7 +109,8 @@ class Grasp:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready mapping: the documented grasp keys plus ``score_terms``."""
         out = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in _NOT_IN_JSON}
-        out = {k: (list(v) if isinstance(v, (list, tuple)) else v) for k, v in out.items()}
+        out = {k: (list(v) if isinstance(v, (list, tuple)) else v) for k, v in out.items()
+               if v is not None or k not in _ONLY_WHEN_SET}
         out["cup_pixels"] = [list(map(int, p)) for p in self.cup_pixels]
         if self.terms is not None:
             out["score_terms"] = self.terms.to_dict()
@@ -116,6 +124,8 @@ class Grasp:
 
 #: Grasp fields that only mean something inside one run (objects, indices into its tables).
 _NOT_IN_JSON = frozenset({"footprint", "footprint_index", "channel", "terms"})
+#: Grasp keys left out of the JSON when unset (no camera pose, no pre-grasp computed).
+_ONLY_WHEN_SET = frozenset({"position_base", "quaternion_base", "pre_grasp"})
 
 
 _STEP_K = 3

@@ -50,9 +50,14 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="workspace.json to use instead of the scene's own")
     p.add_argument("--approach-mm", type=float, default=100.0,
                    help="pre-grasp distance: the gripper is checked along this straight approach "
-                        "(default 100 mm)")
+                        "and each grasp's pre_grasp pose is this far back (default 100 mm)")
     p.add_argument("--no-collision", action="store_true",
                    help="skip the collision check of the gripper body, cups and approach")
+    # -- robot frame outputs (studio.frames) --
+    p.add_argument("--camera-pose", metavar="FILE", default=None,
+                   help="T_base_camera (4x4 matrix, or {\"xyz\", \"quaternion_xyzw\"}; metres) as "
+                        "JSON or text: adds position_base / quaternion_base to every grasp "
+                        "(default: scene.json's T_base_camera, if any)")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.set_defaults(func=run)
 
@@ -66,6 +71,9 @@ def run(args: argparse.Namespace) -> int:
     from ..pipeline import DetectParams, detect
     from ..scene_io import load_scene
 
+    from ..frames import load_pose_file
+
+    pose = load_pose_file(args.camera_pose) if args.camera_pose else None
     scene = load_scene(args.scene)
     grippers = load_library(args.footprints)
     params = DetectParams(
@@ -74,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
         footprint_preference=args.preference, per_cup=args.per_cup, max_side_px=args.max_side,
         workspace=args.workspace, workspace_file=args.workspace_file,
     ).replace(top_k=args.top, approach_mm=args.approach_mm,
-              collision_check=not args.no_collision)
+              collision_check=not args.no_collision, T_base_camera=pose)
     det = detect(scene, grippers, params)
     text = json.dumps(det.to_json(), indent=2)
     if args.out:
