@@ -100,10 +100,12 @@ def test_installed_detect_on_a_real_scene(venv: Path, tmp_path: Path) -> None:
     scene = REAL_SCENES / "arc_test-image"
     if not (scene / "scene.json").is_file():
         pytest.skip(f"shared real scene not found: {scene} (set STUDIO_REAL_SCENES)")
+    (tmp_path / "pose.json").write_text('{"xyz": [0.5, 0, 1.2], "quaternion_xyzw": [1, 0, 0, 0]}')
     res = _run([str(venv / "bin" / "studio"), "detect", str(scene), "--max-side", "320",
-                "--top", "5", "--out", "grasps.json"], tmp_path)
+                "--top", "5", "--out", "grasps.json", "--camera-pose", "pose.json"], tmp_path)
     grasps = json.loads((tmp_path / "grasps.json").read_text())
     assert grasps and all(len(g["position"]) == 3 and len(g["quaternion"]) == 4 for g in grasps)
+    assert all(len(g["position_base"]) == 3 and "pre_grasp" in g for g in grasps)
     assert "network" in res.stderr, res.stderr  # the packaged checkpoint was found
 
 
