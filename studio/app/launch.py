@@ -23,10 +23,10 @@ LOOPBACK_NAMES = {"localhost", "localhost.localdomain", "ip6-localhost"}
 
 
 def sample_scenes_dir() -> Path:
-    """The bundled ``sample_scenes/`` folder beside the package."""
-    import studio
+    """The bundled sample scenes: the wheel's package data, or ``sample_scenes/`` of a checkout."""
+    from ..resources import sample_scenes_dir as shipped
 
-    return Path(studio.__file__).resolve().parents[1] / "sample_scenes"
+    return shipped()
 
 
 def resolve_scenes(paths: Sequence[str | Path], fallback_dir: Path,
