@@ -84,11 +84,16 @@ def look_at(eye_bin_m: np.ndarray, target_bin_m: np.ndarray, roll_rad: float = 0
     z /= np.linalg.norm(z)
     x = np.array([1.0, 0.0, 0.0]) - z * z[0]
     x /= np.linalg.norm(x)
-    y = np.cross(z, x)
+    return rolled_pose(x, np.cross(z, x), z, eye_bin_m, roll_rad)
+
+
+def rolled_pose(x: np.ndarray, y: np.ndarray, z: np.ndarray, eye: np.ndarray,
+                roll_rad: float) -> np.ndarray:
+    """T_bin_camera with axes (x, y, z) at ``eye``, rolled about z by ``roll_rad``."""
     c, s = math.cos(roll_rad), math.sin(roll_rad)
     x, y = c * x + s * y, -s * x + c * y
     T = np.eye(4)
-    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, y, z, eye_bin_m
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, y, z, eye
     return T
 
 

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import StudioError
-from .camera import Camera, CameraConfig, look_at, sample_camera
+from .camera import Camera, CameraConfig, look_at, rolled_pose, sample_camera
 from .presets import CameraPreset, preset_intrinsics
 
 __all__ = ["PoseSpec", "DEFAULT_DISTANCE_M", "distance_range", "parse_distance", "sample_view",
@@ -91,12 +91,7 @@ def look_at_up(eye: np.ndarray, target: np.ndarray, up: np.ndarray, roll_rad: fl
     if np.linalg.norm(y) < 1e-3:  # looking along up: the original convention
         return look_at(eye, target, roll_rad)
     y /= np.linalg.norm(y)
-    x = np.cross(y, z)
-    c, s = math.cos(roll_rad), math.sin(roll_rad)
-    x, y = c * x + s * y, -s * x + c * y
-    T = np.eye(4)
-    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, y, z, eye
-    return T
+    return rolled_pose(np.cross(y, z), y, z, np.asarray(eye, float), roll_rad)
 
 
 def _direction(outward: np.ndarray, side: np.ndarray, tilt_rad: float, azimuth_rad: float) -> np.ndarray:
