@@ -233,14 +233,87 @@ def test_kernels_compiled_on_small_images_serve_real_scenes_without_recompiling(
     from torch._dynamo.utils import counters
 
     from studio.app.recompute import warm_up_steps
+    from studio.matching import backend_override
 
     lib = [load_gripper(REPO / "footprints" / "linear-3cup.yaml")]
-    for step in warm_up_steps(lib, extra_arities=range(0)):  # mean and per-cup, 1-3 cups
-        step()
-    before = sum(counters["stats"].values()), dict(counters["frames"])
-    for (h, w), ppm in (((160, 256), 0.8), ((120, 200), 1.1)):
-        q, n = random_inputs(h, w, seed=w)
-        r = match_footprints(q, n, lib[0].footprints(), MatchParams(px_per_mm=ppm))
-        assert r.backend == "compiled"
+    with backend_override("compiled"):
+        for step in warm_up_steps(lib, extra_arities=range(0)):  # mean and per-cup, 1-3 cups
+            step()
+        before = sum(counters["stats"].values()), dict(counters["frames"])
+        for (h, w), ppm in (((160, 256), 0.8), ((120, 200), 1.1)):
+            q, n = random_inputs(h, w, seed=w)
+            r = match_footprints(q, n, lib[0].footprints(), MatchParams(px_per_mm=ppm))
+            assert r.backend == "compiled"
     assert (sum(counters["stats"].values()), dict(counters["frames"])) == before, \
         "a real-sized scene recompiled the matching kernels"
+
+
+@pytest.mark.parametrize("per_cup", [False, True])
+@pytest.mark.parametrize("backend", ["native", "compiled", "eager"])
+def test_every_backend_equals_the_reference(backend, per_cup):
+    from studio.matching import backend_override
+
+    q, n = random_inputs(40, 52, seed=5)
+    fps = all_footprints()
+    p = MatchParams(px_per_mm=0.45, rotation_step_deg=15, per_cup=per_cup)
+    with backend_override(backend):
+        fast = match_footprints(q, n, fps, p)
+    assert fast.backend == backend
+    assert_equal(fast, match_reference(q, n, fps, p), q, n)
+
+
+def test_native_kernel_is_the_eager_maths_bit_for_bit():
+    from studio.matching import backend_override
+
+    q, n = random_inputs(37, 61, seed=8)
+    fps = all_footprints()
+    for per_cup in (False, True):
+        p = MatchParams(px_per_mm=0.5, rotation_step_deg=10, per_cup=per_cup)
+        with backend_override("native"):
+            nat = match_footprints(q, n, fps, p)
+        with backend_override("eager"):
+            eag = match_footprints(q, n, fps, p)
+        assert np.array_equal(nat.o_q, eag.o_q)
+        assert np.array_equal(nat.o_type, eag.o_type) and np.array_equal(nat.o_rot, eag.o_rot)
+
+
+@pytest.fixture
+def fresh_native(monkeypatch, tmp_path):
+    """The native module as in a new process, with an empty kernel cache in tmp_path."""
+    from studio.matching import native
+
+    monkeypatch.setattr(native, "_lib", None)
+    monkeypatch.setattr(native, "_failed", None)
+    monkeypatch.setenv("STUDIO_CACHE_DIR", str(tmp_path))
+    monkeypatch.delenv("STUDIO_MATCH_BACKEND", raising=False)
+    return native
+
+
+def test_without_a_compiler_auto_is_eager_one_shot_and_compiled_long_running(fresh_native,
+                                                                            monkeypatch):
+    from studio.matching import kernels
+
+    monkeypatch.setenv("CC", "/nonexistent/cc")
+    monkeypatch.setattr(kernels, "_long_running", False)
+    assert kernels.match_backend() == "eager"
+    assert not fresh_native.native_available()
+    kernels.set_long_running()
+    assert kernels.match_backend() == "compiled"
+    with kernels.backend_override("native"):  # asked for but unavailable: the same maths, eager
+        assert kernels.match_backend() == "eager"
+    q, n = random_inputs(20, 24)
+    with kernels.backend_override("native"):
+        r = match_footprints(q, n, load_gripper(REPO / "footprints" / "single-cup.yaml")
+                             .footprints(), MatchParams(px_per_mm=0.5))
+    assert r.backend == "eager"
+
+
+def test_kernel_is_built_once_into_the_cache_and_loaded_without_a_compiler(fresh_native,
+                                                                          monkeypatch, tmp_path):
+    assert fresh_native.native_available()
+    built = list((tmp_path / "kernels").glob("match-*.so"))
+    assert len(built) == 1 and not list((tmp_path / "kernels").glob(".build-*"))
+    monkeypatch.setattr(fresh_native, "_lib", None)  # a later process: no compiler needed
+    monkeypatch.setenv("CC", "/nonexistent/cc")
+    assert fresh_native.native_available()
+    assert list((tmp_path / "kernels").glob("match-*.so")) == built

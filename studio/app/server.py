@@ -24,7 +24,7 @@ import viser
 
 from ..errors import StudioError
 from ..footprints import scan_library
-from ..matching import backend_override
+from ..matching import backend_override, quick_backend
 from ..pipeline import DetectParams, Prepared
 from ..quality import available_sources
 from .editor import EditorPanel
@@ -215,8 +215,10 @@ class StudioApp(EditorActions, WorkspaceActions):
             prepared = self.recomputer.prepared(req.scene_path, req.params, req.workspace)
             if prepared is not self._shown_prepared:
                 self._publish_scene(prepared)
-            # until the background warm-up has compiled the kernels, match eagerly (same maths)
-            with contextlib.nullcontext() if self.state.warm else backend_override("eager"):
+            # until the background warm-up has compiled the kernels, match with a backend that
+            # needs no compiling (the native C kernel, else eager torch: the same maths)
+            quick = contextlib.nullcontext() if self.state.warm else backend_override(quick_backend())
+            with quick:
                 out = self.recomputer.run(req)
             changes = edge_wrap_changes(out.detection, out.no_penalty) \
                 if out.no_penalty is not None else None

@@ -37,7 +37,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Execute ``studio serve`` (runs until Ctrl-C)."""
     from ..app.launch import serve
+    from ..matching import set_long_running
 
+    set_long_running()  # without the native kernel: torch.compile pays off here
     return serve(args.scenes, footprints=args.footprints, host=args.host, port=args.port,
                  max_side_px=args.max_side, quality=args.quality, upload_dir=args.upload_dir,
                  threads=args.threads)
