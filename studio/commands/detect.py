@@ -1,4 +1,9 @@
-"""``studio detect``: grasps for one scene folder, as JSON, with an optional overlay image."""
+"""``studio detect``: grasps for scene folders, as JSON, with an optional overlay image.
+
+One scene prints (or writes) its grasp list; several scenes, a folder of scenes or a glob run in
+one process (:mod:`studio.batch`); ``--watch IN`` detects folders as they arrive
+(:mod:`studio.watch`).
+"""
 
 from __future__ import annotations
 
@@ -17,14 +22,25 @@ def register(sub: argparse._SubParsersAction) -> None:
         "grasp list as JSON (sorted by score), optionally an overlay image of the matched "
         "footprints.",
     )
-    p.add_argument("scene", help="scene folder (scene.json + depth.png [+ color.png ...])")
+    p.add_argument("scene", nargs="*",
+                   help="scene folder (scene.json + depth.png [+ color.png ...]); several, a "
+                        "folder of scenes or a quoted glob detect each in one process")
     p.add_argument("--footprints", metavar="PATH", default=None,
                    help="footprint folder or file (default: the shipped library in footprints/)")
     p.add_argument("--top", type=int, default=20, help="number of grasps to return (default 20)")
-    p.add_argument("--out", metavar="FILE", default=None,
-                   help="write the grasp JSON here (default: print it to stdout)")
-    p.add_argument("--overlay", metavar="PNG", default=None,
-                   help="write an overlay image of the grasps' footprints here")
+    p.add_argument("--out", metavar="FILE|DIR", default=None,
+                   help="write the grasp JSON here (default: print it to stdout); with several "
+                        "scenes or --watch a folder: <scene>.json each plus summary.json")
+    p.add_argument("--overlay", metavar="PNG|DIR", default=None,
+                   help="write an overlay image of the grasps' footprints here (a folder of "
+                        "<scene>.png with several scenes or --watch)")
+    p.add_argument("--watch", metavar="IN", default=None,
+                   help="detect each new scene folder of IN once complete (a .done file, or "
+                        "scene.json + depth.png unchanged for --settle-s), until Ctrl-C/SIGTERM")
+    p.add_argument("--settle-s", type=float, default=2.0,
+                   help="--watch: seconds a folder must stay unchanged without .done (default 2)")
+    p.add_argument("--require-done", action="store_true",
+                   help="--watch: only take folders that hold a .done file")
     p.add_argument("--quality", choices=["auto", "network", "analytic"], default="auto",
                    help="grasp-quality source: network if a checkpoint exists (auto), or force one")
     p.add_argument("--checkpoint", metavar="PT", default=None,
@@ -58,7 +74,14 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Execute ``studio detect``."""
+    """Execute ``studio detect``: one scene, several, or --watch."""
+    from ..batch import run_detect_command
+
+    return run_detect_command(args, detect_one)
+
+
+def detect_one(args: argparse.Namespace):
+    """Detect ``args.scene`` (one folder), write or print the outputs; returns the Detection."""
     import cv2
 
     from ..footprints import load_library
@@ -97,4 +120,4 @@ def run(args: argparse.Namespace) -> int:
         print(f"{scene.name}: {len(det.grasps)} grasps in {t['total']:.0f} ms "
               f"(matching {t['matching']:.0f} ms, {det.match.backend}), "
               f"{det.match.params.px_per_mm:.2f} px/mm", file=sys.stderr)
-    return 0
+    return det
