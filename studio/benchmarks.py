@@ -20,7 +20,7 @@ import numpy as np
 
 from .errors import StudioError
 
-__all__ = ["synthetic_inputs", "bench_matching", "bench_collision", "machine_info"]
+__all__ = ["synthetic_inputs", "bench_matching", "bench_collision", "bench_detect", "machine_info"]
 
 
 def machine_info() -> dict[str, Any]:
@@ -233,4 +233,112 @@ def bench_collision(scene: str | None = None, candidates: int = 200, repeats: in
         f"{result['fast_ms']:.1f} ms (median of {repeats}); dense 256x256 samples one by one: "
         f"{ref_ms:.0f} ms; same decision for {100 * result['decision_agreement']:.1f} %; "
         f"{result['colliding']} colliding")
+    return result
+
+
+#: The paper's time per frame for the whole pipeline (ms), quoted beside ours.
+PAPER_TOTAL_MS = 628.0
+STAGES = ("preprocess", "geometry", "workspace", "quality", "matching", "poses")
+
+
+def _bench_scene(scene: str | None) -> Path:
+    """The benchmark scene: the given folder, else arc_test-image (real, 640x480), else a sample."""
+    if scene:
+        return Path(scene)
+    from .scene_io import is_scene_dir
+
+    repo = Path(__file__).resolve().parent.parent
+    for p in (repo.parent / "shared" / "real_scenes" / "arc_test-image",
+              Path("/work/shared/real_scenes/arc_test-image")):
+        if is_scene_dir(p):
+            return p
+    return repo / "sample_scenes" / "typical_0000"
+
+
+def _cold_run(scene: Path, out: Path, backend: str | None) -> float:
+    """Wall time (s) of one fresh ``studio detect`` process on ``scene``, imports included."""
+    import subprocess
+    import sys
+
+    repo = Path(__file__).resolve().parent.parent
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(repo),
+                                                                   os.environ.get("PYTHONPATH")])))
+    if backend:
+        env["STUDIO_MATCH_BACKEND"] = backend
+    t0 = time.perf_counter()
+    r = subprocess.run([sys.executable, "-m", "studio", "detect", str(scene), "--out", str(out),
+                        "--quiet"], env=env, capture_output=True, text=True, timeout=900)
+    wall = time.perf_counter() - t0
+    if r.returncode != 0:
+        raise StudioError(f"the cold-start run failed: {r.stderr.strip()[-300:]}",
+                          field="exit code", actual=r.returncode)
+    return wall
+
+
+def _warm(scene, grippers, repeats: int, backend: str | None) -> dict[str, Any]:
+    """Median total and per-stage times (ms) of ``repeats`` detections after one warm-up."""
+    import contextlib
+
+    from .matching import backend_override
+    from .pipeline import detect
+
+    ctx = backend_override(backend) if backend else contextlib.nullcontext()
+    with ctx:
+        det = detect(scene, grippers)  # warm-up: network loaded, kernels built or compiled
+        runs = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            d = detect(scene, grippers)
+            runs.append(dict(d.timings_ms, wall=(time.perf_counter() - t0) * 1e3))
+    med = {k: statistics.median(r[k] for r in runs) for k in runs[0]}
+    return {"warm_ms": med["wall"], "stages_ms": {k: med.get(k, 0.0) for k in STAGES},
+            "backend": det.match.backend, "grasps": len(det.grasps)}
+
+
+def bench_detect(scene: str | None = None, repeats: int = 5, cold_runs: int = 3,
+                 backends: tuple[str, ...] = (), log=print) -> dict[str, Any]:
+    """Cold start (fresh processes) and warm per-frame time of ``studio detect`` at 640x480 and
+    1280x800, per stage; with ``backends``, the same for each matching backend, alternated."""
+    from .footprints import load_library
+    from .quality.precision import cpu_has_bf16
+    from .scene_io import load_scene, save_scene
+
+    if not 1 <= repeats <= 100 or not 1 <= cold_runs <= 20:
+        raise StudioError("out of range", field="repeats / cold_runs",
+                          expected="1..100 / 1..20", actual=(repeats, cold_runs))
+    path = _bench_scene(scene)
+    sc = load_scene(path)
+    grippers = load_library()
+    sizes = {"640x480": sc if sc.shape == (480, 640) else sc.resized(640, 480),
+             "1280x800": sc.resized(1280, 800)}
+    names = [None, *backends]
+    result: dict[str, Any] = {"scene": path.name, "captured": f"{sc.shape[1]}x{sc.shape[0]}"}
+    with tempfile.TemporaryDirectory() as tmp:
+        cold_scene = path if sc.shape == (480, 640) else save_scene(sizes["640x480"],
+                                                                    Path(tmp) / "scene")
+        cold: dict[Any, list[float]] = {b: [] for b in names}
+        for i in range(cold_runs):  # alternate the backends, so that load changes hit all
+            for b in names:
+                cold[b].append(_cold_run(cold_scene, Path(tmp) / "out.json", b))
+                log(f"cold start {i + 1}/{cold_runs} ({b or 'auto'}): {cold[b][-1]:.2f} s")
+    result["cold_s"] = statistics.median(cold[None])
+    result["cold_runs_s"] = cold[None]
+    warm = {size: _warm(s, grippers, repeats, None) for size, s in sizes.items()}
+    result["warm_ms"] = {size: w["warm_ms"] for size, w in warm.items()}
+    result["stages_ms"] = {size: w["stages_ms"] for size, w in warm.items()}
+    result["backend"] = warm["640x480"]["backend"]
+    result["grasps"] = {size: w["grasps"] for size, w in warm.items()}
+    result["paper_ms"] = PAPER_TOTAL_MS
+    result["ratio_to_paper"] = {size: ms / PAPER_TOTAL_MS for size, ms in result["warm_ms"].items()}
+    if backends:
+        result["by_backend"] = {b: {"cold_s": statistics.median(cold[b]),
+                                    "warm_ms_640x480": _warm(sizes["640x480"], grippers, repeats,
+                                                             b)["warm_ms"]} for b in backends}
+    result["amx_bf16"] = cpu_has_bf16()
+    result["load_average"] = list(os.getloadavg())
+    result["machine"] = machine_info()
+    log(f"detect cold start {result['cold_s']:.2f} s (median of {cold_runs} fresh processes, "
+        f"imports included; {result['backend']}); warm " + ", ".join(
+            f"{k} {v:.0f} ms (x{v / PAPER_TOTAL_MS:.2f} the paper's {PAPER_TOTAL_MS:.0f} ms)"
+            for k, v in result["warm_ms"].items()) + f"; load average {result['load_average'][0]:.1f}")
     return result

@@ -44,3 +44,25 @@ def test_bench_collision_json_last_line():
     assert res["fast_ms"] > 0 and res["dense_reference_ms"] > res["fast_ms"]
     assert 0.8 <= res["decision_agreement"] <= 1.0
     assert 0 <= res["colliding"] <= 30
+
+
+def test_bench_detect_json_last_line(tmp_path):
+    from studio.scene_io import save_scene
+    from tests.conftest import box_scene
+
+    scene = save_scene(box_scene(), tmp_path / "box")
+    r = subprocess.run([sys.executable, "-m", "studio", "bench", "detect", str(scene),
+                        "--repeats", "1", "--cold-runs", "1", "--backends", "eager", "--json"],
+                       capture_output=True, text=True, cwd=REPO, timeout=900)
+    assert r.returncode == 0, r.stderr
+    res = json.loads(r.stdout.strip().splitlines()[-1])
+    assert res["cold_s"] > 0 and set(res["warm_ms"]) == {"640x480", "1280x800"}
+    for size in ("640x480", "1280x800"):
+        assert set(res["stages_ms"][size]) == {"preprocess", "geometry", "workspace", "quality",
+                                               "matching", "poses"}
+        assert res["ratio_to_paper"][size] == res["warm_ms"][size] / 628.0
+    assert res["paper_ms"] == 628.0 and isinstance(res["amx_bf16"], bool)
+    assert res["by_backend"]["eager"]["cold_s"] > 0 and "cpu" in res["machine"]
+    bad = subprocess.run([sys.executable, "-m", "studio", "bench", "detect", "--backends", "gpu"],
+                         capture_output=True, text=True, cwd=REPO, timeout=300)
+    assert bad.returncode == 2 and "unknown backend" in bad.stderr

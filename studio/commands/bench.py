@@ -67,6 +67,23 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--json", action="store_true", help="print the figures as JSON on the last line")
     c.set_defaults(func=run_collision)
 
+    t = bsub.add_parser("detect", help="studio detect: cold start and warm time per frame",
+                        description="The whole pipeline on a real 640x480 scene (default "
+                        "../shared/real_scenes/arc_test-image, else a sample scene): cold_s = wall "
+                        "time of a fresh `studio detect` process, imports included (median of "
+                        "--cold-runs); warm_ms = median time per frame in a running process at "
+                        "640x480 and 1280x800 (the scene resampled), with each stage's time; "
+                        "beside the paper's 628 ms per frame. Also the machine, the load average "
+                        "and whether the CPU has AMX / AVX512-BF16.")
+    t.add_argument("scene", nargs="?", default=None, help="scene folder (default: arc_test-image)")
+    t.add_argument("--repeats", type=int, default=5, help="timed warm runs per size (default 5)")
+    t.add_argument("--cold-runs", type=int, default=3, help="fresh processes timed (default 3)")
+    t.add_argument("--backends", default="",
+                   help="comma-separated matching backends to compare as well (native, "
+                        "compiled, eager): cold start and warm 640x480 time of each")
+    t.add_argument("--json", action="store_true", help="print the figures as JSON on the last line")
+    t.set_defaults(func=run_detect)
+
     s = bsub.add_parser("soak", help="thousands of random dashboard edits: errors and memory",
                         description="Run the dashboard on a free 127.0.0.1 port (a temporary copy "
                         "of the gripper library, so saves never touch footprints/) and make "
@@ -116,6 +133,9 @@ def run_dashboard(args: argparse.Namespace) -> int:
     """Execute ``studio bench dashboard``."""
     from ..errors import StudioError
 
+    from ..matching import set_long_running
+
+    set_long_running()
     try:
         from ..app.bench import bench_dashboard
     except ImportError as exc:
@@ -128,6 +148,20 @@ def run_collision(args: argparse.Namespace) -> int:
     from ..benchmarks import bench_collision
 
     return _emit(bench_collision(args.scene, args.candidates, args.repeats), args.json)
+
+
+def run_detect(args: argparse.Namespace) -> int:
+    """Execute ``studio bench detect``."""
+    from ..benchmarks import bench_detect
+    from ..errors import StudioError
+    from ..matching import BACKENDS
+
+    backends = tuple(b.strip() for b in args.backends.split(",") if b.strip())
+    bad = [b for b in backends if b not in BACKENDS or b == "auto"]
+    if bad:
+        raise StudioError("unknown backend", field="--backends",
+                          expected="native, compiled, eager", actual=",".join(bad))
+    return _emit(bench_detect(args.scene, args.repeats, args.cold_runs, backends), args.json)
 
 
 def run_soak(args: argparse.Namespace) -> int:
