@@ -168,6 +168,9 @@ def run_soak(args: argparse.Namespace) -> int:
     """Execute ``studio bench soak``."""
     from ..errors import StudioError
 
+    from ..matching import set_long_running
+
+    set_long_running()
     try:
         from ..app.soak import bench_soak
     except ImportError as exc:
