@@ -36,6 +36,7 @@ import cv2
 import numpy as np
 
 from .errors import StudioError
+from .eval_methods import METHODS, UNCHECKED_METHODS
 from .footprints import Gripper, load_library
 from .gt_collision import GTMeshes, grasp_intersects, scene_meshes
 from .pipeline import DetectParams, Prepared, match_and_pose, prepare
@@ -55,18 +56,6 @@ __all__ = [
     "markdown_report",
     "bar_chart",
 ]
-
-#: Method name -> description (what runs).
-METHODS = {
-    "ours": "multi-cup footprints of the library, clustering, quality source as chosen",
-    "single-cup": "the same, restricted to the single-cup gripper",
-    "analytic": "multi-cup footprints with the analytic Q (1 - S_Std on the foreground)",
-    "top-k-pixels": "single cup, the k best O_Q pixels without clustering (Dex-Net / Zeng style)",
-    "ours-no-penalty": "ours without the F_Std edge-wrapping penalty (edge_sigma = 0)",
-}
-
-#: Methods without a collision stage: run once, unchecked, whatever the collision modes.
-UNCHECKED_METHODS = frozenset({"top-k-pixels"})
 
 
 @dataclass(frozen=True)

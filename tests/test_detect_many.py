@@ -183,3 +183,14 @@ def test_watch_process_detects_complete_folders_once_and_stops_on_sigterm(scenes
             proc.wait()
     reader.join(timeout=5)
     assert any("SIGTERM" in ln for ln in lines) and not any("Traceback" in ln for ln in lines)
+
+
+def test_building_the_cli_imports_no_heavy_module():
+    """``studio --help`` (every command's parser) stays light: no torch, viser, open3d, trimesh."""
+    code = ("import sys; from studio.cli import build_parser; build_parser(); "
+            "print(sorted(m for m in ('torch', 'viser', 'open3d', 'trimesh', 'cv2') "
+            "if m in sys.modules))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO,
+                       env=dict(os.environ, PYTHONPATH=str(REPO)), timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "[]"

@@ -10,7 +10,7 @@ from pathlib import Path
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``eval`` subcommand."""
-    from ..evaluation import METHODS
+    from ..eval_methods import METHODS
 
     p = sub.add_parser(
         "eval",

@@ -18,7 +18,8 @@ cups of the mean quality under each cup (one leaking cup loses a shared vacuum l
 O_Q = max over all channels, O_Type / O_Rot = the argmax (ties go to the lowest channel index,
 channels ordered footprint-major). The fast path never materialises the channels: each cup
 shape is correlated once with (Q, N), each channel is a sum of shifted copies of those maps,
-and a fused kernel (``torch.compile``) keeps a running max/argmax. :func:`match_reference`
+and a fused kernel (the native C kernel, else ``torch.compile`` or eager torch; see
+:mod:`studio.matching.kernels`) keeps a running max/argmax. :func:`match_reference`
 builds the full kernel of every channel and correlates it by FFT in float64.
 """
 
