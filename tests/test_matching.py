@@ -317,3 +317,26 @@ def test_kernel_is_built_once_into_the_cache_and_loaded_without_a_compiler(fresh
     monkeypatch.setenv("CC", "/nonexistent/cc")
     assert fresh_native.native_available()
     assert list((tmp_path / "kernels").glob("match-*.so")) == built
+
+
+def test_native_kernel_works_in_a_forked_child_after_use_in_the_parent():
+    import multiprocessing as mp
+
+    from studio.matching import backend_override
+
+    q, n = random_inputs(30, 34, seed=3)
+    fps = load_gripper(REPO / "footprints" / "linear-3cup.yaml").footprints()
+    p = MatchParams(px_per_mm=0.4, rotation_step_deg=30)
+    with backend_override("native"):
+        parent = match_footprints(q, n, fps, p)
+    ctx = mp.get_context("fork")
+    with ctx.Pool(1) as pool:  # the parent's row threads do not exist in the child
+        child = pool.apply_async(_match_native, (q, n, fps, p)).get(timeout=120)
+    assert np.array_equal(parent.o_q, child)
+
+
+def _match_native(q, n, fps, p):
+    from studio.matching import backend_override
+
+    with backend_override("native"):
+        return match_footprints(q, n, fps, p).o_q

@@ -89,6 +89,7 @@ _lock = threading.Lock()
 _lib: ctypes.CDLL | None = None
 _failed: str | None = None
 _pool: ThreadPoolExecutor | None = None
+_pool_pid = 0
 
 
 def kernel_cache_dir() -> Path:
@@ -180,11 +181,13 @@ def _threads() -> int:
 
 
 def _executor() -> ThreadPoolExecutor:
-    """The process-wide thread pool of the row bands."""
-    global _pool
+    """The process-wide thread pool of the row bands (a new one in a forked child: the parent's
+    threads do not exist there)."""
+    global _pool, _pool_pid
     with _lock:
-        if _pool is None:
+        if _pool is None or _pool_pid != os.getpid():
             _pool = ThreadPoolExecutor(max_workers=_threads(), thread_name_prefix="studio-match")
+            _pool_pid = os.getpid()
         return _pool
 
 
