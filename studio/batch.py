@@ -139,7 +139,8 @@ def run_scenes(scenes: list[Path], out_dir: Path, detect_one: Callable[[Path, Pa
     out_dir.mkdir(parents=True, exist_ok=True)
     summary = summary or Summary(out_dir / SUMMARY_NAME)
     names = output_names(scenes)
-    bar = tqdm(scenes, unit="scene", disable=None if progress else True, dynamic_ncols=True)  # None: off without a TTY
+    # disable=None: tqdm shows the bar only on a terminal
+    bar = tqdm(scenes, unit="scene", disable=None if progress else True, dynamic_ncols=True)
     say = report or (lambda msg: tqdm.write(msg, file=sys.stderr))
     for scene in bar:
         bar.set_postfix_str(scene.name)

@@ -340,5 +340,6 @@ def bench_detect(scene: str | None = None, repeats: int = 5, cold_runs: int = 3,
     log(f"detect cold start {result['cold_s']:.2f} s (median of {cold_runs} fresh processes, "
         f"imports included; {result['backend']}); warm " + ", ".join(
             f"{k} {v:.0f} ms (x{v / PAPER_TOTAL_MS:.2f} the paper's {PAPER_TOTAL_MS:.0f} ms)"
-            for k, v in result["warm_ms"].items()) + f"; load average {result['load_average'][0]:.1f}")
+            for k, v in result["warm_ms"].items())
+        + f"; load average {result['load_average'][0]:.1f}")
     return result

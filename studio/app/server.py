@@ -217,8 +217,8 @@ class StudioApp(EditorActions, WorkspaceActions):
                 self._publish_scene(prepared)
             # until the background warm-up has compiled the kernels, match with a backend that
             # needs no compiling (the native C kernel, else eager torch: the same maths)
-            quick = contextlib.nullcontext() if self.state.warm else backend_override(quick_backend())
-            with quick:
+            quick = backend_override(quick_backend()) if not self.state.warm else None
+            with quick or contextlib.nullcontext():
                 out = self.recomputer.run(req)
             changes = edge_wrap_changes(out.detection, out.no_penalty) \
                 if out.no_penalty is not None else None

@@ -99,7 +99,8 @@ def _torch_group(chans: list[Channel], maps: dict[tuple, np.ndarray], pad: int,
     h, w = hw
     if 1 < len(chans) < _GROUP:  # pad to a full group: a repeated channel is harmless
         chans = chans + [chans[-1]] * (_GROUP - len(chans))
-    views = [torch.from_numpy(maps[c.key])[:, pad + c.dy : pad + c.dy + h, pad + c.dx : pad + c.dx + w]
+    views = [torch.from_numpy(maps[c.key])[:, pad + c.dy : pad + c.dy + h,
+                                           pad + c.dx : pad + c.dx + w]
              for ch in chans for c in ch.cups]
     p = torch.tensor([[ch.weight, 1.0 / ch.area_px, params.inv_sigma2] for ch in chans],
                      dtype=torch.float32)

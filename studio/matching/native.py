@@ -51,7 +51,8 @@ void studio_match_rows(int n_chan, const int *cup_start, const float *const *cup
             int k0 = cup_start[c], k1 = cup_start[c + 1];
             for (int k = k0; k < k1; ++k) {
                 const float *p0 = cup_ptr[k] + (long)v * row_stride;
-                const float *p1 = p0 + plane_stride, *p2 = p1 + plane_stride, *p3 = p2 + plane_stride;
+                const float *p1 = p0 + plane_stride, *p2 = p1 + plane_stride;
+                const float *p3 = p2 + plane_stride;
                 float ic = inv_cup[k];
                 if (k == k0) {
                     for (int u = 0; u < w; ++u) {
@@ -93,7 +94,7 @@ _pool_pid = 0
 
 
 def kernel_cache_dir() -> Path:
-    """Folder of the compiled kernels ($STUDIO_CACHE_DIR, $XDG_CACHE_HOME/studio, ~/.cache/studio)."""
+    """Kernel folder: $STUDIO_CACHE_DIR/kernels, else $XDG_CACHE_HOME or ~/.cache + studio/kernels."""
     root = os.environ.get("STUDIO_CACHE_DIR")
     if root:
         return Path(root) / "kernels"

@@ -11,7 +11,8 @@ import numpy as np
 from ..errors import StudioError
 from ..footprints import Footprint, RasterCup, rasterise_cup
 
-__all__ = ["MatchParams", "MatchResult", "Channel", "rotations_deg", "footprint_weights", "plan_channels"]
+__all__ = ["MatchParams", "MatchResult", "Channel", "rotations_deg", "footprint_weights",
+           "plan_channels"]
 
 
 @dataclass(frozen=True)
