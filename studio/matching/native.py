@@ -94,7 +94,7 @@ _pool_pid = 0
 
 
 def kernel_cache_dir() -> Path:
-    """Kernel folder: $STUDIO_CACHE_DIR/kernels, else ~/.cache (or $XDG_CACHE_HOME)/studio/kernels."""
+    """Kernel folder: $STUDIO_CACHE_DIR/kernels, else the XDG cache (~/.cache)/studio/kernels."""
     root = os.environ.get("STUDIO_CACHE_DIR")
     if root:
         return Path(root) / "kernels"
