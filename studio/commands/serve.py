@@ -37,8 +37,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Execute ``studio serve`` (runs until Ctrl-C)."""
     from ..app.launch import serve
+    from ..matching import set_long_running
     from ..resources import default_scenes
 
-    return serve(args.scenes or default_scenes(), footprints=args.footprints, host=args.host, port=args.port,
+    set_long_running()  # without the native kernel: torch.compile pays off here
+    return serve(args.scenes or default_scenes(), footprints=args.footprints, host=args.host,
+                 port=args.port,
                  max_side_px=args.max_side, quality=args.quality, upload_dir=args.upload_dir,
                  threads=args.threads)
