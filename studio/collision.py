@@ -59,13 +59,17 @@ class CollisionParams:
     """Cloud samples per side of each candidate's image window (samples^2 per candidate)."""
     wall_sample_mm: float = 5.0
     """Spacing of the gripper surface samples checked against the bin walls."""
+    hidden_sample_mm: float = 12.0
+    """Spacing of the gripper surface samples checked against the depth map (parts behind the
+    measured surface); thin visible obstacles are the cloud check's."""
     candidates_per_area: int = 6
     """Candidates tried per graspable area: the next best replaces a colliding one."""
 
     def validate(self) -> None:
         """Raise StudioError on out-of-range values."""
         for name, lo, hi in (("approach_mm", 0.0, 2000.0), ("margin_mm", 0.0, 100.0),
-                             ("contact_mm", 0.0, CUP_HEIGHT_MM), ("wall_sample_mm", 1.0, 100.0)):
+                             ("contact_mm", 0.0, CUP_HEIGHT_MM), ("wall_sample_mm", 1.0, 100.0),
+                             ("hidden_sample_mm", 1.0, 100.0)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not (
                     math.isfinite(v) and lo <= v <= hi):
@@ -89,6 +93,8 @@ class GripperShape:
     """(A, 3): active cup centre x, y and radius: the grasped surface under them is ignored."""
     surface: np.ndarray
     """(S, 3): points on the primitives' surfaces (for the wall check)."""
+    coarse: np.ndarray | None = None
+    """(S', 3): sparser surface points (for the check against the depth map); None: surface."""
 
     @property
     def bound(self) -> np.ndarray:
@@ -135,7 +141,7 @@ def _cylinder_surface(c: np.ndarray, step: float) -> np.ndarray:
 
 @functools.lru_cache(maxsize=64)
 def _shape_cached(footprint: Footprint, approach_mm: float, step_mm: float,
-                  contact_mm: float) -> GripperShape:
+                  contact_mm: float, coarse_mm: float = 12.0) -> GripperShape:
     """:func:`gripper_shape` for one footprint object (cached: footprints are immutable)."""
     m = 1e-3
     D = approach_mm
@@ -163,15 +169,18 @@ def _shape_cached(footprint: Footprint, approach_mm: float, step_mm: float,
                       0.5 * (z1 - z0)])
     b = np.array(boxes, np.float64).reshape(-1, 6) * m
     c = np.array(cyls, np.float64).reshape(-1, 5) * m
-    surf = [_box_surface(x, step_mm * m) for x in b] + [_cylinder_surface(x, step_mm * m) for x in c]
-    return GripperShape(b, c, np.array(contact, np.float64).reshape(-1, 3) * m,
-                        np.concatenate(surf) if surf else np.zeros((0, 3)))
+    def sample(step: float) -> np.ndarray:
+        parts = [_box_surface(x, step * m) for x in b] + [_cylinder_surface(x, step * m) for x in c]
+        return np.concatenate(parts) if parts else np.zeros((0, 3))
+
+    return GripperShape(b, c, np.array(contact, np.float64).reshape(-1, 3) * m, sample(step_mm),
+                        sample(coarse_mm))
 
 
 def gripper_shape(footprint: Footprint, params: CollisionParams = CollisionParams()) -> GripperShape:
     """The swept gripper of ``footprint`` (active cups of its group, body, approach)."""
     return _shape_cached(footprint, float(params.approach_mm), float(params.wall_sample_mm),
-                         float(params.contact_mm))
+                         float(params.contact_mm), float(params.hidden_sample_mm))
 
 
 def _pad(arrays: Sequence[np.ndarray], width: int, fill: np.ndarray) -> np.ndarray:
@@ -313,19 +322,20 @@ def _hidden_gap(pyramid: NearestPyramid, K: Intrinsics, R: np.ndarray, t: np.nda
     gripper's surface samples (m; negative: a part lies behind the measured surface, in solid
     or unseen space), less a tolerance of margin + 0.4 % of the depth for sensor noise."""
     C = len(shapes)
-    surf = _pad([s.surface for s in shapes], 3, np.array([np.nan, np.nan, np.nan]))
-    p = np.einsum("cij,cnj->cni", R, surf) + t[:, None, :]  # camera frame
+    surf = _pad([s.surface if s.coarse is None else s.coarse for s in shapes], 3,
+                np.array([np.nan, np.nan, np.nan]))
+    p = np.einsum("cij,cnj->cni", R.astype(np.float32), surf) + t[:, None, :].astype(np.float32)
     d = pyramid.levels[1]  # 2x2 blocks: the nearest surface of each, a little conservative
-    ok = np.isfinite(p).all(-1) & (np.nan_to_num(p[..., 2]) > 0.02)
-    p = np.where(ok[..., None], p, 1.0)
-    zs = p[..., 2]
-    u = np.floor((K.fx * p[..., 0] / zs + K.cx + 0.5) / 2).astype(np.int64)
-    v = np.floor((K.fy * p[..., 1] / zs + K.cy + 0.5) / 2).astype(np.int64)
+    z = np.nan_to_num(p[..., 2], nan=-1.0)
+    ok = z > 0.02
+    zs = np.where(ok, z, np.float32(1.0))
+    u = ((K.fx * np.nan_to_num(p[..., 0]) / zs + (K.cx + 0.5)) * 0.5).astype(np.int64)
+    v = ((K.fy * np.nan_to_num(p[..., 1]) / zs + (K.cy + 0.5)) * 0.5).astype(np.int64)
     ok &= (u >= 0) & (u < d.shape[1]) & (v >= 0) & (v < d.shape[0])
     meas = np.full(zs.shape, np.inf, np.float32)
     meas[ok] = d[v[ok], u[ok]]
-    gap = np.where(ok & np.isfinite(meas), meas - zs + params.margin_mm * 1e-3 + 0.004 * zs,
-                   np.inf)
+    tol = np.float32(params.margin_mm * 1e-3)
+    gap = meas - zs * np.float32(0.996) + tol  # inf where unmeasured or outside the image
     return gap.min(1) if C else np.zeros(0)
 
 
