@@ -157,7 +157,7 @@ class Detection:
         return self.prepared.messages
 
     def to_json(self) -> list[dict[str, Any]]:
-        """The grasp list of DESIGN.md (sorted by score)."""
+        """The grasp list (README: Detect grasps; sorted by score)."""
         return [g.to_dict() for g in self.grasps]
 
     def write_json(self, path: str | os.PathLike[str]) -> Path:

@@ -1,4 +1,4 @@
-"""Scene I/O: read and write the scene folder format of DESIGN.md.
+"""Scene I/O: read and write the scene folder format (README: Scene folders).
 
 A scene folder holds ``scene.json`` and ``depth.png`` (uint16, metres = value * depth_scale_m,
 0 = no measurement), and optionally ``color.png``, ``background_depth.png``, ``instances.png`` and

@@ -6,7 +6,7 @@ unchanged. The scene's up direction is set to -y (the camera's up), and the init
 sits above and slightly in front of the bin, looking at the cloud's centre: the bin is seen
 from above the way the camera saw it, with an orbit that keeps the camera's up.
 
-Performance (VISER_NOTES): the cloud has a fixed point count per scene and only ``.colors``
+Performance: the cloud has a fixed point count per scene and only ``.colors``
 changes with the colouring; cups, pads and bodies are three batched meshes (unit shapes,
 per-instance pose, scale and colour) re-sent under the same names; labels reuse their names.
 """

@@ -23,7 +23,7 @@ __all__ = ["register", "run", "run_stats"]
 _CATEGORIES = ("simple", "typical", "complex")
 _PRESETS = ("zivid-two", "phoxi-s", "phoxi-m", "realsense-d415", "realsense-d435",
             "realsense-sr300", "kinect-v1", "azure-kinect")
-#: Where the project's real scenes live (DESIGN.md), relative to the working directory.
+#: Where a checkout's shared real scenes live, relative to the working directory.
 _DEFAULT_REAL = Path("..") / "shared" / "real_scenes"
 
 

@@ -62,7 +62,8 @@ def _write_readme(root: Path, lines: list[str]) -> None:
     text = (
         "# Sample scenes\n\n"
         f"Synthetic bin scenes made by `studio synth` ({w}x{h}, Zivid Two-like camera about "
-        "1.2 m above a 600x400x200 mm bin), in the scene folder format of DESIGN.md, with "
+        "1.2 m above a 600x400x200 mm bin), in the scene folder format (README: Scene "
+        "folders), with "
         "`background_depth.png`, `instances.png` and ground-truth `quality_gt.png`. "
         "Licence: CC0-1.0.\n\n"
         "Regenerate them (deterministic) from the repository root with\n\n"
