@@ -362,6 +362,6 @@ def check_collisions(positions_m: np.ndarray, rotations: np.ndarray,
                        _wall_clearance(workspace, R, t, shapes))
     clear_mm = np.minimum(clear * 1e3, CLEARANCE_CAP_MM)
     hidden = _hidden_gap(pyr, intrinsics, R, t, shapes, params) < 0
-    # a part hidden behind the measured surface: report how far behind it (negative)
+    # a part hidden behind the measured surface collides: its clearance reads negative
     clear_mm = np.where(hidden, np.minimum(clear_mm, -params.margin_mm), clear_mm)
     return (clear_mm >= params.margin_mm) & ~hidden, clear_mm

@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 
 from .errors import StudioError
-from .footprints import Footprint, cup_offset_px
+from .footprints import Footprint
 from .matching import MatchResult, ScoreTerms, score_terms
 
 __all__ = [
@@ -342,14 +342,10 @@ def grasps_from_matches(
 def _grasp_at(match: MatchResult, quality: np.ndarray, points_m: np.ndarray, normals: np.ndarray,
               v: int, u: int, cluster: int) -> Grasp:
     """The grasp of the best channel at pixel (v, u), with its footprint and score terms."""
-    px_per_mm = match.params.px_per_mm
     ch = match.channel_at(v, u)
     fp: Footprint = match.footprints[ch.footprint]
     yaw = ch.yaw_deg
-    cup_px = []
-    for c in fp.cups:
-        dy, dx = cup_offset_px(c, px_per_mm, math.radians(yaw))
-        cup_px.append([u + dx, v + dy])
+    terms = score_terms(quality, normals, fp, match.params, yaw, v, u, ch.weight)
     return Grasp(
         position=[float(x) for x in points_m[v, u]],
         quaternion=[float(x) for x in rotation_to_quaternion(tool_rotation(normals[v, u], yaw))],
@@ -361,11 +357,11 @@ def _grasp_at(match: MatchResult, quality: np.ndarray, points_m: np.ndarray, nor
         score=float(match.o_q[v, u]),
         quality=float(quality[v, u]),
         cluster=int(cluster),
-        cup_pixels=cup_px,
+        cup_pixels=[list(c.pixel) for c in terms.cups],
         footprint=fp,
         footprint_index=int(ch.footprint),
         channel=int(ch.index),
-        terms=score_terms(quality, normals, fp, match.params, yaw, v, u, ch.weight),
+        terms=terms,
     )
 
 

@@ -15,19 +15,22 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..scene_io import find_scenes, load_scene
-from .analytic import foreground_from_background
+from .labels import LabelParams, object_mask
 
 __all__ = ["real_scene_report", "real_score"]
 
 
+#: Object truth for the check: every instance counts (nothing left out as occluded or
+#: unmeasured), background subtraction with the analytic Q's 15 mm and 5 px.
+_TRUTH = LabelParams(exclude_occluded=False, max_unmeasured_fraction=1.0,
+                     background_threshold_m=0.015, background_margin_px=5)
+
+
 def _object_truth(scene, prep) -> tuple[np.ndarray | None, str]:
-    """Object pixels (H, W) of a scene and where they come from."""
-    if scene.instances is not None:
-        return scene.instances > 0, "instances"
-    if scene.background_depth_m is not None:
-        return foreground_from_background(prep.depth_m, scene.background_depth_m, 0.015, 5), \
-            "background"
-    return None, "none"
+    """Object pixels (H, W) of a scene and where they come from ("none": no truth)."""
+    if scene.instances is None and scene.background_depth_m is None:
+        return None, "none"
+    return object_mask(scene, prep, _TRUTH)
 
 
 def real_scene_report(source: Any, scenes: Sequence[str | Path]) -> dict[str, dict[str, Any]]:

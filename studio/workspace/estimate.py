@@ -149,16 +149,15 @@ class _Candidate:
 
 
 def _candidates(points_m: np.ndarray, normals: np.ndarray, trusted: np.ndarray,
-                planes: list[Plane], tol: float, K: Intrinsics, flat_idx: np.ndarray,
-                planar: np.ndarray, params: EstimateParams) -> list[_Candidate]:
-    """Planes facing the camera with the non-planar points that rest over their region."""
-    pts = points_m.reshape(-1, 3)[flat_idx].astype(np.float64)
+                planes: list[Plane], tol: float, K: Intrinsics, pts: np.ndarray,
+                planar: np.ndarray, towards_camera: np.ndarray,
+                params: EstimateParams) -> list[_Candidate]:
+    """Planes facing the camera (``towards_camera``: unit vector from the sampled points
+    ``pts`` (N, 3) to the camera) with the non-planar points that rest over their region."""
     out = []
     cos_face = math.cos(math.radians(params.max_facing_angle_deg))
     for pl in planes:
-        n = np.asarray(pl.normal)
-        centre = pts.mean(0)
-        if float(n @ (-centre / max(np.linalg.norm(centre), 1e-9))) < cos_face:
+        if float(np.asarray(pl.normal) @ towards_camera) < cos_face:
             continue
         region = _region(points_m, normals, trusted, pl, tol)
         h = pl.height(pts)
@@ -340,12 +339,13 @@ def estimate_workspace(points_m: np.ndarray, normals: np.ndarray, trusted: np.nd
     planar = np.zeros(len(pts), bool)
     for pl in planes:
         planar |= (np.abs(pl.height(pts)) < tol) & (np.abs(nrm @ np.asarray(pl.normal)) > 0.9)
-    cands = _candidates(points_m, normals, trusted, planes, tol, intrinsics, sample, planar,
+    towards = view_dir(pts)
+    cands = _candidates(points_m, normals, trusted, planes, tol, intrinsics, pts, planar, towards,
                         params)
     if not cands:
         return Workspace(source="auto", notes=("no plane faces the camera: the whole view is "
                                                "the workspace",))
-    support, notes = _choose_support(cands, pts, view_dir(pts), tol, params, points_m, trusted)
+    support, notes = _choose_support(cands, pts, towards, tol, params, points_m, trusted)
     n_s = np.asarray(support.plane.normal)
     cos_wall = math.cos(math.radians(params.wall_angle_deg))
     walls = []
