@@ -57,8 +57,9 @@ class DetectParams:
     max_side_px: int | None = None
     """Resample the scene so that its longer side is at most this (pixels); None = as captured."""
     workspace: str = "auto"
-    """Workspace: auto (workspace.json of the scene or its folder, else none), estimate (that
-    file, else the automatic estimate), file (required) or off."""
+    """Workspace: auto (workspace.json of the scene or its folder; else none if the scene has an
+    empty-bin image, else the automatic estimate), estimate (that file, else the estimate),
+    file (required) or off."""
     workspace_file: str | None = None
     """A workspace.json to use instead of the scene's own."""
     preprocess: PreprocessParams = PreprocessParams()

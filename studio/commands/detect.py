@@ -60,7 +60,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--workspace", choices=["auto", "estimate", "file", "off"], default="auto",
                    help="workspace (support plane, bin or region; Q = 0 outside it and on the "
                         "support): auto = workspace.json beside the scene or in its folder if "
-                        "present; estimate = that file, else estimated from the cloud; file = "
+                        "present, else none for a scene with an empty-bin image, else estimated "
+                        "from the cloud; estimate = that file, else estimated; file = "
                         "the file is required; off = none (default auto)")
     p.add_argument("--workspace-file", metavar="JSON", default=None,
                    help="workspace.json to use instead of the scene's own")

@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 
 from ..scene_io import Intrinsics
-from .model import Box, Plane, Workspace
+from .model import Box, Plane, Workspace, smooth_normals
 
 __all__ = ["EstimateParams", "fit_planes", "estimate_workspace"]
 
@@ -47,14 +47,12 @@ class EstimateParams:
     wall_angle_deg: float = 60.0
     """A plane tilted more than this from the support plane is a wall."""
     default_wall_thickness_m: float = 0.01
-    layer_fraction: float = 0.6
-    """A support candidate covering more than this share of the points with (almost) nothing
-    above it is a packed layer of objects, not the support."""
+    min_layer_gaps: float = 0.01
+    """A plane with nothing resting on it is the tops of a packed layer (or heap) of objects,
+    not the support, when at least this share of the pixels inside its outline lie below it."""
     max_seen_through: float = 0.1
     """A nearer parallel plane is not the support if more than this share of the pixels inside
     its outline (convex hull) are the farther plane's: that plane is seen through it."""
-    min_object_px: float = 5e-4
-    """Smallest object standing inside a plane's outline (share of the image's pixels)."""
 
 
 def _inlier_distance(points: np.ndarray, params: EstimateParams) -> float:
@@ -252,22 +250,11 @@ def seen_through(near: _Candidate, far: _Candidate) -> float:
     return float((hull & far.region).sum()) / n if n else 1.0
 
 
-def objects_inside(plane: Plane, region: np.ndarray, points_m: np.ndarray, trusted: np.ndarray,
-                   tol: float, params: EstimateParams) -> bool:
-    """True if something stands on the plane inside its region's outline: a blob of pixels
-    above it (3 tol .. max_object_height_m) off the image border, inside the region's convex
-    hull shrunk by 2 % of the image (so that rims along the outline do not count)."""
-    h = plane.height(points_m)
-    H, W = region.shape
-    m = max(2, int(0.02 * min(H, W)))
-    hull = cv2.erode(_hull_mask(region).astype(np.uint8), np.ones((2 * m + 1, 2 * m + 1), np.uint8))
-    above = trusted & (h > 3 * tol) & (h < params.max_object_height_m) & hull.astype(bool)
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(above.astype(np.uint8), connectivity=8)
-    x0, y0 = stats[1:, cv2.CC_STAT_LEFT], stats[1:, cv2.CC_STAT_TOP]
-    x1, y1 = x0 + stats[1:, cv2.CC_STAT_WIDTH], y0 + stats[1:, cv2.CC_STAT_HEIGHT]
-    inner = (x0 > m) & (y0 > m) & (x1 < W - m) & (y1 < H - m)
-    big = stats[1:, cv2.CC_STAT_AREA] >= max(20, params.min_object_px * H * W)
-    return bool((inner & big).any())
+def _heights_inside(c: _Candidate, points_m: np.ndarray, trusted: np.ndarray) -> np.ndarray:
+    """Heights (m) above the candidate's plane of the trusted pixels inside the outline (convex
+    hull) of its region."""
+    inside = _hull_mask(c.region) & trusted
+    return c.plane.height(points_m[inside]) if inside.any() else np.zeros(0)
 
 
 def _choose_support(cands: list[_Candidate], pts: np.ndarray, towards_camera: np.ndarray,
@@ -275,13 +262,11 @@ def _choose_support(cands: list[_Candidate], pts: np.ndarray, towards_camera: np
                     trusted: np.ndarray) -> tuple[_Candidate, list[str]]:
     """The support: the plane with the largest inlier share x facing (cos to the camera).
 
-    A plane that covers most of the view with almost nothing above it and nothing standing
-    inside its outline is a packed layer of objects; the support then lies below the lowest
-    points, parallel to that layer.
+    A plane on which nothing rests and through which the scene is seen (points below it
+    inside its outline: the gaps between boxes of a packed layer, or between the objects of a
+    heap) is the tops of objects; the support then lies below the lowest points inside that
+    outline, parallel to it. An empty floor is seen through nowhere and stays the support.
     """
-    def stands_inside(c: _Candidate) -> bool:
-        return objects_inside(c.plane, c.region, points_m, trusted, tol, params)
-
     def inliers(c: _Candidate) -> float:
         return float((np.abs(c.plane.height(pts)) < tol).mean())
 
@@ -301,18 +286,18 @@ def _choose_support(cands: list[_Candidate], pts: np.ndarray, towards_camera: np
               and seen_through(c, best) <= params.max_seen_through]
     if nearer:
         best = min(nearer, key=lambda c: c.plane.d)
-    h = best.plane.height(pts)
-    above = float(((h > 3 * tol) & (h < params.max_object_height_m)).mean())
-    if inliers(best) > params.layer_fraction and above < params.min_supported_fraction * 3 \
-            and not stands_inside(best):
-        low = float(np.percentile(h, 1.0))
+    resting = len(best.supported) / len(pts)
+    inside = _heights_inside(best, points_m, trusted)
+    gaps = float((inside < -3 * tol).mean()) if len(inside) else 0.0
+    if resting < params.min_supported_fraction and gaps >= params.min_layer_gaps:
+        low = float(np.percentile(inside, 1.0))
         pl = Plane.make(np.asarray(best.plane.normal), best.plane.d - low + 2 * tol)
         hh = pl.height(pts)
         sup = np.flatnonzero((hh > 0) & (hh < params.max_object_height_m))
         return _Candidate(pl, best.region, sup), [
-            f"the largest plane covers {100 * inliers(best):.0f} % of the view with "
-            f"{100 * above:.0f} % above it: a packed layer of objects; the support is taken "
-            "below the lowest points"]
+            f"nothing rests on the largest plane ({100 * inliers(best):.0f} % of the view) "
+            f"and {100 * gaps:.0f} % of its outline is seen through it: it is the tops of a "
+            "packed layer or heap of objects; the support is taken below the lowest points"]
     return best, [f"support plane: {100 * inliers(best):.0f} % of the points, "
                   f"{best.plane.d:.3f} m from the camera, "
                   f"{100 * len(best.supported) / len(pts):.0f} % resting on it"]
@@ -328,6 +313,7 @@ def estimate_workspace(points_m: np.ndarray, normals: np.ndarray, trusted: np.nd
     flat = np.flatnonzero(trusted.ravel())
     if len(flat) < 200:
         return Workspace(source="auto", notes=("too few measured points for a workspace",))
+    normals = smooth_normals(normals, trusted)
     rng = np.random.default_rng(0)
     sample = flat if len(flat) <= max_points else np.sort(rng.choice(flat, max_points, False))
     pts = points_m.reshape(-1, 3)[sample].astype(np.float64)
@@ -357,5 +343,9 @@ def estimate_workspace(points_m: np.ndarray, normals: np.ndarray, trusted: np.nd
         inl = inl[(h > -tol) & (h < params.max_object_height_m)]
         if len(inl) >= 0.5 * params.min_plane_fraction * len(pts):
             walls.append((pl, inl))
+    if len(support.supported) < params.min_supported_fraction * len(pts) and not walls:
+        return Workspace(support.plane, None, None, "auto", tuple(notes + [
+            "nothing rests on the support and no walls stand on it: no bin or region, only "
+            "the support plane"]))
     box, more = _fit_box(support, walls, pts, params)
     return Workspace(support.plane, box, None, "auto", tuple(notes + more))

@@ -19,7 +19,9 @@ import numpy as np
 
 from ..errors import StudioError
 
-__all__ = ["Plane", "Box", "Workspace", "WorkspaceParams", "support_height"]
+__all__ = ["Plane", "Box", "Workspace", "WorkspaceParams", "support_height", "support_surface",
+           "smooth_normals", "pixels_per_mm", "drop_narrow",
+           "drop_rims", "steep_surfaces"]
 
 #: Largest size of a bin or box side (m): anything larger is a unit mistake.
 MAX_SIDE_M = 20.0
@@ -105,18 +107,94 @@ class Box:
         return c @ self.T_camera_box[:3, :3].T + self.T_camera_box[:3, 3]
 
 
+def pixels_per_mm(points_m: np.ndarray, valid: np.ndarray) -> float:
+    """Image scale of an ordered cloud (H, W, 3; m): pixels per mm across the view, from the
+    median step in x between horizontally neighbouring valid pixels (z / fx; the depth noise
+    in the step is signed and cancels in the median)."""
+    both = valid[:, 1:] & valid[:, :-1]
+    if not both.any():
+        return 1.0
+    med = float(np.median((points_m[:, 1:, 0] - points_m[:, :-1, 0])[both]))
+    return 1.0 / (1000.0 * med) if med > 1e-7 else 1.0
+
+
+def drop_narrow(mask: np.ndarray, width_px: float) -> np.ndarray:
+    """The parts of a mask (H, W bool) at least ``width_px`` wide: a morphological opening with
+    a disc of that diameter (nothing changes below 2 px)."""
+    d = int(round(width_px))
+    if d < 2:
+        return mask
+    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (d | 1, d | 1))
+    return cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN, disc).astype(bool)
+
+
+def drop_rims(mask: np.ndarray, max_width_px: float, min_length_px: float) -> np.ndarray:
+    """A mask (H, W bool) without its long thin parts: the parts that an opening with a disc
+    of ``max_width_px`` removes, where they form a connected piece at least ``min_length_px``
+    long (the longer side of its minimum-area rectangle). A rim touching objects goes, the
+    objects stay."""
+    d = int(round(max_width_px))
+    if d < 2:
+        return mask
+    thin = mask & ~drop_narrow(mask, d)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(thin.astype(np.uint8), connectivity=8)
+    out = mask.copy()
+    for k in range(1, n):
+        x, y, w, h = (int(stats[k, i]) for i in (cv2.CC_STAT_LEFT, cv2.CC_STAT_TOP,
+                                                 cv2.CC_STAT_WIDTH, cv2.CC_STAT_HEIGHT))
+        if math.hypot(w, h) < min_length_px:
+            continue  # even its bounding box's diagonal is too short
+        piece = labels[y:y + h, x:x + w] == k
+        ys, xs = np.nonzero(piece)
+        (_, _), (a, b), _ = cv2.minAreaRect(np.stack([xs, ys], 1).astype(np.float32))
+        if max(a, b) >= min_length_px:
+            out[y:y + h, x:x + w][piece] = False
+    return out
+
+
+def steep_surfaces(normals: np.ndarray, plane: Plane, max_tilt_deg: float) -> np.ndarray:
+    """Pixels (H, W bool) whose surface is tilted more than ``max_tilt_deg`` from the plane's
+    normal, by the pixel's own normal, majority-voted over 5 x 5 pixels against noise."""
+    n = np.asarray(plane.normal, normals.dtype)
+    steep = (normals @ n < math.cos(math.radians(max_tilt_deg))).astype(np.uint8)
+    return cv2.medianBlur(steep * 255, 5) > 127
+
+
+def smooth_normals(normals: np.ndarray, valid: np.ndarray, window_frac: float = 0.02) -> np.ndarray:
+    """Unit normals (H, W, 3) averaged over a box of ``window_frac`` of the shorter image side
+    (at least 5 px) among valid pixels: the large-scale surface orientation, steady under the
+    axial noise of short-baseline and time-of-flight cameras. Invalid pixels keep zeros."""
+    h, w = valid.shape
+    k = max(5, int(round(window_frac * min(h, w))) | 1)
+    m = valid.astype(np.float32)
+    acc = cv2.blur(np.ascontiguousarray(normals * m[..., None], np.float32), (k, k),
+                   borderType=cv2.BORDER_REPLICATE)
+    norm = np.linalg.norm(acc, axis=-1, keepdims=True)
+    out = np.where(norm > 1e-6, acc / np.maximum(norm, 1e-6), 0.0).astype(np.float32)
+    out[~valid] = 0.0
+    return out
+
+
 def support_height(plane: Plane, points_m: np.ndarray, normals: np.ndarray, valid: np.ndarray,
                    band_m: float = 0.03, max_samples: int = 20000) -> np.ndarray:
     """Height (m) of points (H, W, 3) above the support surface: the plane refined by a smooth
     quadratic correction fitted to the visible support (points within ``band_m`` of the plane
     whose normal agrees within 20 degrees), so that a warped floor or a depth bias of the
     sensor does not read as objects. Without enough support points: the plane's height."""
+    return support_surface(plane, points_m, normals, valid, band_m, max_samples)[0]
+
+
+def support_surface(plane: Plane, points_m: np.ndarray, normals: np.ndarray, valid: np.ndarray,
+                    band_m: float = 0.03, max_samples: int = 20000) -> tuple[np.ndarray, float]:
+    """:func:`support_height` and the measured noise of the support surface: the robust
+    standard deviation (1.4826 x MAD, metres) of its points about the refined surface; 0 when
+    too few support points are visible to tell."""
     h = plane.height(points_m).astype(np.float64)
     n = np.asarray(plane.normal, np.float64)
     near = valid & (np.abs(h) < band_m) & (np.abs(normals @ n.astype(normals.dtype)) > 0.94)
     idx = np.flatnonzero(near.ravel())
     if len(idx) < 500:
-        return h
+        return h, 0.0
     if len(idx) > max_samples:
         idx = idx[:: len(idx) // max_samples + 1]
     e1 = np.cross(n, [0.0, 1.0, 0.0] if abs(n[1]) < 0.9 else [1.0, 0.0, 0.0])
@@ -137,9 +215,9 @@ def support_height(plane: Plane, points_m: np.ndarray, normals: np.ndarray, vali
         sigma = 1.4826 * float(np.median(np.abs(r[keep]))) + 1e-4
         keep = np.abs(r) < 2.5 * sigma
         if keep.sum() < 100:
-            return h
+            return h, 0.0
     corr = design(flat) @ coef
-    return h - np.clip(corr, -band_m, band_m).reshape(h.shape)
+    return h - np.clip(corr, -band_m, band_m).reshape(h.shape), sigma
 
 
 @dataclass(frozen=True)
@@ -150,6 +228,19 @@ class WorkspaceParams:
     """Points less than this above the support plane are on the support surface (Q = 0)."""
     wall_margin_m: float = 0.01
     """Points less than this inside a bin's walls count as the wall (Q = 0)."""
+    max_tilt_deg: float = 65.0
+    """Surfaces tilted more than this from the support plane (bin walls, the sides of objects)
+    are not graspable: Q = 0 there. 90 keeps every surface."""
+    min_width_mm: float = 12.0
+    """Parts of the workspace narrower than this are dropped (bin rims, wall tops, thin
+    dividers): no suction cup seals on them. 0 keeps them."""
+    rim_width_mm: float = 30.0
+    """Long thin parts (at most this wide and ``rim_length_mm`` long) are bin rims, wall tops or
+    dividers, not objects: Q = 0 there. 0 keeps them."""
+    rim_length_mm: float = 200.0
+    support_noise_factor: float = 2.5
+    """The support surface also reaches this many times its measured noise (robust standard
+    deviation of its points) above it, so a noisy camera's floor does not read as objects."""
 
     def validate(self) -> None:
         """Raise StudioError on out-of-range values."""
@@ -157,6 +248,26 @@ class WorkspaceParams:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v <= 0.2):
                 raise StudioError("out of range", field=name, expected="0..0.2 m", actual=v)
+        v = self.max_tilt_deg
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 < v <= 90):
+            raise StudioError("out of range", field="max_tilt_deg", expected="0 < deg <= 90",
+                              actual=v)
+        v = self.min_width_mm
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v <= 200):
+            raise StudioError("out of range", field="min_width_mm", expected="0..200 mm",
+                              actual=v)
+        for name, hi in (("rim_width_mm", 500), ("rim_length_mm", 5000)):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v <= hi):
+                raise StudioError("out of range", field=name, expected=f"0..{hi} mm", actual=v)
+        v = self.support_noise_factor
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v <= 10):
+            raise StudioError("out of range", field="support_noise_factor", expected="0..10",
+                              actual=v)
+
+    def support_margin(self, noise_m: float) -> float:
+        """Height (m) below which a point is on the support surface, given its noise (m)."""
+        return max(self.support_margin_m, self.support_noise_factor * noise_m)
 
 
 @dataclass(frozen=True)
@@ -183,7 +294,8 @@ class Workspace:
 
     def mask(self, points_m: np.ndarray, normals: np.ndarray, valid: np.ndarray,
              params: WorkspaceParams = WorkspaceParams(), scale_uv: float = 1.0) -> np.ndarray:
-        """Pixels (H, W) bool whose points lie in the workspace and not on the support surface.
+        """Pixels (H, W) bool whose points lie in the workspace, not on the support surface
+        and not on a surface steeper than ``params.max_tilt_deg`` (with a support plane).
 
         ``points_m`` is the ordered cloud (H, W, 3, camera frame) and ``normals`` its unit
         normals; invalid pixels are False; the support surface is the plane refined by
@@ -192,7 +304,11 @@ class Workspace:
         """
         keep = valid.copy()
         if self.plane is not None:
-            keep &= support_height(self.plane, points_m, normals, valid) > params.support_margin_m
+            h, noise = support_surface(self.plane, points_m, smooth_normals(normals, valid),
+                                       valid)
+            keep &= h > params.support_margin(noise)
+            if params.max_tilt_deg < 90:
+                keep &= ~steep_surfaces(normals, self.plane, params.max_tilt_deg)
         if self.box is not None:
             margin = params.wall_margin_m if self.box.is_bin else 0.0
             keep &= self.box.contains(points_m, margin)
@@ -201,4 +317,9 @@ class Workspace:
             m = np.zeros(valid.shape, np.uint8)
             cv2.fillPoly(m, [poly], 1)
             keep &= m.astype(bool)
+        ppmm = pixels_per_mm(points_m, valid)
+        if params.min_width_mm > 0:
+            keep = drop_narrow(keep, params.min_width_mm * ppmm)
+        if self.plane is not None and params.rim_width_mm > 0:
+            keep = drop_rims(keep, params.rim_width_mm * ppmm, params.rim_length_mm * ppmm)
         return keep

@@ -14,8 +14,9 @@ from .model import Workspace
 
 __all__ = ["WORKSPACE_MODES", "resolve_workspace"]
 
-#: auto = the scene's or cell's workspace.json, else none; estimate = that file, else the
-#: automatic estimate; file = a file is required; off = no workspace.
+#: auto = the scene's or cell's workspace.json, else none where the scene has an empty-bin
+#: image (background subtraction decides), else the automatic estimate; estimate = that file,
+#: else the estimate; file = a file is required; off = no workspace.
 WORKSPACE_MODES = ("auto", "file", "estimate", "off")
 
 
@@ -36,6 +37,6 @@ def resolve_workspace(scene: Scene, points_m: np.ndarray, normals: np.ndarray,
     if mode == "file":
         raise StudioError("no workspace.json beside the scene or in its folder",
                           file=scene.path, field="workspace")
-    if mode == "auto":
-        return Workspace(source="none")
+    if mode == "auto" and scene.background_depth_m is not None:
+        return Workspace(source="none")  # the empty-bin image tells objects apart better
     return estimate_workspace(points_m, normals, trusted, scene.intrinsics)

@@ -84,10 +84,12 @@ def test_tabletop_support_is_the_table_not_the_floor_behind_it():
     assert abs(ws.plane.height(o[None])[0]) < 0.01  # the table, not the floor 0.7 m below
     mask = ws.mask(pts, nrm, trusted)
     h_true = (pts - o) @ n_true
-    on_objects = trusted & (h_true > 0.01) & (h_true < 0.2)
+    tops = trusted & np.any([np.abs(h_true - b[4]) < 0.002 for b in BOXES], axis=0)
+    sides = trusted & (h_true > 0.01) & (h_true < 0.2) & ~tops
     floor = trusted & (h_true < -0.1)
     table = trusted & (np.abs(h_true) < 0.002)
-    assert mask[on_objects].mean() > 0.85
+    assert mask[tops].mean() > 0.85
+    assert mask[sides].mean() < 0.2  # steeper than max_tilt_deg: not graspable
     assert not mask[floor].any()
     assert mask[table].mean() < 0.02
 
@@ -114,17 +116,35 @@ def test_coplanar_box_tops_are_not_a_support_above_the_table():
     assert mask[tops].mean() > 0.85  # the flat boxes are objects, not the support surface
 
 
+def _tops(h, boxes, trusted):
+    """Pixels on the top faces of the boxes (heights within 2 mm)."""
+    return trusted & np.any([np.abs(h - b[4]) < 0.002 for b in boxes], axis=0)
+
+
 def test_a_table_filling_the_view_with_small_objects_is_no_packed_layer():
     few = ((-0.05, 0.0, 0.05, 0.04, 0.04), (0.08, 0.03, 0.04, 0.04, 0.06))
     off, mask, trusted, h, ws = _support_offset(few, table_half=(2.0, 2.0))
     assert abs(off) < 0.01, ws.notes
     assert mask[trusted & (np.abs(h) < 0.002)].mean() < 0.02  # the table is not foreground
-    assert mask[trusted & (h > 0.01)].mean() > 0.8
+    assert mask[_tops(h, few, trusted)].mean() > 0.8
+
+
+def test_an_empty_plane_filling_the_view_stays_the_support():
+    # nothing stands on it and nothing is seen through it: an empty bin floor, no objects
+    off, mask, trusted, _, ws = _support_offset((), table_half=(2.0, 2.0))
+    assert abs(off) < 0.005, ws.notes
+    assert ws.box is None and "nothing rests" in " ".join(ws.notes)
+    assert mask[trusted].mean() < 0.01
 
 
 def test_a_packed_layer_filling_the_view_moves_the_support_below_it():
-    off, _, _, _, ws = _support_offset((), table_half=(2.0, 2.0))  # nothing stands on it
-    assert off > 0.0 and "packed layer" in " ".join(ws.notes)
+    # boxes 8 cm high packed with 12 mm gaps over the whole view: the table shows only in
+    # the gaps, so the plane of the tops is no support; the support goes below the layer
+    layer = [(x, y, 0.088, 0.068, 0.08) for x in np.arange(-0.65, 0.66, 0.1)
+             for y in np.arange(-0.56, 0.57, 0.08)]
+    off, mask, trusted, h, ws = _support_offset(layer, table_half=(2.0, 2.0))
+    assert 0.0 < off < 0.03 and "packed layer" in " ".join(ws.notes), ws.notes  # at the table
+    assert mask[_tops(h, layer, trusted)].mean() > 0.8  # the box tops are objects
 
 
 def test_workspace_file_round_trip_and_backup(tmp_path):
@@ -197,7 +217,10 @@ def test_scene_file_wins_then_cell_file_then_mode(tmp_path):
     scene_dir.mkdir(parents=True)
     scene = Scene(depth, K, path=scene_dir)
     args = (scene, pts, nrm, depth > 0)
-    assert resolve_workspace(*args, "auto").empty  # no file: nothing restricts the scene
+    # no file: the estimate, unless an empty-bin image tells objects apart
+    assert resolve_workspace(*args, "auto").source == "auto"
+    with_bg = Scene(depth, K, background_depth_m=depth, path=scene_dir)
+    assert resolve_workspace(with_bg, *args[1:], "auto").empty
     assert resolve_workspace(*args, "estimate").source == "auto"
     with pytest.raises(StudioError, match="no workspace.json"):
         resolve_workspace(*args, "file")

@@ -1,0 +1,84 @@
+"""The workspace mask's parts: noise-aware support margin, rims, narrow parts, image scale."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from studio.workspace import Plane, Workspace, WorkspaceParams
+from studio.workspace.model import drop_narrow, drop_rims, pixels_per_mm, smooth_normals
+
+FX, W, H = 500.0, 320, 240
+
+
+def _cloud(depth: np.ndarray) -> np.ndarray:
+    """Ordered cloud (H, W, 3) of a depth image with focal length FX, centred."""
+    u, v = np.meshgrid(np.arange(W) - (W - 1) / 2, np.arange(H) - (H - 1) / 2)
+    return np.stack([u * depth / FX, v * depth / FX, depth], -1).astype(np.float32)
+
+
+def _floor_with_box(noise_m: float, seed: int = 0):
+    """A floor 1 m in front of the camera with spatially correlated axial noise (blobs of
+    ~10 px, as stereo matching windows make them), and a 40 mm box on it."""
+    rng = np.random.default_rng(seed)
+    blobs = cv2.GaussianBlur(rng.normal(0, 1, (H, W)), (0, 0), 4)
+    depth = 1.0 + noise_m * blobs / blobs.std()
+    box = np.zeros((H, W), bool)
+    box[90:150, 130:200] = True
+    depth[box] -= 0.04
+    pts = _cloud(depth)
+    normals = np.zeros_like(pts)
+    normals[..., 2] = -1.0  # the true orientation: facing the camera
+    return pts, normals, box
+
+
+def test_a_noisy_floor_is_not_foreground_but_objects_are():
+    pts, normals, box = _floor_with_box(noise_m=0.006)
+    valid = np.ones((H, W), bool)
+    ws = Workspace(Plane.make(np.array([0, 0, -1.0]), 1.0))
+    fixed = ws.mask(pts, normals, valid, WorkspaceParams(support_noise_factor=0.0))
+    adaptive = ws.mask(pts, normals, valid)
+    floor = ~box
+    assert fixed[floor].mean() > 0.05  # a 6 mm margin lets the noise through
+    assert adaptive[floor].mean() < 0.01  # 2.5 sigma of the measured floor does not
+    assert adaptive[box].mean() > 0.9
+
+
+def test_smoothed_normals_recover_the_plane_under_noise():
+    rng = np.random.default_rng(1)
+    n = np.array([0.0, 0.0, -1.0]) + rng.normal(0, 0.6, (H, W, 3))
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    valid = np.ones((H, W), bool)
+    valid[:, :10] = False
+    s = smooth_normals(n.astype(np.float32), valid)
+    assert np.median(s[valid] @ np.array([0, 0, -1.0])) > 0.97
+    assert not s[~valid].any()
+
+
+def test_image_scale_from_the_cloud_ignores_depth_noise():
+    rng = np.random.default_rng(2)
+    depth = 1.0 + rng.normal(0, 0.01, (H, W))
+    ppmm = pixels_per_mm(_cloud(depth), np.ones((H, W), bool))
+    assert abs(ppmm - FX / 1000.0) < 0.01 * FX / 1000.0
+
+
+def test_rims_go_objects_touching_them_stay():
+    mask = np.zeros((H, W), bool)
+    mask[20:220, 20:300] = True
+    mask[30:210, 30:290] = False  # a frame 10 px wide, 280 x 200 px
+    blob = np.zeros((H, W), bool)
+    blob[150:200, 40:110] = True  # an object touching the frame's inside
+    out = drop_rims(mask | blob, max_width_px=30, min_length_px=150)
+    assert out[blob].mean() > 0.9
+    assert out[mask & ~blob].mean() < 0.05
+    short = np.zeros((H, W), bool)
+    short[100:110, 100:180] = True  # a thin part shorter than min_length: kept
+    assert drop_rims(short, 30, 150).all() == short.all() and drop_rims(short, 30, 150)[short].all()
+
+
+def test_narrow_parts_go():
+    mask = np.zeros((H, W), bool)
+    mask[50:54, 20:300] = True  # 4 px wide
+    mask[100:160, 100:160] = True
+    out = drop_narrow(mask, 8)
+    assert not out[50:54].any() and out[110:150, 110:150].all()
