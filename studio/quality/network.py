@@ -39,7 +39,7 @@ import torch.nn.functional as F
 from ..errors import StudioError
 from .analytic import ForegroundParams, foreground_from_background
 from .base import QualityInputs
-from .dataset import INPUT_VERSION, network_input
+from .inputs import INPUT_VERSION, network_input
 from .precision import autocast, resolve_precision
 from .unet import QualityUNet, UNetConfig
 

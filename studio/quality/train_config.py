@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..errors import StudioError
-from .dataset import DEPTH_CLIP
+from .inputs import DEPTH_CLIP
 from .labels import LabelParams
 from .precision import PRECISIONS
 from .unet import UNetConfig

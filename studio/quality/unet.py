@@ -1,7 +1,7 @@
 """The grasp quality network of the paper (Sec. IV-A): a U-Net with a ResNet-34 encoder.
 
 Input: the three-channel image I = (S_Gray, S_Depth, S_Std) of shape (B, 3, H, W), H and W
-multiples of 32, channels prepared by :func:`studio.quality.dataset.network_input` (each roughly
+multiples of 32, channels prepared by :func:`studio.quality.inputs.network_input` (each roughly
 in [-1, 1]; the model itself applies no normalisation). Output: Q (B, 1, H, W) in [0, 1] (sigmoid).
 
 The encoder's parameter and buffer names are those of torchvision's ``resnet34`` (``conv1``,

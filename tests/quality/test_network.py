@@ -250,3 +250,19 @@ def test_precision_auto_follows_the_cpu_flags():
     assert resolve_precision("fp32", cpu) == "fp32"
     with pytest.raises(StudioError, match="precision"):
         resolve_precision("fp8", cpu)
+
+
+def test_inference_imports_no_training_code():
+    """Loading the inference module pulls in neither the dataset nor the labels (training)."""
+    import subprocess
+    import sys
+
+    from tests.conftest import REPO
+
+    code = ("import sys, studio.quality.network; print(sorted(m for m in ('studio.quality.dataset',"
+            " 'studio.quality.labels', 'studio.quality.training') "
+            "if m in sys.modules))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO,
+                       timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "[]"
