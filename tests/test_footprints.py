@@ -350,3 +350,29 @@ def test_non_text_yaml_key_is_a_clear_error(tmp_path):
     p.write_text("1:\n")
     with pytest.raises(StudioError, match=r"int-key\.yaml: 1: unknown key"):
         load_gripper(p)
+
+
+@pytest.mark.parametrize("kw, fld", [
+    (dict(shape="hexagon"), "shape"), (dict(radius_mm=float("nan")), "radius_mm"),
+    (dict(radius_mm=0.0), "radius_mm"), (dict(x_mm=float("inf"), radius_mm=5.0), "x_mm"),
+    (dict(shape="rect", width_mm=5.0), "height_mm"), (dict(shape="mask", mm_per_px=0.5), "mask"),
+    (dict(radius_mm="5"), "radius_mm"),
+])
+def test_a_cup_is_validated_when_built(kw, fld):
+    """A cup built in code with a bad shape or size is a StudioError naming the field, never an
+    AssertionError later (``Cup('a', 0, 0, 'hexagon').area_mm2`` used to be one)."""
+    args = dict(id="a", x_mm=0.0, y_mm=0.0, shape="circle")
+    args.update(kw)
+    with pytest.raises(StudioError, match=fld):
+        Cup(**args)
+
+
+def test_footprints_package_keeps_every_public_name():
+    """``studio.footprints`` is a package (model, parse, io, raster) that re-exports them all."""
+    import studio.footprints as fp
+    from studio.footprints import io, model, parse, raster
+
+    for mod in (model, parse, io, raster):
+        for name in mod.__all__:
+            assert getattr(fp, name) is getattr(mod, name), name
+        assert len(Path(mod.__file__).read_text().splitlines()) <= 500

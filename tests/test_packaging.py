@@ -67,7 +67,9 @@ def venv(tmp_path_factory: pytest.TempPathFactory) -> Path:
     names = set(zipfile.ZipFile(wheel).namelist())
     for must in ("studio/data/footprints/linear-3cup.yaml", "studio/data/quality_unet.pt",
                  "studio/data/sample_scenes/typical_0000/scene.json",
-                 "studio/data/sample_scenes/typical_0000/depth.png"):
+                 "studio/data/sample_scenes/typical_0000/depth.png",
+                 # the code package studio.footprints beside the data package studio.data.footprints
+                 "studio/footprints/__init__.py", "studio/footprints/raster.py"):
         assert must in names, f"{must} is not in the wheel"
     assert any(n.endswith(".dist-info/licenses/LICENSE") for n in names), "no LICENSE in the wheel"
     env = root / "venv"
