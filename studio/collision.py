@@ -26,8 +26,8 @@ from typing import Sequence
 
 import numpy as np
 
-from .errors import StudioError
 from .footprints import Footprint
+from .params.stages import CUP_HEIGHT_MM, CollisionParams
 from .scene_io import Intrinsics
 from .workspace import Workspace
 
@@ -35,50 +35,10 @@ __all__ = ["CUP_HEIGHT_MM", "INACTIVE_CUP_HEIGHT_MM", "CollisionParams", "Grippe
            "NearestPyramid",
            "gripper_shape", "check_collisions", "CLEARANCE_CAP_MM"]
 
-#: Cup length from the flange to the contact (mm), as drawn in the dashboard.
-CUP_HEIGHT_MM = 20.0
 #: Length of a retracted (inactive) cup below the flange (mm).
 INACTIVE_CUP_HEIGHT_MM = 12.0
 #: Clearances are reported up to this (mm); farther obstacles read as this value.
 CLEARANCE_CAP_MM = 100.0
-
-
-@dataclass(frozen=True)
-class CollisionParams:
-    """Parameters of the collision check (mm)."""
-
-    collision_check: bool = True
-    """Check every candidate and drop the colliding ones (False: no check at all)."""
-    approach_mm: float = 100.0
-    """Pre-grasp distance: the gripper is swept back along the approach axis by this."""
-    margin_mm: float = 3.0
-    """A grasp whose clearance is below this collides (covers depth noise and sampling)."""
-    contact_mm: float = 8.0
-    """Points under an active cup within this of the contact plane are the grasped surface."""
-    samples: int = 32
-    """Cloud samples per side of each candidate's image window (samples^2 per candidate)."""
-    wall_sample_mm: float = 5.0
-    """Spacing of the gripper surface samples checked against the bin walls."""
-    hidden_sample_mm: float = 12.0
-    """Spacing of the gripper surface samples checked against the depth map (parts behind the
-    measured surface); thin visible obstacles are the cloud check's."""
-    candidates_per_area: int = 6
-    """Candidates tried per graspable area: the next best replaces a colliding one."""
-
-    def validate(self) -> None:
-        """Raise StudioError on out-of-range values."""
-        for name, lo, hi in (("approach_mm", 0.0, 2000.0), ("margin_mm", 0.0, 100.0),
-                             ("contact_mm", 0.0, CUP_HEIGHT_MM), ("wall_sample_mm", 1.0, 100.0),
-                             ("hidden_sample_mm", 1.0, 100.0)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (
-                    math.isfinite(v) and lo <= v <= hi):
-                raise StudioError("out of range", field=name, expected=f"{lo:g}..{hi:g} mm",
-                                  actual=v)
-        for name, lo, hi in (("samples", 4, 256), ("candidates_per_area", 1, 50)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
-                raise StudioError("out of range", field=name, expected=f"{lo}..{hi}", actual=v)
 
 
 @dataclass(frozen=True)

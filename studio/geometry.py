@@ -12,6 +12,7 @@ import cv2
 import numpy as np
 
 from .errors import StudioError
+from .params.stages import GeometryParams
 from .scene_io import Intrinsics
 
 __all__ = [
@@ -27,20 +28,6 @@ __all__ = [
 
 #: Plausible image scales at the working depth (pixels per mm), as accepted by the matching.
 SCALE_RANGE_PX_PER_MM = (0.01, 100.0)
-
-
-@dataclass(frozen=True)
-class GeometryParams:
-    """Scales of normal estimation, in mm on the surface at the working depth."""
-
-    smooth_mm: float = 1.5
-    """Gaussian sigma of the depth smoothing before differentiation (mm)."""
-    normal_step_mm: float = 2.5
-    """Half baseline of the central differences that give the tangents (mm)."""
-    std_window_mm: float = 8.0
-    """Side of the square neighbourhood over which S_Std is taken (mm)."""
-    std_saturation: float = 0.5
-    """Spread of normals that maps to S_Std = 1 (unitless, 0..1); S_Std = min(1, spread / this)."""
 
 
 @dataclass(frozen=True)
@@ -127,6 +114,7 @@ def compute_geometry(
     params: GeometryParams = GeometryParams(),
 ) -> Geometry:
     """Point cloud, normals and S_Std of a filled depth image, at mm scales set by the depth."""
+    params.validate()
     scale = px_per_mm_at(intrinsics, working_depth_m)
     lo, hi = SCALE_RANGE_PX_PER_MM
     if not lo <= scale <= hi:  # filter sizes follow the scale: refuse before allocating them

@@ -19,100 +19,19 @@ import numpy as np
 from .errors import StudioError
 from .fileio import atomic_write_text
 from .footprints import Footprint, Gripper, load_library
-from .geometry import Geometry, GeometryParams, compute_geometry
+from .geometry import Geometry, compute_geometry
 from .matching import MatchParams, MatchResult, match_footprints
 from .collision import CollisionParams, check_collisions
-from .frames import add_frames, pose_to_tuple, scene_pose
-from .poses import CollisionCheck, Grasp, PoseParams, grasps_from_matches
-from .preprocessing import Preprocessed, PreprocessParams, preprocess_depth
+from .frames import add_frames, scene_pose
+from .poses import CollisionCheck, Grasp, grasps_from_matches
+from .preprocessing import Preprocessed, preprocess_depth
 from .quality import QualityInputs, get_quality_source
 from .scene_io import Scene, load_scene, validate_scene
-from .workspace import WORKSPACE_MODES, Workspace, WorkspaceParams, resolve_workspace
+from .params import DetectParams
+from .workspace import Workspace, resolve_workspace
 
 __all__ = ["DetectParams", "Prepared", "Detection", "prepare", "match_params", "match_and_pose", "detect",
            "footprints_of", "collision_checker", "pose_grasps", "base_pose"]
-
-#: Smallest and largest working resolution (longer image side, pixels) of ``max_side_px``.
-MIN_SIDE_PX, MAX_SIDE_PX = 32, 8192
-
-
-@dataclass(frozen=True)
-class DetectParams:
-    """Every parameter of :func:`detect`; nested stages keep their own dataclasses."""
-
-    quality: str = "auto"
-    """Quality source: auto (network if a checkpoint exists), network or analytic."""
-    checkpoint: str | None = None
-    """Network checkpoint path (default: the shipped one)."""
-    px_per_mm: float | None = None
-    """Footprint scale override (pixels per mm); default fx / median measured depth."""
-    rotation_step_deg: float = 5.0
-    """Yaw resolution of the footprint search (degrees)."""
-    edge_sigma: float = 0.15
-    """F_Std at which the edge-wrapping penalty halves a score; 0 disables the penalty."""
-    footprint_preference: float = 0.1
-    """Exponent of the (area / largest area) weight that favours larger footprints."""
-    per_cup: bool = False
-    """Score a footprint by its worst cup instead of its mean."""
-    max_side_px: int | None = None
-    """Resample the scene so that its longer side is at most this (pixels); None = as captured."""
-    workspace: str = "auto"
-    """Workspace: auto (workspace.json of the scene or its folder, else none), estimate (that
-    file, else the automatic estimate), file (required) or off."""
-    workspace_file: str | None = None
-    """A workspace.json to use instead of the scene's own."""
-    preprocess: PreprocessParams = PreprocessParams()
-    geometry: GeometryParams = GeometryParams()
-    poses: PoseParams = PoseParams()
-    region: WorkspaceParams = WorkspaceParams()
-    """Margins of the workspace mask (support surface, walls)."""
-    collision: CollisionParams = CollisionParams()
-    """Collision check of the gripper body, cups and approach."""
-    T_base_camera: tuple[tuple[float, ...], ...] | None = None
-    """Camera pose in the robot base frame (4x4 rows, metres; a matrix or {"xyz",
-    "quaternion_xyzw"} is accepted and checked); None = scene.json's field, if any."""
-
-    def __post_init__(self) -> None:
-        """Check and freeze ``T_base_camera`` (any accepted form -> tuple of 4 rows)."""
-        if self.T_base_camera is not None:
-            object.__setattr__(self, "T_base_camera", pose_to_tuple(self.T_base_camera))
-
-    def replace(self, **overrides: Any) -> "DetectParams":
-        """A copy with fields replaced; names of nested fields (``top_k``...) are found too."""
-        top = {f.name for f in dataclasses.fields(self)}
-        direct = {k: v for k, v in overrides.items() if k in top}
-        nested: dict[str, dict[str, Any]] = {}
-        for k, v in overrides.items():
-            if k in top:
-                continue
-            for sub in ("preprocess", "geometry", "poses", "region", "collision"):
-                if k in {f.name for f in dataclasses.fields(getattr(self, sub))}:
-                    nested.setdefault(sub, {})[k] = v
-                    break
-            else:
-                raise StudioError("unknown detection parameter", field=k)
-        for sub, kw in nested.items():
-            direct[sub] = dataclasses.replace(getattr(self, sub), **kw)
-        return dataclasses.replace(self, **direct)
-
-    def validate(self) -> None:
-        """Raise StudioError on out-of-range values (before any work is done)."""
-        side = self.max_side_px
-        if side is not None and (isinstance(side, bool) or not isinstance(side, int)
-                                 or not MIN_SIDE_PX <= side <= MAX_SIDE_PX):
-            raise StudioError("out of range", field="max_side_px",
-                              expected=f"{MIN_SIDE_PX}..{MAX_SIDE_PX} pixels", actual=side)
-        MatchParams(px_per_mm=1.0 if self.px_per_mm is None else self.px_per_mm,
-                    rotation_step_deg=self.rotation_step_deg, edge_sigma=self.edge_sigma,
-                    footprint_preference=self.footprint_preference,
-                    per_cup=self.per_cup).validate()
-        self.poses.validate()
-        self.region.validate()
-        self.collision.validate()
-        if self.workspace not in WORKSPACE_MODES:
-            raise StudioError("unknown workspace mode", field="workspace",
-                              expected=" | ".join(WORKSPACE_MODES), actual=self.workspace)
-
 
 @dataclass
 class Prepared:
@@ -237,14 +156,13 @@ def footprints_of(grippers: Sequence[Gripper | Footprint]) -> list[Footprint]:
 
 
 def match_params(prepared: Prepared, params: DetectParams) -> MatchParams:
-    """Matching parameters for a prepared scene (automatic scale unless overridden)."""
-    if params.px_per_mm is None:
+    """``params.match`` with the scale of a prepared scene (automatic unless overridden)."""
+    mp = params.match
+    if mp.px_per_mm is None:
         scale = prepared.px_per_mm
     else:  # the override is given at the captured resolution
-        scale = params.px_per_mm * prepared.resize_factor
-    return MatchParams(px_per_mm=float(scale), rotation_step_deg=params.rotation_step_deg,
-                       edge_sigma=params.edge_sigma,
-                       footprint_preference=params.footprint_preference, per_cup=params.per_cup)
+        scale = mp.px_per_mm * prepared.resize_factor
+    return dataclasses.replace(mp, px_per_mm=float(scale))
 
 
 def match_and_pose(
@@ -308,7 +226,8 @@ def detect(
     """Grasps for a scene (object or folder) with grippers (list, folder/file, or the library).
 
     Keyword overrides name any :class:`DetectParams` field or nested field, e.g.
-    ``detect(path, top_k=5, quality="analytic", per_cup=True)``.
+    ``detect(path, top_k=5, quality="analytic", per_cup=True)`` (``poses.top_k``,
+    ``match.per_cup``); every value is validated before any work is done.
     """
     p = (params or DetectParams()).replace(**overrides) if overrides else (params or DetectParams())
     p.validate()

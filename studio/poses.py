@@ -14,9 +14,9 @@ from typing import Any, Callable
 import cv2
 import numpy as np
 
-from .errors import StudioError
 from .footprints import Footprint
 from .matching import MatchResult, ScoreTerms, score_terms
+from .params.stages import PoseParams
 
 __all__ = [
     "PoseParams",
@@ -32,35 +32,6 @@ __all__ = [
     "grasps_from_matches",
     "grasps_top_pixels",
 ]
-
-
-@dataclass(frozen=True)
-class PoseParams:
-    """Parameters of clustering and grasp selection."""
-
-    top_k: int = 20
-    """Number of grasps returned (best first)."""
-    cluster_quality: float = 0.5
-    """Pixels with Q at or above this form the graspable areas that are clustered (0..1)."""
-    min_cluster_area_mm2: float = 150.0
-    """Graspable areas smaller than this are ignored (mm^2 at the working depth)."""
-    centre_fraction: float = 0.35
-    """Candidates lie within this fraction of the cluster's equivalent radius of its centre."""
-    min_score: float = 0.05
-    """Grasps with O_Q below this are dropped (0..1)."""
-    split_mm: float = 1.5
-    """Radius of the opening that cuts thin bridges between clusters (mm)."""
-    depth_step_mm: float = 4.0
-    """Depth steps above this split clusters: cuts between stacked or touching objects (mm)."""
-
-    def validate(self) -> None:
-        """Raise StudioError on out-of-range values."""
-        if not 1 <= int(self.top_k) <= 1000:
-            raise StudioError("out of range", field="top_k", expected="1..1000", actual=self.top_k)
-        for name in ("cluster_quality", "centre_fraction", "min_score"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and 0 <= v <= 1):
-                raise StudioError("out of range", field=name, expected="0..1", actual=v)
 
 
 @dataclass

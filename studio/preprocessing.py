@@ -11,6 +11,7 @@ import cv2
 import numpy as np
 
 from .errors import StudioError
+from .params.stages import PreprocessParams
 
 __all__ = [
     "PreprocessParams",
@@ -21,27 +22,6 @@ __all__ = [
     "large_hole_mask",
     "preprocess_depth",
 ]
-
-
-@dataclass(frozen=True)
-class PreprocessParams:
-    """Parameters of depth pre-processing."""
-
-    min_depth_m: float = 0.05
-    """Depths nearer than this are sensor artefacts (metres)."""
-    max_depth_m: float = 10.0
-    """Depths farther than this are spikes (metres)."""
-    max_depth_over_median: float = 3.0
-    """Depths above this multiple of the median valid depth are spikes (unitless)."""
-    outlier_window_px: int = 5
-    """Side of the median window used to find outlier pixels (3 or 5 pixels)."""
-    outlier_abs_m: float = 0.015
-    """A pixel farther than this from its neighbourhood median is an outlier (metres) ..."""
-    outlier_rel: float = 0.02
-    """... or farther than this fraction of its depth, whichever is larger (unitless)."""
-    large_hole_px: int = 3
-    """Holes that survive an opening with a disc of this radius are 'large' (pixels): their
-    filled depth is an interpolation, not a measurement, and gets no grasp quality."""
 
 
 @dataclass(frozen=True)
@@ -136,6 +116,7 @@ def _depth_summary(d: np.ndarray) -> str:
 
 def preprocess_depth(depth_m: np.ndarray, params: PreprocessParams = PreprocessParams()) -> Preprocessed:
     """Range check, fill holes, remove outliers, refill: the depth every later stage uses."""
+    params.validate()
     d = np.asarray(depth_m, dtype=np.float32)
     if d.ndim != 2:
         raise StudioError("depth must be a 2-D array (H, W)", actual=f"shape {d.shape}")

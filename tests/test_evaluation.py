@@ -91,7 +91,7 @@ def scene_with_gt(tmp_path):
 
 def test_evaluate_all_methods_on_a_hand_built_scene(tmp_path):
     d = scene_with_gt(tmp_path)
-    res = evaluate([d], params=__import__("studio").DetectParams(quality="analytic",
+    res = evaluate([d], params=__import__("studio").DetectParams(quality="analytic").replace(
                                                                  rotation_step_deg=30))
     t = aggregate(res)["simple"]
     assert set(t) == {"ours", "single-cup", "analytic", "top-k-pixels", "ours-no-penalty"}

@@ -138,7 +138,7 @@ def test_evaluate_reports_collide_with_and_without_the_check(synth_scene, tmp_pa
     from studio.scene_io import save_scene
 
     d = save_scene(synth_scene, tmp_path / "tt_0003")
-    res = evaluate([d], ["ours", "top-k-pixels"], params=DetectParams(quality="analytic",
+    res = evaluate([d], ["ours", "top-k-pixels"], params=DetectParams(quality="analytic").replace(
                                                                       rotation_step_deg=30),
                    collision_modes=(True, False), background=False)
     t = aggregate(res)
@@ -173,7 +173,7 @@ def test_evaluate_names_the_switch_when_meshes_cannot_be_regenerated(synth_scene
     sc = copy.deepcopy(synth_scene)
     sc.meta["objects"][0]["T_bin_object"][0][3] += 0.01
     d = save_scene(sc, tmp_path / "tt_bad")
-    p = DetectParams(quality="analytic", rotation_step_deg=30)
+    p = DetectParams(quality="analytic").replace(rotation_step_deg=30)
     with pytest.raises(StudioError, match="no-gt-collision"):
         evaluate([d], ["single-cup"], params=p)
     res = evaluate([d], ["single-cup"], params=p, gt_collision=False)

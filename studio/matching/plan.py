@@ -10,44 +10,10 @@ import numpy as np
 
 from ..errors import StudioError
 from ..footprints import Footprint, RasterCup, rasterise_cup
+from ..params.stages import MatchParams
 
 __all__ = ["MatchParams", "MatchResult", "Channel", "rotations_deg", "footprint_weights",
            "plan_channels"]
-
-
-@dataclass(frozen=True)
-class MatchParams:
-    """Parameters of footprint matching."""
-
-    px_per_mm: float
-    """Image scale at which footprints are rasterised (pixels per millimetre)."""
-    rotation_step_deg: float = 5.0
-    """Yaw resolution (degrees); yaws 0, step, ... < the gripper's symmetry_deg are searched."""
-    edge_sigma: float = 0.15
-    """F_Std at which the edge-wrapping penalty halves the score (unitless); 0 disables it."""
-    footprint_preference: float = 0.1
-    """Exponent gamma of the weight (area_f / largest area)^gamma (0 = no preference)."""
-    per_cup: bool = False
-    """Use the minimum over active cups of the mean quality under each cup instead of the mean."""
-
-    def validate(self) -> None:
-        """Raise StudioError on out-of-range values."""
-        if not (math.isfinite(self.px_per_mm) and 0.01 <= self.px_per_mm <= 100):
-            raise StudioError("out of range", field="px_per_mm", expected="0.01..100",
-                              actual=self.px_per_mm)
-        if not (math.isfinite(self.rotation_step_deg) and 0.1 <= self.rotation_step_deg <= 360):
-            raise StudioError("out of range", field="rotation_step_deg", expected="0.1..360 deg",
-                              actual=self.rotation_step_deg)
-        if not (math.isfinite(self.edge_sigma) and self.edge_sigma >= 0):
-            raise StudioError("must be >= 0", field="edge_sigma", actual=self.edge_sigma)
-        if not (math.isfinite(self.footprint_preference) and 0 <= self.footprint_preference <= 10):
-            raise StudioError("out of range", field="footprint_preference", expected="0..10",
-                              actual=self.footprint_preference)
-
-    @property
-    def inv_sigma2(self) -> float:
-        """1 / edge_sigma^2, or 0 when the penalty is off."""
-        return 0.0 if self.edge_sigma <= 0 else 1.0 / (self.edge_sigma**2)
 
 
 @dataclass(frozen=True, eq=False)
@@ -124,6 +90,7 @@ def plan_channels(footprints: Sequence[Footprint], params: MatchParams,
     channel, before the masks of all its yaws are built.
     """
     params.validate()
+    params.scale  # noqa: B018 - StudioError while the scale is still automatic (None)
     if not footprints:
         raise StudioError("no footprints to match", field="footprints")
     weights = footprint_weights(footprints, params.footprint_preference)
@@ -131,7 +98,7 @@ def plan_channels(footprints: Sequence[Footprint], params: MatchParams,
     for fi, fp in enumerate(footprints):
         seen: dict[tuple, int] = {}
         for ri, yaw in enumerate(rotations_deg(fp.gripper.symmetry_deg, params.rotation_step_deg)):
-            cups = tuple(rasterise_cup(c, params.px_per_mm, math.radians(yaw)) for c in fp.cups)
+            cups = tuple(rasterise_cup(c, params.scale, math.radians(yaw)) for c in fp.cups)
             ch = Channel(len(channels), fi, ri, float(yaw), cups, float(weights[fi]), None)
             if shape is not None:
                 _check_reach([ch], shape)

@@ -50,7 +50,7 @@ def match_reference(
     inv_s2 = params.inv_sigma2
     for ch in channels:
         fp = footprints[ch.footprint]
-        kernel, origin, rcs = footprint_kernel(fp.cups, params.px_per_mm, math.radians(ch.yaw_deg))
+        kernel, origin, rcs = footprint_kernel(fp.cups, params.scale, math.radians(ch.yaw_deg))
         corr = _fft_correlate(planes, kernel, origin, size, cache) / kernel.sum()
         if params.per_cup:
             a = None

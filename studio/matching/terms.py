@@ -67,7 +67,7 @@ def score_terms(
 ) -> ScoreTerms:
     """Every term of the score of ``footprint`` at ``yaw_deg`` and pixel (v, u), by the matching's
     own formula (pixels outside the image count as Q = 0, N = 0)."""
-    placed = place_cups(footprint.cups, params.px_per_mm, yaw_deg, v, u, quality.shape)
+    placed = place_cups(footprint.cups, params.scale, yaw_deg, v, u, quality.shape)
     cups = []
     q_sum, n_sum, area = 0.0, np.zeros(3), 0
     for pc in placed:

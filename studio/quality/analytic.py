@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from ..params.spec import Params, param
 from ..preprocessing import fill_holes, large_hole_mask, valid_depth_mask
 from .base import QualityInputs
 
@@ -26,25 +27,27 @@ __all__ = [
 
 
 @dataclass(frozen=True)
-class ForegroundParams:
+class ForegroundParams(Params):
     """How objects are told apart from the bin."""
 
-    background_threshold_m: float = 0.015
-    """A pixel is foreground if it is this much nearer than the empty bin (metres)."""
-    background_margin_px: int = 5
-    """The empty-bin depth is min-filtered over this radius (pixels) against small shifts."""
-    plane_distance_m: float = 0.008
-    """RANSAC inlier distance for the floor and wall planes (metres)."""
-    min_plane_fraction: float = 0.04
-    """Planes with fewer inliers than this fraction of measured points are not bin parts."""
-    wall_angle_deg: float = 50.0
-    """A plane tilted more than this from the floor is a wall candidate (degrees)."""
-    max_floor_fraction: float = 0.7
-    """If the 'floor' holds more than this fraction of points it is a layer of objects."""
-    erode_px: int = 2
-    """Erosion of the foreground (pixels): keeps cups off the rims of the mask."""
-    min_blob_px: int = 30
-    """Foreground blobs smaller than this are dropped (pixels)."""
+    background_threshold_m: float = param(
+        0.015, "a pixel is foreground if it is this much nearer than the empty bin (metres)",
+        lo=0.0, hi=1.0, unit="m")
+    background_margin_px: int = param(
+        5, "the empty-bin depth is min-filtered over this radius (pixels) against small shifts",
+        lo=0, hi=100, unit="px")
+    plane_distance_m: float = param(0.008, "RANSAC inlier distance for the floor and wall planes "
+                                           "(metres)", above=0.0, hi=1.0, unit="m")
+    min_plane_fraction: float = param(0.04, "planes with fewer inliers than this fraction of "
+                                            "measured points are not bin parts", lo=0.0, hi=1.0)
+    wall_angle_deg: float = param(50.0, "a plane tilted more than this from the floor is a wall "
+                                        "candidate (degrees)", lo=0.0, hi=90.0, unit="deg")
+    max_floor_fraction: float = param(0.7, "if the 'floor' holds more than this fraction of "
+                                           "points it is a layer of objects", lo=0.0, hi=1.0)
+    erode_px: int = param(2, "erosion of the foreground (pixels): keeps cups off the rims of the "
+                             "mask", lo=0, hi=100, unit="px")
+    min_blob_px: int = param(30, "foreground blobs smaller than this are dropped (pixels)",
+                             lo=0, hi=10**7, unit="px")
 
 
 def foreground_from_background(
@@ -189,6 +192,10 @@ class AnalyticQuality:
 
     params: ForegroundParams = ForegroundParams()
     name: str = "analytic"
+
+    def __post_init__(self) -> None:
+        """Refuse invalid foreground parameters before any scene is seen."""
+        self.params.validate()
 
     def predict(self, inputs: QualityInputs) -> np.ndarray:
         """Q (H, W) float32 in [0, 1]."""

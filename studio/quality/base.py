@@ -12,6 +12,7 @@ import numpy as np
 
 from ..errors import StudioError
 from ..geometry import Geometry
+from ..params.detect import QUALITY_SOURCES
 from ..preprocessing import Preprocessed
 from ..scene_io import Scene
 
@@ -47,7 +48,7 @@ class QualitySource(Protocol):
 
 def available_sources() -> tuple[str, ...]:
     """Names accepted by :func:`get_quality_source`."""
-    return ("auto", "network", "analytic")
+    return QUALITY_SOURCES
 
 
 def get_quality_source(

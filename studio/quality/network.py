@@ -37,10 +37,11 @@ import torch
 import torch.nn.functional as F
 
 from ..errors import StudioError
+from ..params.spec import Params, nested, param
 from .analytic import ForegroundParams, foreground_from_background
 from .base import QualityInputs
 from .inputs import INPUT_VERSION, network_input
-from .precision import autocast, resolve_precision
+from .precision import PRECISIONS, autocast, resolve_precision
 from .unet import QualityUNet, UNetConfig
 
 __all__ = [
@@ -173,25 +174,32 @@ def model_from_checkpoint(path: str | Path) -> tuple[QualityUNet, dict[str, Any]
 
 
 @dataclass(frozen=True)
-class InferenceParams:
+class InferenceParams(Params):
     """How a scene is resampled for the network."""
 
-    match_scale: bool = True
-    """Resample so that pixels per mm match the training data's (else run at the scene's size)."""
-    max_side_px: int = 1280
-    """Longest side of the working image (pixels)."""
-    min_side_px: int = 128
-    """Shortest side of the working image (pixels)."""
-    max_upscale: float = 2.0
-    """Largest enlargement of the scene image (factor)."""
-    background_gate: bool = True
-    """When the scene has ``background_depth.png`` (the empty bin), Q is 0 off the objects it
-    reveals (depth background subtraction, as the labels' mask M): the bin can then never be
-    graspable, whatever the network makes of an unfamiliar camera or bin. Beyond the paper."""
-    gate: ForegroundParams = ForegroundParams()
-    """Gate: the analytic Q's background subtraction (its threshold and margin)."""
-    precision: str = "auto"
-    """auto (bf16 autocast where the CPU has AMX / AVX512-BF16, or on CUDA), fp32 or bf16."""
+    match_scale: bool = param(True, "resample so that pixels per mm match the training data's "
+                                    "(else run at the scene's size)")
+    max_side_px: int = param(1280, "longest side of the working image (pixels)",
+                             lo=32, hi=8192, unit="px")
+    min_side_px: int = param(128, "shortest side of the working image (pixels)",
+                             lo=32, hi=8192, unit="px")
+    max_upscale: float = param(2.0, "largest enlargement of the scene image (factor)",
+                               lo=1.0, hi=16.0)
+    background_gate: bool = param(
+        True, "when the scene has background_depth.png (the empty bin), Q is 0 off the objects it "
+              "reveals (depth background subtraction, as the labels' mask M): the bin can then "
+              "never be graspable, whatever the network makes of an unfamiliar camera or bin. "
+              "Beyond the paper")
+    gate: ForegroundParams = nested(ForegroundParams(), "the gate: the analytic Q's background "
+                                                        "subtraction (its threshold and margin)")
+    precision: str = param("auto", "auto (bf16 autocast where the CPU has AMX / AVX512-BF16, or on "
+                                   "CUDA), fp32 or bf16", choices=PRECISIONS)
+
+    def check(self) -> None:
+        """The working image's bounds must leave room."""
+        if self.min_side_px > self.max_side_px:
+            raise StudioError("must not exceed max_side_px", field="min_side_px",
+                              expected=f"<= {self.max_side_px}", actual=self.min_side_px)
 
 
 def _pad32(x: torch.Tensor) -> tuple[torch.Tensor, tuple[int, int]]:
@@ -211,6 +219,7 @@ class NetworkQuality:
     def __init__(self, model: QualityUNet, meta: Mapping[str, Any] | None = None,
                  path: Path | None = None, params: InferenceParams = InferenceParams(),
                  device: str | torch.device | None = None) -> None:
+        params.validate()
         self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
         self.model = model.to(self.device, memory_format=torch.channels_last).eval()
         self.meta = dict(meta or {})

@@ -18,6 +18,7 @@ import cv2
 import numpy as np
 
 from ..errors import StudioError
+from ..params.stages import WorkspaceParams
 
 __all__ = ["Plane", "Box", "Workspace", "WorkspaceParams", "support_height"]
 
@@ -140,23 +141,6 @@ def support_height(plane: Plane, points_m: np.ndarray, normals: np.ndarray, vali
             return h
     corr = design(flat) @ coef
     return h - np.clip(corr, -band_m, band_m).reshape(h.shape)
-
-
-@dataclass(frozen=True)
-class WorkspaceParams:
-    """How the workspace restricts Q (metres)."""
-
-    support_margin_m: float = 0.006
-    """Points less than this above the support plane are on the support surface (Q = 0)."""
-    wall_margin_m: float = 0.01
-    """Points less than this inside a bin's walls count as the wall (Q = 0)."""
-
-    def validate(self) -> None:
-        """Raise StudioError on out-of-range values."""
-        for name in ("support_margin_m", "wall_margin_m"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v <= 0.2):
-                raise StudioError("out of range", field=name, expected="0..0.2 m", actual=v)
 
 
 @dataclass(frozen=True)

@@ -10,13 +10,11 @@ from ..errors import StudioError
 from ..scene_io import Scene
 from .estimate import estimate_workspace
 from .io import find_workspace_file, read_workspace
+from ..params.detect import WORKSPACE_MODES
 from .model import Workspace
 
 __all__ = ["WORKSPACE_MODES", "resolve_workspace"]
 
-#: auto = the scene's or cell's workspace.json, else none; estimate = that file, else the
-#: automatic estimate; file = a file is required; off = no workspace.
-WORKSPACE_MODES = ("auto", "file", "estimate", "off")
 
 
 def resolve_workspace(scene: Scene, points_m: np.ndarray, normals: np.ndarray,
