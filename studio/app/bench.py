@@ -24,10 +24,10 @@ import numpy as np
 
 from ..errors import StudioError
 from ..footprints import default_library_dir
+from ..params import WORKING_SIDE_PX
 
 __all__ = ["bench_dashboard"]
 
-DEFAULT_MAX_SIDE_PX = 640
 #: Radius offsets (mm) cycled through by the edits: every edit changes the value.
 RADIUS_STEPS_MM = (-1.0, 0.0, 1.0, 0.5, -0.5, 0.0)
 
@@ -52,7 +52,7 @@ def bench_dashboard(scene_paths: Sequence[str | os.PathLike[str]] | None = None,
 
     if edits < 1:
         raise StudioError("at least one edit is needed", field="--edits", actual=edits)
-    side = int(max_side_px or DEFAULT_MAX_SIDE_PX)
+    side = int(max_side_px or WORKING_SIDE_PX)
     with tempfile.TemporaryDirectory(prefix="studio-bench-") as tmp:
         scenes = _scenes(scene_paths, Path(tmp))
         config = AppConfig(tuple(scenes), default_library_dir(), Path(tmp) / "uploads",

@@ -12,6 +12,7 @@ from typing import Sequence, TextIO
 
 from ..errors import StudioError
 from ..footprints import default_library_dir
+from ..params import WORKING_SIDE_PX
 from ..scene_io import find_scenes
 from .state import AppConfig
 
@@ -95,7 +96,7 @@ def matching_threads(threads: int | None = None) -> int:
 
 
 def start_dashboard(scenes: Sequence[str | Path] = (), *, footprints: str | Path | None = None,
-                    host: str = "127.0.0.1", port: int = 8080, max_side_px: int = 640,
+                    host: str = "127.0.0.1", port: int = 8080, max_side_px: int = WORKING_SIDE_PX,
                     quality: str = "auto", upload_dir: str | Path | None = None,
                     threads: int | None = None, out: TextIO = sys.stdout):
     """Create the viser server and the app, start the worker; returns (server, app, url)."""

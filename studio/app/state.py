@@ -15,6 +15,7 @@ from pathlib import Path
 
 from ..errors import StudioError
 from ..footprints import Gripper
+from ..params import WORKING_SIDE_PX
 from ..pipeline import DetectParams
 from ..workspace import Workspace
 from .recompute import Outcome, Request
@@ -46,7 +47,7 @@ class AppConfig:
     """Footprint library folder: loaded at start, the editor saves here."""
     upload_dir: Path
     """Where uploaded scenes are extracted."""
-    max_side_px: int = 640
+    max_side_px: int = WORKING_SIDE_PX
     """Working resolution of the dashboard (longer image side, pixels)."""
     max_points: int = 300_000
     """Largest point cloud sent to the browser (points)."""

@@ -5,6 +5,9 @@ from __future__ import annotations
 import argparse
 import json
 
+from ..params import DetectParams, MatchParams
+from ._flags import add_param_flags
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``bench`` subcommand and its benchmarks."""
@@ -25,9 +28,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "fast_ms, reference_ms, max_abs_diff (of O_Q) and peak_rss_mb (fast path).")
     m.add_argument("--width", type=int, default=1280, help="image width in pixels (default 1280)")
     m.add_argument("--height", type=int, default=800, help="image height in pixels (default 800)")
-    m.add_argument("--px-per-mm", type=float, default=2.0,
-                   help="footprint scale, pixels per mm (default 2.0, as in the paper's cell)")
-    m.add_argument("--rotation-step", type=float, default=5.0, help="yaw step in degrees (default 5)")
+    # the paper's cell: 2 pixels per mm
+    add_param_flags(m, MatchParams, ("px_per_mm", "rotation_step_deg"), defaults={"px_per_mm": 2.0})
     m.add_argument("--repeats", type=int, default=7, help="timed runs of the fast path (default 7)")
     m.add_argument("--no-reference", action="store_true",
                    help="skip the (slow) reference run: timing and memory only")
@@ -96,8 +98,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--seed", type=int, default=0, help="random seed of the edits (default 0)")
     s.add_argument("--max-side", type=int, default=None,
                    help="working resolution, longer side in pixels (default 320)")
-    s.add_argument("--quality", choices=["auto", "network", "analytic"], default="analytic",
-                   help="grasp-quality source (default analytic)")
+    add_param_flags(s, DetectParams, ("quality",), defaults={"quality": "analytic"})
     s.add_argument("--json", action="store_true", help="print the figures as JSON on the last line")
     s.set_defaults(func=run_soak)
 
@@ -120,7 +121,7 @@ def run_matching(args: argparse.Namespace) -> int:
     """Execute ``studio bench matching``."""
     from ..benchmarks import bench_matching
 
-    res = bench_matching(args.width, args.height, args.px_per_mm, args.rotation_step,
+    res = bench_matching(args.width, args.height, args.px_per_mm, args.rotation_step_deg,
                          args.repeats, not args.no_reference, args.footprint)
     return _emit(res, args.json)
 

@@ -12,6 +12,14 @@ import json
 import sys
 from pathlib import Path
 
+from ..params import DetectParams
+from ._flags import add_param_flags, param_values
+
+#: DetectParams fields that are flags of ``studio detect`` (declared in studio.params).
+PARAM_FLAGS = ("top_k", "quality", "checkpoint", "px_per_mm", "rotation_step_deg", "edge_sigma",
+               "footprint_preference", "per_cup", "max_side_px", "workspace", "workspace_file",
+               "approach_mm", "collision_check")
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``detect`` subcommand."""
@@ -27,7 +35,6 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "folder of scenes or a quoted glob detect each in one process")
     p.add_argument("--footprints", metavar="PATH", default=None,
                    help="footprint folder or file (default: the shipped library in footprints/)")
-    p.add_argument("--top", type=int, default=20, help="number of grasps to return (default 20)")
     p.add_argument("--out", metavar="FILE|DIR", default=None,
                    help="write the grasp JSON here (default: print it to stdout); with several "
                         "scenes or --watch a folder: <scene>.json each plus summary.json")
@@ -41,34 +48,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="--watch: seconds a folder must stay unchanged without .done (default 2)")
     p.add_argument("--require-done", action="store_true",
                    help="--watch: only take folders that hold a .done file")
-    p.add_argument("--quality", choices=["auto", "network", "analytic"], default="auto",
-                   help="grasp-quality source: network if a checkpoint exists (auto), or force one")
-    p.add_argument("--checkpoint", metavar="PT", default=None,
-                   help="quality network checkpoint (default: the shipped one)")
-    p.add_argument("--px-per-mm", type=float, default=None,
-                   help="footprint scale override in pixels per mm (default: fx / median depth)")
-    p.add_argument("--rotation-step", type=float, default=5.0,
-                   help="yaw resolution of the footprint search in degrees (default 5)")
-    p.add_argument("--edge-sigma", type=float, default=0.15,
-                   help="F_Std at which the edge-wrapping penalty halves a score; 0 = off")
-    p.add_argument("--preference", type=float, default=0.1,
-                   help="footprint preference exponent: larger footprints win ties (default 0.1)")
-    p.add_argument("--per-cup", action="store_true",
-                   help="score a footprint by its worst cup (every cup must be on good surface)")
-    p.add_argument("--max-side", type=int, default=None,
-                   help="resample the scene so that its longer side is at most this many pixels")
-    p.add_argument("--workspace", choices=["auto", "estimate", "file", "off"], default="auto",
-                   help="workspace (support plane, bin or region; Q = 0 outside it and on the "
-                        "support): auto = workspace.json beside the scene or in its folder if "
-                        "present; estimate = that file, else estimated from the cloud; file = "
-                        "the file is required; off = none (default auto)")
-    p.add_argument("--workspace-file", metavar="JSON", default=None,
-                   help="workspace.json to use instead of the scene's own")
-    p.add_argument("--approach-mm", type=float, default=100.0,
-                   help="pre-grasp distance: the gripper is checked along this straight approach "
-                        "and each grasp's pre_grasp pose is this far back (default 100 mm)")
-    p.add_argument("--no-collision", action="store_true",
-                   help="skip the collision check of the gripper body, cups and approach")
+    add_param_flags(p, DetectParams, PARAM_FLAGS,
+                    metavars={"checkpoint": "PT", "workspace_file": "JSON"})
     # -- robot frame outputs (studio.frames) --
     p.add_argument("--camera-pose", metavar="FILE", default=None,
                    help="T_base_camera (4x4 matrix, or {\"xyz\", \"quaternion_xyzw\"}; metres) as "
@@ -91,7 +72,7 @@ def detect_one(args: argparse.Namespace):
 
     from ..footprints import load_library
     from ..overlay import base_image, draw_grasps
-    from ..pipeline import DetectParams, detect
+    from ..pipeline import detect
     from ..scene_io import load_scene
 
     from ..frames import load_pose_file
@@ -99,13 +80,7 @@ def detect_one(args: argparse.Namespace):
     pose = load_pose_file(args.camera_pose) if args.camera_pose else None
     scene = load_scene(args.scene)
     grippers = load_library(args.footprints)
-    params = DetectParams(
-        quality=args.quality, checkpoint=args.checkpoint, px_per_mm=args.px_per_mm,
-        rotation_step_deg=args.rotation_step, edge_sigma=args.edge_sigma,
-        footprint_preference=args.preference, per_cup=args.per_cup, max_side_px=args.max_side,
-        workspace=args.workspace, workspace_file=args.workspace_file,
-    ).replace(top_k=args.top, approach_mm=args.approach_mm,
-              collision_check=not args.no_collision, T_base_camera=pose)
+    params = DetectParams().replace(**param_values(args, PARAM_FLAGS), T_base_camera=pose)
     det = detect(scene, grippers, params)
     text = json.dumps(det.to_json(), indent=2)
     if args.out:

@@ -7,6 +7,13 @@ import json
 import sys
 from pathlib import Path
 
+from ..params import DetectParams
+from ._flags import add_param_flags, param_values
+
+#: DetectParams fields that are flags of ``studio eval`` (the quality source is that of 'ours'
+#: and of the baselines built on it; the workspace that of each scene).
+PARAM_FLAGS = ("quality", "checkpoint", "top_k", "max_side_px", "workspace")
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``eval`` subcommand."""
@@ -28,21 +35,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("scenes", nargs="+", help="scene folders or folders of scene folders")
     p.add_argument("--methods", default=",".join(METHODS),
                    help=f"comma-separated methods (default: all: {','.join(METHODS)})")
-    p.add_argument("--quality", choices=["auto", "network", "analytic"], default="auto",
-                   help="quality source of 'ours' and the baselines built on it (default auto)")
-    p.add_argument("--checkpoint", default=None, help="quality network checkpoint")
+    add_param_flags(p, DetectParams, PARAM_FLAGS, metavars={"checkpoint": "PT"})
     p.add_argument("--footprints", default=None, help="gripper library (default footprints/)")
-    p.add_argument("--top", type=int, default=20, help="grasps per scene (default 20)")
-    p.add_argument("--max-side", type=int, default=None,
-                   help="resample scenes so that the longer side is at most this (pixels)")
     p.add_argument("--collision", choices=["on", "off", "both"], default="both",
                    help="run the methods with the collision check on, off or both (rows "
                    "'METHOD' and 'METHOD, no check'; default both)")
     p.add_argument("--no-gt-collision", action="store_true",
                    help="skip the Collide %% column (the swept gripper against the exact meshes "
                    "of synthetic scenes, regenerated from scene.json)")
-    p.add_argument("--workspace", choices=["auto", "estimate", "file", "off"], default="auto",
-                   help="workspace of each scene, as in `studio detect` (default auto)")
     p.add_argument("--no-background", action="store_true",
                    help="ignore the scenes' background_depth.png (the analytic Q then uses the "
                    "workspace or plane fits for its foreground)")
@@ -58,13 +58,10 @@ def run(args: argparse.Namespace) -> int:
 
     from ..evaluation import aggregate, bar_chart, evaluate, markdown_report, results_to_json
     from ..footprints import load_library
-    from ..pipeline import DetectParams
     from ..quality import get_quality_source
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    params = DetectParams(quality=args.quality, checkpoint=args.checkpoint,
-                          max_side_px=args.max_side,
-                          workspace=args.workspace).replace(top_k=args.top)
+    params = DetectParams().replace(**param_values(args, PARAM_FLAGS))
     modes = {"on": (True,), "off": (False,), "both": (True, False)}[args.collision]
     params.validate()  # before the progress bar: an error is then one clean line
     _, msg = get_quality_source(args.quality, args.checkpoint)
@@ -86,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
     table = aggregate(results)
     n_scenes = len({(r.scene, r.category) for r in results})
     report = markdown_report(table, title="Grasp evaluation", notes=[
-        f"{n_scenes} scenes, top {args.top} grasps per scene, {msg}, workspace {args.workspace}"
+        f"{n_scenes} scenes, top {args.top_k} grasps per scene, {msg}, workspace {args.workspace}"
         + (", background images ignored" if args.no_background else "") + ".",
         "Quality: mean GT quality of feasible grasps; Success: % feasible; Objects: % of "
         "graspable objects (<= 20 per scene) with a feasible grasp; Multi: feasible grasps per "

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import argparse
 
+from ..params import WORKING_SIDE_PX, DetectParams
+from ._flags import add_param_flags
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``serve`` subcommand."""
@@ -23,10 +26,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="interface to listen on (default 127.0.0.1: this machine only)")
     p.add_argument("--port", type=int, default=8080,
                    help="port (default 8080; the next free one is used if it is taken)")
-    p.add_argument("--max-side", type=int, default=640,
-                   help="working resolution: longer image side in pixels (default 640)")
-    p.add_argument("--quality", choices=["auto", "network", "analytic"], default="auto",
-                   help="initial grasp-quality source (default auto)")
+    # the working resolution (longer image side) and the initial quality source
+    add_param_flags(p, DetectParams, ("max_side_px", "quality"),
+                    defaults={"max_side_px": WORKING_SIDE_PX})
     p.add_argument("--upload-dir", metavar="DIR", default=None,
                    help="where uploaded scenes are extracted (default: a new temporary folder)")
     p.add_argument("--threads", type=int, default=None,
@@ -43,5 +45,5 @@ def run(args: argparse.Namespace) -> int:
     set_long_running()  # without the native kernel: torch.compile pays off here
     return serve(args.scenes or default_scenes(), footprints=args.footprints, host=args.host,
                  port=args.port,
-                 max_side_px=args.max_side, quality=args.quality, upload_dir=args.upload_dir,
+                 max_side_px=args.max_side_px, quality=args.quality, upload_dir=args.upload_dir,
                  threads=args.threads)
