@@ -340,3 +340,19 @@ def _match_native(q, n, fps, p):
 
     with backend_override("native"):
         return match_footprints(q, n, fps, p).o_q
+
+
+def test_native_kernel_refuses_buffers_it_would_overrun():
+    """The raw-pointer kernel checks its buffers with real errors (not asserts, which -O drops)."""
+    from studio.matching.native import native_available, native_update
+
+    if not native_available():
+        pytest.skip("native kernel not built here")
+    best, arg = np.zeros((8, 8), np.float32), np.zeros((8, 8), np.int32)
+    ok = np.zeros((4, 10, 10), np.float32)
+    args = ([0, 1], [1.0], [1.0], [1.0], [0], 0.0, False)
+    native_update(best, arg, [(ok, 1, 1)], *args)  # a window inside the map: fine
+    with pytest.raises(ValueError, match="best / arg"):
+        native_update(best.astype(np.float64), arg, [(ok, 1, 1)], *args)
+    with pytest.raises(ValueError, match="cover the output window"):
+        native_update(best, arg, [(ok, 3, 0)], *args)  # rows 3..11 of a 10-row map

@@ -205,13 +205,17 @@ def native_update(best: np.ndarray, arg: np.ndarray, cups: Sequence[tuple[np.nda
     if not native_available():
         raise RuntimeError("native matching kernel unavailable")
     h, w = best.shape
-    assert best.dtype == np.float32 and arg.dtype == np.int32
-    assert best.flags.c_contiguous and arg.flags.c_contiguous
+    # the C kernel writes through raw pointers: checked always (asserts vanish under python -O)
+    if not (best.dtype == np.float32 and arg.dtype == np.int32 and arg.shape == best.shape
+            and best.flags.c_contiguous and arg.flags.c_contiguous):
+        raise ValueError("best / arg must be C-contiguous float32 / int32 maps of one shape")
     ptr = np.empty(len(cups), np.uint64)
     strides = set()
     for i, (m, r, c) in enumerate(cups):
-        assert m.dtype == np.float32 and m.flags.c_contiguous and m.shape[0] == 4
-        assert 0 <= r and r + h <= m.shape[1] and 0 <= c and c + w <= m.shape[2]
+        if not (m.dtype == np.float32 and m.flags.c_contiguous and m.ndim == 3 and m.shape[0] == 4
+                and 0 <= r and r + h <= m.shape[1] and 0 <= c and c + w <= m.shape[2]):
+            raise ValueError(f"correlation map {i} must be C-contiguous float32 (4, Hp, Wp) and "
+                             "cover the output window")
         ptr[i] = m.ctypes.data + 4 * (r * m.shape[2] + c)
         strides.add((m.shape[1] * m.shape[2], m.shape[2]))
     if len(strides) != 1:
