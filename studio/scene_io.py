@@ -8,7 +8,6 @@ A scene folder holds ``scene.json`` and ``depth.png`` (uint16, metres = value * 
 from __future__ import annotations
 
 import json
-import math
 import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -19,6 +18,7 @@ import numpy as np
 
 from .errors import StudioError
 from .fileio import atomic_write_bytes, read_json_object
+from .params.spec import is_finite
 
 __all__ = [
     "Intrinsics",
@@ -166,7 +166,7 @@ def _finite_number(data: dict[str, Any], key: str, path: Path, prefix: str = "")
     value = data[key]
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise StudioError("must be a number", file=path, field=name, actual=value)
-    if not math.isfinite(value):
+    if not is_finite(value):
         raise StudioError("must be finite", file=path, field=name, actual=value)
     return float(value)
 
@@ -364,7 +364,7 @@ def validate_scene(scene: Scene) -> Scene:
     for key in ("fx", "fy", "cx", "cy"):
         value = getattr(intr, key)
         if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) \
-                or not math.isfinite(value):
+                or not is_finite(value):
             raise StudioError("must be a finite number", file=meta, field=f"intrinsics.{key}",
                               actual=value)
     _check_focal(intr.fx, intr.fy, meta)

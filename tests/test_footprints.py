@@ -376,3 +376,24 @@ def test_footprints_package_keeps_every_public_name():
         for name in mod.__all__:
             assert getattr(fp, name) is getattr(mod, name), name
         assert len(Path(mod.__file__).read_text().splitlines()) <= 500
+
+
+def test_numbers_beyond_the_float_range_are_studio_errors(tmp_path):
+    """A 400-digit integer in a footprint file (YAML reads it as an int) used to raise a bare
+    OverflowError from math.isfinite; so did one passed to Cup or gripper_from_image."""
+    big = 10**400
+    with pytest.raises(StudioError, match=r"cups\[0\]\.x: must be finite"):
+        parse_gripper(with_(cups=[{"id": "a", "x": big, "y": 0, "radius": 10}],
+                            activation_groups=None))
+    with pytest.raises(StudioError, match="x_mm"):
+        Cup("a", big, 0.0, radius_mm=1.0)
+    png = tmp_path / "fp.png"
+    img = np.zeros((21, 21), np.uint8)
+    img[5:16, 5:16] = 255
+    cv2.imwrite(str(png), img)
+    for kw, fld in ((dict(mm_per_px=big), "mm_per_px"), (dict(mm_per_px=1.0, symmetry_deg=720),
+                                                         "symmetry_deg"),
+                    (dict(mm_per_px=1.0, symmetry_deg=float("nan")), "symmetry_deg")):
+        with pytest.raises(StudioError, match=fld):
+            gripper_from_image(png, **kw)
+    assert gripper_from_image(png, 1.0).cups[0].area_mm2 == pytest.approx(121.0)

@@ -22,7 +22,7 @@ SETTINGS = settings(max_examples=int(__import__("os").environ.get("STUDIO_FUZZ_E
                     suppress_health_check=[HealthCheck.function_scoped_fixture,
                                            HealthCheck.too_slow])
 
-json_scalars = st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6),
+json_scalars = st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6), st.just(10**400),
                          st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=12))
 json_values = st.recursive(json_scalars, lambda c: st.one_of(st.lists(c, max_size=4),
                                                              st.dictionaries(st.text(max_size=8), c, max_size=4)),
@@ -52,7 +52,8 @@ def test_scene_json_fields_never_crash(tmp_path_factory, key, value):
 @SETTINGS
 @given(intr=st.dictionaries(st.sampled_from(["fx", "fy", "cx", "cy", "k1"]),
                             st.one_of(st.floats(allow_nan=True, allow_infinity=True),
-                                      st.integers(-10**9, 10**9), st.text(max_size=3)), max_size=5))
+                                      st.integers(-10**9, 10**9), st.just(-10**400),
+                                      st.text(max_size=3)), max_size=5))
 def test_intrinsics_never_crash(tmp_path_factory, intr):
     d = _base_scene(tmp_path_factory.mktemp("s"))
     meta = json.loads((d / "scene.json").read_text())

@@ -30,7 +30,7 @@ IDS = [f"{cls.__name__}.{'.'.join(path)}" for cls, path, _ in LEAVES]
 
 #: Anything a caller might pass: NaN, +-inf, huge and tiny numbers, bools, text, None.
 ANY_VALUE = st.one_of(
-    st.floats(allow_nan=True, allow_infinity=True), st.integers(-10**12, 10**12), st.booleans(),
+    st.floats(allow_nan=True, allow_infinity=True), st.integers(), st.just(10**400), st.booleans(),
     st.none(), st.text(max_size=8), st.sampled_from(["auto", "network", "analytic", "off"]),
 )
 

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import StudioError
+from ..params.spec import is_finite
 
 __all__ = ["Cup", "Body", "Gripper", "Footprint", "CUP_SHAPES", "NAME_RE", "UNITS_TO_MM",
            "MAX_REACH_MM", "MAX_KERNEL_PX", "MIN_CUP_MM", "MIN_MM_PER_PX", "MAX_CUPS",
@@ -64,7 +65,7 @@ class Cup:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)):
                 raise StudioError("must be a number", field=f"{fld}.{name}", actual=v)
-            if not math.isfinite(v) or (name in sizes and v <= 0):
+            if not is_finite(v) or (name in sizes and v <= 0):
                 raise StudioError("must be finite" + (" and positive" if name in sizes else ""),
                                   field=f"{fld}.{name}", actual=v)
         if self.shape == "mask" and not (isinstance(self.mask, np.ndarray) and self.mask.ndim == 2

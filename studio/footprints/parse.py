@@ -17,6 +17,7 @@ import cv2
 import numpy as np
 
 from ..errors import StudioError
+from ..params.spec import is_finite
 from ..scene_io import read_png
 from .model import (MAX_CUPS, MAX_KERNEL_PX, MAX_REACH_MM, MIN_CUP_MM, MIN_MM_PER_PX, NAME_RE,
                     UNITS_TO_MM, Body, Cup, Gripper, cups_overlap, sanitize_name)
@@ -28,7 +29,7 @@ def _num(value: Any, src: Path | None, fld: str, *, positive: bool = False) -> f
     """A finite number (optionally > 0), else StudioError naming the field."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise StudioError("must be a number", file=src, field=fld, actual=value)
-    if not math.isfinite(value):
+    if not is_finite(value):
         raise StudioError("must be finite", file=src, field=fld, actual=value)
     if positive and value <= 0:
         raise StudioError("must be positive", file=src, field=fld, expected="> 0", actual=value)
@@ -260,10 +261,14 @@ def gripper_from_image(
 ) -> Gripper:
     """A gripper from a footprint PNG (white = contact) at ``mm_per_px``; one cup per blob."""
     p = Path(path)
-    cups = _cups_from_mask(_read_mask_png(p), float(mm_per_px), p)
+    scale = _num(mm_per_px, p, "mm_per_px", positive=True)
+    sym = _num(symmetry_deg, p, "symmetry_deg", positive=True)
+    if sym > 360:
+        raise StudioError("must be in (0, 360]", file=p, field="symmetry_deg", actual=sym)
+    cups = _cups_from_mask(_read_mask_png(p), scale, p)
     _validate_cups(cups, p)
     gname = name or sanitize_name(p.stem)
     if not NAME_RE.match(gname):
         raise StudioError("invalid gripper name", file=p, field="name", actual=gname)
     groups = (("all", tuple(c.id for c in cups)),)
-    return Gripper(gname, tuple(cups), groups, float(symmetry_deg), None, "", None, p.name)
+    return Gripper(gname, tuple(cups), groups, sym, None, "", None, p.name)

@@ -21,7 +21,7 @@ from typing import Any
 from ..errors import StudioError
 
 __all__ = ["Spec", "param", "nested", "Params", "spec_of", "field_types", "check_field",
-           "leaf_fields", "find_field", "replace_path"]
+           "leaf_fields", "find_field", "replace_path", "is_finite"]
 
 
 @dataclass(frozen=True)
@@ -101,6 +101,15 @@ def _is_number(value: Any, kind: type) -> bool:
     return isinstance(value, numbers.Integral if kind is int else numbers.Real)
 
 
+def is_finite(value: Any, kind: type = float) -> bool:
+    """True for a number that is finite as a float (an int beyond the float range is not, unless
+    ``kind`` is int); ``math.isfinite`` raises OverflowError on such an int instead."""
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return kind is int
+
+
 def check_field(name: str, value: Any, kind: type, optional: bool, spec: Spec | None) -> None:
     """Raise StudioError unless ``value`` has the field's type and lies in its range/choices."""
     if value is None:
@@ -114,7 +123,7 @@ def check_field(name: str, value: Any, kind: type, optional: bool, spec: Spec | 
         if not _is_number(value, kind):
             raise StudioError("must be a whole number" if kind is int else "must be a number",
                               field=name, actual=value)
-        if not math.isfinite(value):
+        if not is_finite(value, kind):
             raise StudioError("must be finite", field=name, actual=value)
     elif kind is str and not isinstance(value, str):
         raise StudioError("must be text", field=name, actual=value)
