@@ -7,6 +7,12 @@ import json
 import sys
 from pathlib import Path
 
+from ..params.labels import LabelParams
+from ._flags import add_param_flags, param_values
+
+#: LabelParams fields that are flags of ``studio label``.
+PARAM_FLAGS = ("w_std", "w_dist", "graspable_l_std")
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     """Add the ``label`` subcommand."""
@@ -23,10 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("out", help="output folder (one sub-folder per scene)")
     p.add_argument("--size", metavar="WxH", default=None,
                    help="resample scenes to this size first (as training does)")
-    p.add_argument("--w-std", type=float, default=0.5, help="weight of L_Std (default 0.5)")
-    p.add_argument("--w-dist", type=float, default=0.5, help="weight of L_Dist (default 0.5)")
-    p.add_argument("--graspable", type=float, default=0.5,
-                   help="L_Std at or above which surface is clustered (default 0.5)")
+    add_param_flags(p, LabelParams, PARAM_FLAGS)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -56,12 +59,12 @@ def run(args: argparse.Namespace) -> int:
     from ..errors import StudioError
     from ..geometry import compute_geometry
     from ..preprocessing import preprocess_depth
-    from ..quality.labels import LabelParams, make_labels
+    from ..quality.labels import make_labels
     from ..quality.preview import label_preview
     from ..fileio import atomic_write_bytes
     from ..scene_io import find_scenes, load_scene
 
-    params = LabelParams(w_std=args.w_std, w_dist=args.w_dist, graspable_l_std=args.graspable)
+    params = LabelParams(**param_values(args, PARAM_FLAGS))
     params.validate()
     size = parse_size(args.size)
     paths = find_scenes(args.scenes)
