@@ -71,7 +71,7 @@ class Cup:
         if self.shape == "mask" and not (isinstance(self.mask, np.ndarray) and self.mask.ndim == 2
                                          and self.mask.size and self.mask.dtype == bool):
             raise StudioError("an image cup needs a non-empty 2-D bool mask", field=f"{fld}.mask",
-                              actual=None if self.mask is None else getattr(self.mask, "shape", self.mask))
+                              actual=getattr(self.mask, "shape", self.mask))
 
     @property
     def image_mask(self) -> np.ndarray:

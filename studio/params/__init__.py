@@ -2,8 +2,8 @@
 
 :mod:`.spec` holds the declaration and its checks (:class:`Params.validate`), :mod:`.stages`
 the parameters of each detection stage, :mod:`.detect` :class:`DetectParams` (all of them, as
-:func:`studio.detect` takes them), :mod:`.labels` those of the training labels. The CLI derives its flags from these declarations. Pure
-Python: nothing heavy is imported.
+:func:`studio.detect` takes them), :mod:`.labels` those of the training labels. The CLI
+derives its flags from these declarations. Pure Python: nothing heavy is imported.
 """
 
 from __future__ import annotations
