@@ -350,3 +350,50 @@ def test_non_text_yaml_key_is_a_clear_error(tmp_path):
     p.write_text("1:\n")
     with pytest.raises(StudioError, match=r"int-key\.yaml: 1: unknown key"):
         load_gripper(p)
+
+
+@pytest.mark.parametrize("kw, fld", [
+    (dict(shape="hexagon"), "shape"), (dict(radius_mm=float("nan")), "radius_mm"),
+    (dict(radius_mm=0.0), "radius_mm"), (dict(x_mm=float("inf"), radius_mm=5.0), "x_mm"),
+    (dict(shape="rect", width_mm=5.0), "height_mm"), (dict(shape="mask", mm_per_px=0.5), "mask"),
+    (dict(radius_mm="5"), "radius_mm"),
+])
+def test_a_cup_is_validated_when_built(kw, fld):
+    """A cup built in code with a bad shape or size is a StudioError naming the field, never an
+    AssertionError later (``Cup('a', 0, 0, 'hexagon').area_mm2`` used to be one)."""
+    args = dict(id="a", x_mm=0.0, y_mm=0.0, shape="circle")
+    args.update(kw)
+    with pytest.raises(StudioError, match=fld):
+        Cup(**args)
+
+
+def test_footprints_package_keeps_every_public_name():
+    """``studio.footprints`` is a package (model, parse, io, raster) that re-exports them all."""
+    import studio.footprints as fp
+    from studio.footprints import io, model, parse, raster
+
+    for mod in (model, parse, io, raster):
+        for name in mod.__all__:
+            assert getattr(fp, name) is getattr(mod, name), name
+        assert len(Path(mod.__file__).read_text().splitlines()) <= 500
+
+
+def test_numbers_beyond_the_float_range_are_studio_errors(tmp_path):
+    """A 400-digit integer in a footprint file (YAML reads it as an int) used to raise a bare
+    OverflowError from math.isfinite; so did one passed to Cup or gripper_from_image."""
+    big = 10**400
+    with pytest.raises(StudioError, match=r"cups\[0\]\.x: must be finite"):
+        parse_gripper(with_(cups=[{"id": "a", "x": big, "y": 0, "radius": 10}],
+                            activation_groups=None))
+    with pytest.raises(StudioError, match="x_mm"):
+        Cup("a", big, 0.0, radius_mm=1.0)
+    png = tmp_path / "fp.png"
+    img = np.zeros((21, 21), np.uint8)
+    img[5:16, 5:16] = 255
+    cv2.imwrite(str(png), img)
+    for kw, fld in ((dict(mm_per_px=big), "mm_per_px"), (dict(mm_per_px=1.0, symmetry_deg=720),
+                                                         "symmetry_deg"),
+                    (dict(mm_per_px=1.0, symmetry_deg=float("nan")), "symmetry_deg")):
+        with pytest.raises(StudioError, match=fld):
+            gripper_from_image(png, **kw)
+    assert gripper_from_image(png, 1.0).cups[0].area_mm2 == pytest.approx(121.0)

@@ -18,6 +18,7 @@ import cv2
 import numpy as np
 
 from ..errors import StudioError
+from ..params.stages import WorkspaceParams
 
 __all__ = ["Plane", "Box", "Workspace", "WorkspaceParams", "support_height", "support_surface",
            "smooth_normals", "pixels_per_mm", "drop_narrow",
@@ -218,56 +219,6 @@ def support_surface(plane: Plane, points_m: np.ndarray, normals: np.ndarray, val
             return h, 0.0
     corr = design(flat) @ coef
     return h - np.clip(corr, -band_m, band_m).reshape(h.shape), sigma
-
-
-@dataclass(frozen=True)
-class WorkspaceParams:
-    """How the workspace restricts Q (metres)."""
-
-    support_margin_m: float = 0.006
-    """Points less than this above the support plane are on the support surface (Q = 0)."""
-    wall_margin_m: float = 0.01
-    """Points less than this inside a bin's walls count as the wall (Q = 0)."""
-    max_tilt_deg: float = 65.0
-    """Surfaces tilted more than this from the support plane (bin walls, the sides of objects)
-    are not graspable: Q = 0 there. 90 keeps every surface."""
-    min_width_mm: float = 12.0
-    """Parts of the workspace narrower than this are dropped (bin rims, wall tops, thin
-    dividers): no suction cup seals on them. 0 keeps them."""
-    rim_width_mm: float = 30.0
-    """Long thin parts (at most this wide and ``rim_length_mm`` long) are bin rims, wall tops or
-    dividers, not objects: Q = 0 there. 0 keeps them."""
-    rim_length_mm: float = 200.0
-    support_noise_factor: float = 2.5
-    """The support surface also reaches this many times its measured noise (robust standard
-    deviation of its points) above it, so a noisy camera's floor does not read as objects."""
-
-    def validate(self) -> None:
-        """Raise StudioError on out-of-range values."""
-        for name in ("support_margin_m", "wall_margin_m"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v <= 0.2):
-                raise StudioError("out of range", field=name, expected="0..0.2 m", actual=v)
-        v = self.max_tilt_deg
-        if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 < v <= 90):
-            raise StudioError("out of range", field="max_tilt_deg", expected="0 < deg <= 90",
-                              actual=v)
-        v = self.min_width_mm
-        if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v <= 200):
-            raise StudioError("out of range", field="min_width_mm", expected="0..200 mm",
-                              actual=v)
-        for name, hi in (("rim_width_mm", 500), ("rim_length_mm", 5000)):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v <= hi):
-                raise StudioError("out of range", field=name, expected=f"0..{hi} mm", actual=v)
-        v = self.support_noise_factor
-        if not (isinstance(v, (int, float)) and math.isfinite(v) and 0 <= v <= 10):
-            raise StudioError("out of range", field="support_noise_factor", expected="0..10",
-                              actual=v)
-
-    def support_margin(self, noise_m: float) -> float:
-        """Height (m) below which a point is on the support surface, given its noise (m)."""
-        return max(self.support_margin_m, self.support_noise_factor * noise_m)
 
 
 @dataclass(frozen=True)
