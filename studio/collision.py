@@ -122,7 +122,12 @@ def _shape_cached(footprint: Footprint, approach_mm: float, step_mm: float,
         if on:
             contact.append([cup.x_mm, cup.y_mm, r + 1.0])
     body = footprint.gripper.body
-    if body is not None:
+    if body is not None and body.columns is not None:  # a mesh: one swept box per column
+        for x0, x1, y0, y1, zlo, zhi in body.columns:
+            z0, z1 = zlo - CUP_HEIGHT_MM - D, zhi - CUP_HEIGHT_MM
+            boxes.append([0.5 * (x0 + x1), 0.5 * (y0 + y1), 0.5 * (z0 + z1), 0.5 * (x1 - x0),
+                          0.5 * (y1 - y0), 0.5 * (z1 - z0)])
+    elif body is not None:
         z1 = -CUP_HEIGHT_MM
         z0 = -(CUP_HEIGHT_MM + body.height_mm + D)
         boxes.append([0.0, 0.0, 0.5 * (z0 + z1), 0.5 * body.length_mm, 0.5 * body.width_mm,

@@ -131,6 +131,9 @@ def gripper_to_dict(g: Gripper) -> dict[str, Any]:
     if g.body is not None:
         d["body"] = {"length": _clean(g.body.length_mm), "width": _clean(g.body.width_mm),
                      "height": _clean(g.body.height_mm)}
+        if g.body.mesh_file is not None:
+            d["body"]["mesh"] = g.body.mesh_file
+            d["body"]["mesh_units"] = g.body.mesh_units
     if g.image_file is not None:
         d["image"] = {"file": g.image_file, "mm_per_px": _clean(g.cups[0].mm_per_px)}
     else:

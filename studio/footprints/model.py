@@ -116,11 +116,20 @@ class Cup:
 
 @dataclass(frozen=True)
 class Body:
-    """Optional gripper housing, a box above the cups (mm): for drawing and collision."""
+    """Optional gripper housing above the cups (mm): a box for drawing and collision, or a mesh
+    file whose columns (:func:`studio.footprints.body_mesh.body_columns`) the collision check
+    uses instead of the box."""
 
     length_mm: float
     width_mm: float
     height_mm: float
+    mesh_file: str | None = None
+    """The mesh path as written in the footprint file (relative to it), if any."""
+    mesh_units: str = "mm"
+    """Length unit of the mesh file's coordinates."""
+    columns: tuple[tuple[float, ...], ...] | None = None
+    """The mesh as columns (x0, x1, y0, y1, z_min, z_max; mm, flange frame, z towards the
+    surface), if a mesh is given."""
 
 
 @dataclass(frozen=True, eq=False)

@@ -140,6 +140,40 @@ def _parse_groups(d: Any, cups: list[Cup], src: Path | None) -> tuple[tuple[str,
     return tuple(out)
 
 
+def _parse_body(b: dict, scale: float, units: str, src: Path | None) -> Body:
+    """The ``body`` entry: a box (length, width, height), a mesh file, or both (the box is then
+    only drawn); a mesh's box defaults to its bounds. The mesh is in ``mesh_units`` (default:
+    the file's units)."""
+    columns, mesh_file = None, None
+    mesh_units = b.get("mesh_units", units)
+    if not isinstance(mesh_units, str) or mesh_units not in UNITS_TO_MM:
+        raise StudioError("unknown units", file=src, field="body.mesh_units",
+                          expected=f"one of {sorted(UNITS_TO_MM)}", actual=mesh_units)
+    if b.get("mesh") is not None:
+        mesh_file = b["mesh"]
+        if not isinstance(mesh_file, str) or not mesh_file.strip():
+            raise StudioError("must be a mesh file path (STL, OBJ, PLY)", file=src,
+                              field="body.mesh", actual=mesh_file)
+        from .body_mesh import body_columns
+
+        path = Path(mesh_file)
+        if not path.is_absolute() and src is not None:
+            path = src.parent / path
+        columns = body_columns(path, UNITS_TO_MM[mesh_units], src)
+    given = [k for k in ("length", "width", "height") if k in b]
+    if columns is not None and not given:
+        c = np.asarray(columns)
+        dims = [float(c[:, 1].max() - c[:, 0].min()), float(c[:, 3].max() - c[:, 2].min()),
+                float(-c[:, 4].min())]
+        return Body(*(max(d, 1e-3) for d in dims), mesh_file, mesh_units, columns)
+    dims = []
+    for k in ("length", "width", "height"):
+        if k not in b:
+            raise StudioError("missing required key", file=src, field=f"body.{k}")
+        dims.append(_num(b[k], src, f"body.{k}", positive=True) * scale)
+    return Body(*dims, mesh_file, mesh_units, columns)
+
+
 def parse_gripper(data: Any, source: str | os.PathLike[str] | None = None) -> Gripper:
     """Validate a gripper mapping (the parsed YAML) and build a Gripper; lengths end up in mm."""
     src = Path(source) if source is not None else None
@@ -164,14 +198,10 @@ def parse_gripper(data: Any, source: str | os.PathLike[str] | None = None) -> Gr
     if data.get("body") is not None:
         b = data["body"]
         if not isinstance(b, dict):
-            raise StudioError("must be {length, width, height}", file=src, field="body", actual=b)
-        _check_keys(b, {"length", "width", "height"}, src, "body")
-        dims = []
-        for k in ("length", "width", "height"):
-            if k not in b:
-                raise StudioError("missing required key", file=src, field=f"body.{k}")
-            dims.append(_num(b[k], src, f"body.{k}", positive=True) * scale)
-        body = Body(*dims)
+            raise StudioError("must be {length, width, height} and/or {mesh}", file=src,
+                              field="body", actual=b)
+        _check_keys(b, {"length", "width", "height", "mesh", "mesh_units"}, src, "body")
+        body = _parse_body(b, scale, units, src)
     description = data.get("description", "")
     if not isinstance(description, (str, int, float)) or isinstance(description, bool):
         raise StudioError("must be text", file=src, field="description",
