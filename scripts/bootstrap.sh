@@ -24,7 +24,7 @@ extras=""
 [ $want_test = 1 ] && extras="[test]"
 echo "bootstrap: installing suction-studio$extras (editable)"
 pip install -q -e ".$extras" 2>&1 | grep -v "^WARNING: Location" || true
-.venv/bin/python -c "import torch, viser, open3d, cv2, trimesh, studio" || {
+.venv/bin/python -c "import torch, viser, open3d, cv2, trimesh, rosbags, studio" || {
   echo "bootstrap: import check failed" >&2; exit 1; }
 if [ $want_test = 1 ] && [ ! -x /usr/bin/chromium ]; then
   if [ "$(id -u)" = 0 ]; then

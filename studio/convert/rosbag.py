@@ -1,0 +1,410 @@
+"""ROS 1 bags, ROS 2 bags (sqlite3 or MCAP) and bare .mcap/.db3 files -> scene folders, through
+the pure-Python ``rosbags`` library (no ROS install).
+
+The depth topic (sensor_msgs/Image or CompressedImage), its CameraInfo and an optional colour
+topic are chosen by the user or found: the single depth-encoded image topic, the CameraInfo
+beside it (same frame_id, else same namespace, else the only one), a colour topic of the same
+size (same frame_id first). CameraInfo may arrive before or after the images: the one nearest
+in time to each depth frame is used. Colour is paired with depth by the nearest timestamp
+(header stamps, else the bag's receive times) within ``sync_tol_s``.
+"""
+
+from __future__ import annotations
+
+import bisect
+import os
+import tempfile
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterator
+
+from ..errors import StudioError
+from ..scene_io import Scene
+from . import ros_images as ri
+from .common import ConvertOptions, SceneSource, check_depth, select_frames
+
+__all__ = ["is_bag", "open_bag_source", "list_topics", "IMAGE", "COMPRESSED", "INFO"]
+
+IMAGE = "sensor_msgs/msg/Image"
+COMPRESSED = "sensor_msgs/msg/CompressedImage"
+INFO = "sensor_msgs/msg/CameraInfo"
+_MAGIC = {b"#ROSBAG V2.0": ".bag", b"\x89MCAP0\r\n": ".mcap", b"SQLite format 3\x00": ".db3"}
+
+
+def _magic_suffix(path: Path) -> str | None:
+    """The bag suffix that a file's first bytes announce, or None."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(16)
+    except OSError:
+        return None
+    return next((s for m, s in _MAGIC.items() if head.startswith(m)), None)
+
+
+def is_bag(path: Path) -> bool:
+    """A ROS 1 bag, a rosbag2 folder, or an .mcap/.db3 file (by suffix or by magic bytes)."""
+    if path.is_dir():
+        return (path / "metadata.yaml").is_file() or bool(_storage_files(path))
+    return path.suffix.lower() in (".bag", ".mcap", ".db3") or _magic_suffix(path) is not None
+
+
+def _storage_files(folder: Path) -> list[Path]:
+    """The .db3 / .mcap files of a rosbag2 folder."""
+    return sorted(p for p in folder.iterdir() if p.suffix in (".db3", ".mcap") and p.is_file())
+
+
+@contextmanager
+def _reader(path: Path) -> Iterator[Any]:
+    """An open rosbags AnyReader for ``path`` (a file of any suffix, or a rosbag2 folder)."""
+    from rosbags.highlevel import AnyReader, AnyReaderError
+    from rosbags.typesys import Stores, get_typestore
+
+    with tempfile.TemporaryDirectory(prefix="studio-bag-") as tmp:
+        target = path
+        if path.is_dir() and not (path / "metadata.yaml").is_file():
+            files = _storage_files(path)
+            if len(files) != 1:
+                raise StudioError("rosbag2 folder without metadata.yaml must hold one .db3 or "
+                                  ".mcap file", file=path, actual=[f.name for f in files])
+            target = files[0]
+        elif path.is_file():
+            suffix = _magic_suffix(path) or path.suffix.lower()
+            if suffix != path.suffix:
+                target = Path(tmp) / f"bag{suffix}"
+                os.symlink(path.resolve(), target)
+        try:
+            reader = AnyReader([target], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
+            reader.open()
+        except (AnyReaderError, Exception) as exc:  # rosbags raises several error types
+            if isinstance(exc, StudioError):
+                raise
+            raise StudioError(f"cannot read bag: {exc}", file=path) from None
+        try:
+            yield reader
+        finally:
+            reader.close()
+
+
+@dataclass
+class _Topic:
+    """One image or CameraInfo topic: its connections, kind and first message's facts."""
+
+    name: str
+    msgtype: str
+    conns: list[Any]
+    count: int
+    kind: str = "other"          # depth | color | info | other
+    frame_id: str = ""
+    size: tuple[int, int] = (0, 0)
+
+    @property
+    def compressed(self) -> bool:
+        """Whether it carries sensor_msgs/CompressedImage."""
+        return self.msgtype == COMPRESSED
+
+
+def _first(reader: Any, topic: _Topic) -> Any:
+    """The first message of ``topic``, deserialised (None if it has none)."""
+    for conn, _, raw in reader.messages(connections=topic.conns):
+        return reader.deserialize(raw, conn.msgtype)
+    return None
+
+
+def _survey(reader: Any, path: Path) -> dict[str, _Topic]:
+    """Every image and CameraInfo topic of the bag, classified from its first message."""
+    topics: dict[str, _Topic] = {}
+    for name, info in reader.topics.items():
+        if info.msgtype not in (IMAGE, COMPRESSED, INFO):
+            continue
+        t = _Topic(name, info.msgtype, list(info.connections), int(info.msgcount))
+        msg = _first(reader, t)
+        if msg is None:
+            continue
+        t.frame_id = str(getattr(msg.header, "frame_id", "")).lstrip("/")
+        if t.msgtype == INFO:
+            t.kind, t.size = "info", (int(msg.width), int(msg.height))
+        else:
+            try:
+                t.kind = ri.image_kind(msg, t.compressed)
+            except StudioError:
+                t.kind = "other"
+            if t.kind != "other":
+                t.size = _image_size(msg, t, path)
+        topics[name] = t
+    return topics
+
+
+def _image_size(msg: Any, topic: _Topic, path: Path) -> tuple[int, int]:
+    """(w, h) of an image message (compressed ones are decoded)."""
+    if not topic.compressed:
+        return (int(msg.width), int(msg.height))
+    img = (ri.decode_depth(msg, True, topic.name, None) if topic.kind == "depth"
+           else ri.decode_color(msg, True, topic.name))
+    return (img.shape[1], img.shape[0])
+
+
+def list_topics(path: Path) -> list[str]:
+    """One line per image / CameraInfo topic: name, type, count, kind, size, frame_id."""
+    with _reader(path) as reader:
+        topics = _survey(reader, path)
+    return [f"{t.name}  {t.msgtype.split('/')[-1]}  {t.count} msgs  {t.kind}  "
+            f"{t.size[0]}x{t.size[1]}  frame_id={t.frame_id or '-'}" for t in topics.values()]
+
+
+def _named(topics: dict[str, _Topic], name: str, kinds: tuple[str, ...], opt: str,
+           path: Path) -> _Topic:
+    """The topic the user named (a leading '/' optional); raise listing the candidates."""
+    t = topics.get(name) or topics.get("/" + name.lstrip("/"))
+    if t is None or t.kind not in kinds:
+        cands = [n for n, x in topics.items() if x.kind in kinds]
+        raise StudioError("no such topic of the right type in the bag", file=path, field=opt,
+                          expected=cands or f"a {'/'.join(kinds)} topic", actual=name)
+    return t
+
+
+def _pick_depth(topics: dict[str, _Topic], opts: ConvertOptions, path: Path) -> _Topic:
+    """The depth topic: named, or the single depth-encoded image topic."""
+    if opts.depth_topic:
+        return _named(topics, opts.depth_topic, ("depth",), "--depth-topic", path)
+    cands = [t for t in topics.values() if t.kind == "depth"]
+    if not cands:
+        raise StudioError("no depth image topic (sensor_msgs/Image 16UC1/32FC1/mono16 or a "
+                          "16-bit CompressedImage)", file=path, field="--depth-topic",
+                          actual=[f"{t.name} ({t.kind})" for t in topics.values()] or "no images")
+    if len(cands) > 1:
+        raise StudioError("several depth topics: choose one with --depth-topic", file=path,
+                          field="--depth-topic", expected=[t.name for t in cands])
+    return cands[0]
+
+
+def _namespace(topic: str) -> str:
+    """The topic's namespace ('/cam/depth/image_raw' -> '/cam/depth')."""
+    return topic.rsplit("/", 1)[0]
+
+
+def _pick_info(topics: dict[str, _Topic], depth: _Topic, opts: ConvertOptions,
+               path: Path) -> _Topic | None:
+    """The CameraInfo topic: named, or the one beside the depth topic (None with --intrinsics)."""
+    if opts.info_topic:
+        return _named(topics, opts.info_topic, ("info",), "--info-topic", path)
+    cands = [t for t in topics.values() if t.kind == "info"]
+    if opts.intrinsics is not None:
+        return None
+    if not cands:
+        raise StudioError("missing CameraInfo: the bag has no sensor_msgs/CameraInfo topic "
+                          "(give --intrinsics fx,fy,cx,cy)", file=path, field="--info-topic")
+    for rule in (lambda t: t.frame_id == depth.frame_id and t.size == depth.size,
+                 lambda t: _namespace(t.name) == _namespace(depth.name),
+                 lambda t: t.frame_id == depth.frame_id, lambda t: True):
+        hits = [t for t in cands if rule(t)]
+        if len(hits) == 1:
+            return hits[0]
+    raise StudioError(f"several CameraInfo topics: choose the one of {depth.name} with "
+                      "--info-topic", file=path, field="--info-topic",
+                      expected=[t.name for t in cands])
+
+
+def _pick_color(topics: dict[str, _Topic], depth: _Topic, opts: ConvertOptions,
+                path: Path, notes: list[str]) -> _Topic | None:
+    """The colour topic: named ("none" = off), or the pixel-aligned one if it is clear."""
+    if opts.color_topic and opts.color_topic.lower() == "none":
+        return None
+    if opts.color_topic:
+        t = _named(topics, opts.color_topic, ("color",), "--color-topic", path)
+        if t.size != depth.size:
+            raise StudioError("colour is not pixel-aligned with depth: sizes differ", file=path,
+                              field=f"--color-topic {t.name}",
+                              expected=f"{depth.size[0]}x{depth.size[1]} ({depth.name})",
+                              actual=f"{t.size[0]}x{t.size[1]}")
+        return t
+    cands = [t for t in topics.values() if t.kind == "color" and t.size == depth.size]
+    same_frame = [t for t in cands if t.frame_id == depth.frame_id]
+    pick = same_frame if len(same_frame) == 1 else cands
+    if len(pick) == 1:
+        return pick[0]
+    others = [t.name for t in topics.values() if t.kind == "color"]
+    if others:
+        notes.append(f"no colour: none of {others} is clearly pixel-aligned with {depth.name} "
+                     "(name one with --color-topic)")
+    return None
+
+
+@dataclass
+class _Stamps:
+    """Timestamps (ns) of one topic's messages, in bag order, and the stamp used for pairing."""
+
+    bag_ns: list[int] = field(default_factory=list)
+    header_ns: list[int] = field(default_factory=list)
+
+    @property
+    def stamped(self) -> bool:
+        """Whether every message has a header stamp."""
+        return bool(self.header_ns) and all(self.header_ns)
+
+    def times(self) -> list[int]:
+        """Header stamps when every message has one, else the bag's receive times."""
+        return self.header_ns if self.stamped else self.bag_ns
+
+
+def _clock(a: _Stamps, b: _Stamps) -> tuple[list[int], list[int]]:
+    """Both topics' header stamps if both have them, else both topics' receive times."""
+    both = a.stamped and b.stamped
+    return (a.header_ns, b.header_ns) if both else (a.bag_ns, b.bag_ns)
+
+
+def _collect(reader: Any, topics: list[_Topic]) -> tuple[dict[str, _Stamps], dict[str, list]]:
+    """Stamps of every message on ``topics``; CameraInfo messages are kept (they are small)."""
+    stamps = {t.name: _Stamps() for t in topics}
+    infos: dict[str, list] = {t.name: [] for t in topics if t.kind == "info"}
+    conns = [c for t in topics for c in t.conns]
+    for conn, bag_ns, raw in reader.messages(connections=conns):
+        msg = reader.deserialize(raw, conn.msgtype)
+        s = stamps[conn.topic]
+        s.bag_ns.append(bag_ns)
+        s.header_ns.append(ri.stamp_ns(msg))
+        if conn.topic in infos:
+            infos[conn.topic].append(msg)
+    return stamps, infos
+
+
+def _pair(times: list[int], targets: list[int], tol_ns: float) -> list[int]:
+    """For each target time, the index into ``times`` of the nearest one within ``tol_ns``
+    (-1 if none)."""
+    order = sorted(range(len(times)), key=times.__getitem__)
+    ordered = [times[k] for k in order]
+    out = []
+    for t in targets:
+        j = bisect.bisect_left(ordered, t)
+        best = min((k for k in (j - 1, j) if 0 <= k < len(ordered)),
+                   key=lambda k: abs(ordered[k] - t), default=None)
+        ok = best is not None and abs(ordered[best] - t) <= tol_ns
+        out.append(order[best] if ok else -1)
+    return out
+
+
+def _window(times: list[int], opts: ConvertOptions) -> list[int]:
+    """Indices of depth frames inside [start_s, end_s] (seconds after the first depth frame)."""
+    t0 = min(times)
+    lo = -float("inf") if opts.start_s is None else t0 + opts.start_s * 1e9
+    hi = float("inf") if opts.end_s is None else t0 + opts.end_s * 1e9
+    return [i for i, t in enumerate(times) if lo <= t <= hi]
+
+
+@dataclass
+class _Plan:
+    """What to read: depth frame indices, each one's colour index (or -1) and CameraInfo."""
+
+    depth: _Topic
+    info: _Topic | None
+    color: _Topic | None
+    frames: list[int]
+    color_of: dict[int, int]
+    info_of: dict[int, Any]
+    times: list[int]
+
+
+def _plan(reader: Any, path: Path, opts: ConvertOptions, notes: list[str]) -> _Plan:
+    """Choose topics, frames and pairs (one pass over the chosen topics' messages)."""
+    topics = _survey(reader, path)
+    depth = _pick_depth(topics, opts, path)
+    info = _pick_info(topics, depth, opts, path)
+    color = _pick_color(topics, depth, opts, path, notes)
+    stamps, infos = _collect(reader, [t for t in (depth, info, color) if t is not None])
+    dtimes = stamps[depth.name].times()
+    window = _window(dtimes, opts)
+    frames = [window[i] for i in select_frames(len(window), opts)]
+    color_of: dict[int, int] = {}
+    if color is not None:
+        dt, ct = _clock(stamps[depth.name], stamps[color.name])
+        pairs = _pair(ct, [dt[i] for i in frames], opts.sync_tol_s * 1e9)
+        color_of = {i: j for i, j in zip(frames, pairs) if j >= 0}
+        if len(color_of) < len(frames):
+            notes.append(f"{len(frames) - len(color_of)} of {len(frames)} depth frames have no "
+                         f"colour within {opts.sync_tol_s * 1e3:.0f} ms on {color.name}: "
+                         "written depth-only")
+    info_of: dict[int, Any] = {}
+    if info is not None:
+        dt, it = _clock(stamps[depth.name], stamps[info.name])
+        pairs = _pair(it, [dt[i] for i in frames], float("inf"))
+        info_of = {i: infos[info.name][j] for i, j in zip(frames, pairs)}
+        if frames and ri.camera_model(info_of[frames[0]], info.name).distorted:
+            notes.append(f"{info.name} has lens distortion: depth is used as recorded "
+                         "(pinhole); record a rectified topic for exact 3-D")
+    return _Plan(depth, info, color, frames, color_of, info_of, dtimes)
+
+
+def _scene(plan: _Plan, i: int, depth_msg: Any, color_msg: Any, path: Path,
+           opts: ConvertOptions) -> Scene:
+    """One depth frame (and its colour) as a Scene."""
+    where = plan.depth.name
+    depth = ri.decode_depth(depth_msg, plan.depth.compressed, where, opts.depth_unit_m)
+    check_depth(depth, file=path, field=f"{where} (frame {i})")
+    h, w = depth.shape
+    if opts.intrinsics is not None:
+        intr = opts.intrinsics
+        if opts.size is not None and opts.size != (w, h):
+            raise StudioError("--intrinsics size does not match the depth image", field=where,
+                              expected=f"{w}x{h}", actual=f"{opts.size[0]}x{opts.size[1]}")
+    else:
+        assert plan.info is not None
+        model = ri.camera_model(plan.info_of[i], plan.info.name)
+        intr = ri.fit_to_image(model, w, h, plan.info.name)
+    color = None
+    if color_msg is not None:
+        assert plan.color is not None
+        color = ri.decode_color(color_msg, plan.color.compressed, plan.color.name)
+        if color.shape[:2] != depth.shape:
+            raise StudioError("colour is not pixel-aligned with depth: sizes differ", file=path,
+                              field=plan.color.name, expected=f"{w}x{h} ({where})",
+                              actual=f"{color.shape[1]}x{color.shape[0]}")
+    source = f"{path.name}: {where}" + (f" + {plan.color.name}" if color is not None else "")
+    meta = {"camera": plan.depth.frame_id or "ROS camera", "license": "", "source": source,
+            "description": f"frame {i} of {where}", "stamp_ns": plan.times[i]}
+    return Scene(depth_m=depth, intrinsics=intr, color=color, meta=meta)
+
+
+def _iter_scenes(path: Path, plan: _Plan, opts: ConvertOptions) -> Iterator[tuple[str, Scene]]:
+    """Decode the planned frames in bag order, pairing colour as it arrives."""
+    stem = _stem(path)
+    with _reader(path) as reader:
+        topics = reader.topics
+        names = [plan.depth.name] + ([plan.color.name] if plan.color else [])
+        conns = [c for n in names for c in topics[n].connections]
+        wanted, need_color = set(plan.frames), set(plan.color_of.values())
+        counters = dict.fromkeys(names, -1)
+        pending: dict[int, Any] = {}
+        colors: dict[int, Any] = {}
+        for conn, _, raw in reader.messages(connections=conns):
+            counters[conn.topic] += 1
+            k = counters[conn.topic]
+            if conn.topic == plan.depth.name and k in wanted:
+                pending[k] = reader.deserialize(raw, conn.msgtype)
+            elif conn.topic != plan.depth.name and k in need_color:
+                colors[k] = reader.deserialize(raw, conn.msgtype)
+            for i in sorted(pending):
+                j = plan.color_of.get(i, -1)
+                if j < 0 or j in colors:
+                    yield f"{stem}_{i:06d}", _scene(plan, i, pending.pop(i), colors.get(j),
+                                                    path, opts)
+
+
+def _stem(path: Path) -> str:
+    """A scene-name prefix from the bag's file or folder name."""
+    name = path.name
+    for suffix in (".bag", ".mcap", ".db3"):
+        if name.lower().endswith(suffix):
+            name = name[: -len(suffix)]
+    return name or "bag"
+
+
+def open_bag_source(path: Path, opts: ConvertOptions) -> SceneSource:
+    """Plan a bag conversion (topics, frames, pairs); the scenes are read when iterated."""
+    notes: list[str] = []
+    with _reader(path) as reader:
+        plan = _plan(reader, path, opts, notes)
+    stem = _stem(path)
+    chosen = f"depth {plan.depth.name}" + (f", colour {plan.color.name}" if plan.color else "") \
+        + (f", CameraInfo {plan.info.name}" if plan.info else ", --intrinsics")
+    return SceneSource("bag", [f"{stem}_{i:06d}" for i in plan.frames],
+                       lambda: _iter_scenes(path, plan, opts), [chosen] + notes)
