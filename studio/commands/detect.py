@@ -74,15 +74,39 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="T_base_camera (4x4 matrix, or {\"xyz\", \"quaternion_xyzw\"}; metres) as "
                         "JSON or text: adds position_base / quaternion_base to every grasp "
                         "(default: scene.json's T_base_camera, if any)")
+    p.add_argument("--out-bag", metavar="BAG", default=None,
+                   help="also write the grasps as PoseArray + MarkerArray messages for RViz / "
+                        "Foxglove: X.bag = ROS 1, X.mcap = ROS 2 MCAP, else a ROS 2 sqlite3 "
+                        "bag folder; one message set per scene, at its stamp_ns")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    """Execute ``studio detect``: one scene, several, or --watch."""
+    """Execute ``studio detect``: one scene, several, or --watch (optionally into a bag)."""
     from ..batch import run_detect_command
 
-    return run_detect_command(args, detect_one)
+    if not args.out_bag:
+        return run_detect_command(args, detect_one)
+    from ..errors import StudioError
+    from ..grasp_bag import write_grasp_bag
+
+    if args.watch:
+        raise StudioError("--out-bag is for scenes given at start, not --watch", field="--out-bag")
+    if Path(args.out_bag).exists():
+        raise StudioError("output bag exists already (bags are never overwritten)",
+                          file=args.out_bag)
+    results: list = []
+
+    def collect(a: argparse.Namespace):
+        det = detect_one(a)
+        results.append((det.prepared.scene.meta, det.grasps))
+        return det
+
+    rc = run_detect_command(args, collect)
+    results.sort(key=lambda r: int(r[0].get("stamp_ns") or 0))
+    write_grasp_bag(args.out_bag, results)
+    return rc
 
 
 def detect_one(args: argparse.Namespace):

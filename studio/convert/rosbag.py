@@ -360,7 +360,8 @@ def _scene(plan: _Plan, i: int, depth_msg: Any, color_msg: Any, path: Path,
                               actual=f"{color.shape[1]}x{color.shape[0]}")
     source = f"{path.name}: {where}" + (f" + {plan.color.name}" if color is not None else "")
     meta = {"camera": plan.depth.frame_id or "ROS camera", "license": "", "source": source,
-            "description": f"frame {i} of {where}", "stamp_ns": plan.times[i]}
+            "description": f"frame {i} of {where}", "stamp_ns": plan.times[i],
+            "frame_id": plan.depth.frame_id}
     return Scene(depth_m=depth, intrinsics=intr, color=color, meta=meta)
 
 
