@@ -43,7 +43,10 @@ def _magic_suffix(path: Path) -> str | None:
 
 
 def is_bag(path: Path) -> bool:
-    """A ROS 1 bag, a rosbag2 folder, or an .mcap/.db3 file (by suffix or by magic bytes)."""
+    """A ROS 1 bag, a rosbag2 folder (or its metadata.yaml), or an .mcap/.db3 file (by suffix
+    or by magic bytes)."""
+    if path.name == "metadata.yaml":
+        return True
     if path.is_dir():
         return (path / "metadata.yaml").is_file() or bool(_storage_files(path))
     return path.suffix.lower() in (".bag", ".mcap", ".db3") or _magic_suffix(path) is not None
@@ -61,6 +64,7 @@ def _reader(path: Path) -> Iterator[Any]:
     from rosbags.typesys import Stores, get_typestore
 
     with tempfile.TemporaryDirectory(prefix="studio-bag-") as tmp:
+        path = path.parent if path.name == "metadata.yaml" else path
         target = path
         if path.is_dir() and not (path / "metadata.yaml").is_file():
             files = _storage_files(path)
