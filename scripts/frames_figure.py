@@ -74,7 +74,8 @@ def axes(origin, R, length, names=("x", "y", "z"), label="") -> list[str]:
 
 def box(lo, hi) -> list[str]:
     """Wireframe of an axis-aligned box (the bin)."""
-    c = [np.array([x, y, z]) for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+    c = [np.array([x, y, z])
+         for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
     edges = [(i, j) for i in range(8) for j in range(i + 1, 8)
              if sum(a != b for a, b in zip(c[i], c[j])) == 1]
     return [line(c[i], c[j], "#999", 1.2) for i, j in edges]
@@ -130,7 +131,8 @@ def figure() -> str:
     parts.append('<line x1="470" y1="20" x2="470" y2="450" stroke="#ddd"/>')
     parts.append(text(np.zeros(3), "", 0, 0))
     notes = ["camera: x right, y down, z forward (into the scene); grasp position/quaternion",
-             "tool: z = approach, into the surface (-normal); x = footprint x after yaw; y = z × x",
+             "tool: z = approach, into the surface (-normal); x = footprint x after yaw; "
+             "y = z × x",
              "base: p_base = R p_camera + t with T_base_camera -> position_base, quaternion_base"]
     parts += [f'<text x="16" y="{H - 56 + 19 * i}" font-size="13" font-family="sans-serif" '
               f'fill="#333">{n}</text>' for i, n in enumerate(notes)]

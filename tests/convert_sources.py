@@ -166,7 +166,8 @@ def write_cloud(scene: Scene, path: Path, *, organised: bool, seed: int = 0) -> 
     if organised and path.suffix == ".pcd":  # as PCL writes organised clouds
         h, w = scene.shape
         data = path.read_bytes()
-        data = data.replace(f"WIDTH {h * w}\nHEIGHT 1\n".encode(), f"WIDTH {w}\nHEIGHT {h}\n".encode(), 1)
+        data = data.replace(f"WIDTH {h * w}\nHEIGHT 1\n".encode(),
+                            f"WIDTH {w}\nHEIGHT {h}\n".encode(), 1)
         path.write_bytes(data)
     return path
 
@@ -225,5 +226,6 @@ def write_bop(scene: Scene, root: Path, *, depth_scale: float = 0.1) -> Path:
     cam = {"0": {"cam_K": scene.intrinsics.K.reshape(-1).tolist(), "depth_scale": depth_scale,
                  "cam_R_w2c": np.eye(3).reshape(-1).tolist(), "cam_t_w2c": [0.0, 0.0, 900.0]}}
     (d / "scene_camera.json").write_text(json.dumps(cam))
-    (d / "scene_gt.json").write_text(json.dumps({"0": [{"obj_id": k + 1} for k in range(len(ids))]}))
+    gt = {"0": [{"obj_id": k + 1} for k in range(len(ids))]}
+    (d / "scene_gt.json").write_text(json.dumps(gt))
     return root

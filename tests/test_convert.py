@@ -279,8 +279,9 @@ def test_bad_bags_name_the_topic_or_field(tmp_path, sample, capsys):
     err = _err(capsys, ["convert", str(no_info), out])
     assert "missing CameraInfo" in err and "--intrinsics" in err
 
-    two = cs.write_bag(tmp_path / "b", [("/d1", 1, img(d32, "32FC1")), ("/d2", 1, img(d32, "32FC1")),
-                                        ("/i", 1, info)], kind="mcap")
+    two = cs.write_bag(tmp_path / "b", [("/d1", 1, img(d32, "32FC1")),
+                                        ("/d2", 1, img(d32, "32FC1")), ("/i", 1, info)],
+                       kind="mcap")
     err = _err(capsys, ["convert", str(two), out])
     assert "several depth topics" in err and "/d1" in err and "/d2" in err
 
@@ -347,8 +348,9 @@ def test_intrinsics_option_forms(tmp_path):
     assert parse_intrinsics("500,510,320,240,640,480") == (want, (640, 480))
     (tmp_path / "i.json").write_text('{"fx": 500, "fy": 510, "cx": 320, "cy": 240}')
     assert parse_intrinsics(str(tmp_path / "i.json")) == (want, None)
-    (tmp_path / "c.yaml").write_text("image_width: 640\nimage_height: 480\ncamera_matrix:\n"
-                                     "  rows: 3\n  cols: 3\n  data: [500, 0, 320, 0, 510, 240, 0, 0, 1]\n")
+    (tmp_path / "c.yaml").write_text(
+        "image_width: 640\nimage_height: 480\ncamera_matrix:\n"
+        "  rows: 3\n  cols: 3\n  data: [500, 0, 320, 0, 510, 240, 0, 0, 1]\n")
     assert parse_intrinsics(str(tmp_path / "c.yaml")) == (want, (640, 480))
     np.savetxt(tmp_path / "k.txt", want.K)
     assert parse_intrinsics(str(tmp_path / "k.txt")) == (want, None)

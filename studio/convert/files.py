@@ -15,6 +15,11 @@ from .common import check_depth, to_metres
 __all__ = ["read_depth_file", "read_color_file", "read_label_file", "first_existing"]
 
 
+def _wxh(shape: tuple[int, ...]) -> str:
+    """'W x H' of an array shape (h, w[, c])."""
+    return f"{shape[1]}x{shape[0]}"
+
+
 def _read_any(path: Path) -> np.ndarray:
     """A PNG (strictly checked) or JPEG/TIFF image, unchanged (BGR order for colour)."""
     if not path.is_file():
@@ -41,7 +46,7 @@ def read_depth_file(path: Path, unit_m: float, shape: tuple[int, int] | None = N
                           expected="uint16", actual="uint8")
     if shape is not None and img.shape != shape:
         raise StudioError("size differs from the depth image", file=path,
-                          expected=f"{shape[1]}x{shape[0]}", actual=f"{img.shape[1]}x{img.shape[0]}")
+                          expected=_wxh(shape), actual=_wxh(img.shape))
     depth = to_metres(img, unit_m)
     return check_depth(depth, file=path) if check else depth
 
@@ -59,7 +64,7 @@ def read_color_file(path: Path, shape: tuple[int, int]) -> np.ndarray:
         img = cv2.cvtColor(img, cv2.COLOR_BGRA2RGB if img.shape[2] == 4 else cv2.COLOR_BGR2RGB)
     if img.shape[:2] != shape:
         raise StudioError("colour is not pixel-aligned with depth: sizes differ", file=path,
-                          expected=f"{shape[1]}x{shape[0]}", actual=f"{img.shape[1]}x{img.shape[0]}")
+                          expected=_wxh(shape), actual=_wxh(img.shape))
     return np.ascontiguousarray(img)
 
 
@@ -70,8 +75,7 @@ def read_label_file(path: Path, shape: tuple[int, int]) -> np.ndarray:
         img = img[..., 0]
     if img.dtype not in (np.uint8, np.uint16) or img.shape != shape:
         raise StudioError("must be an 8/16-bit image of the depth's size", file=path,
-                          expected=f"{shape[1]}x{shape[0]}",
-                          actual=f"{img.dtype} {img.shape[1]}x{img.shape[0]}")
+                          expected=_wxh(shape), actual=f"{img.dtype} {_wxh(img.shape)}")
     return img.astype(np.int32)
 
 
