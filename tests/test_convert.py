@@ -354,3 +354,20 @@ def test_intrinsics_option_forms(tmp_path):
     assert parse_intrinsics(str(tmp_path / "c.yaml")) == (want, (640, 480))
     np.savetxt(tmp_path / "k.txt", want.K)
     assert parse_intrinsics(str(tmp_path / "k.txt")) == (want, None)
+
+
+@pytest.mark.parametrize("kind", ["ros1", "mcap"])
+def test_pairing_uses_header_stamps(tmp_path, sample, kind):
+    """Colour stamped 3 ms after the depth but received 80 ms later is paired by its header
+    stamp (read from the raw bytes, ROS 1 and CDR alike); stamp_ns is the depth's header."""
+    ros1 = kind == "ros1"
+    ts = cs.typestore(ros1)
+    t = 1_600_000_000 * cs.NS + 123_456_789
+    d = cs.image_msg(ts, np.nan_to_num(sample.depth_m), "32FC1", t, "c", ros1)
+    c = cs.image_msg(ts, sample.color, "rgb8", t + 3_000_000, "c", ros1)
+    msgs = [("/i", t, cs.info_msg(ts, sample, t, "c", ros1)), ("/d", t + 40_000_000, d),
+            ("/rgb", t + 120_000_000, c)]
+    bag = cs.write_bag(tmp_path / ("h.bag" if ros1 else "h"), msgs, kind=kind)
+    (out,) = convert(bag, tmp_path / "out", ConvertOptions(progress=False))
+    s = load_scene(out)
+    assert s.color is not None and s.meta["stamp_ns"] == t

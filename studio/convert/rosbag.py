@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import bisect
 import os
+import struct
 import tempfile
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -263,13 +264,29 @@ def _collect(reader: Any, topics: list[_Topic]) -> tuple[dict[str, _Stamps], dic
     infos: dict[str, list] = {t.name: [] for t in topics if t.kind == "info"}
     conns = [c for t in topics for c in t.conns]
     for conn, bag_ns, raw in reader.messages(connections=conns):
-        msg = reader.deserialize(raw, conn.msgtype)
         s = stamps[conn.topic]
         s.bag_ns.append(bag_ns)
-        s.header_ns.append(ri.stamp_ns(msg))
         if conn.topic in infos:
+            msg = reader.deserialize(raw, conn.msgtype)
             infos[conn.topic].append(msg)
+            s.header_ns.append(ri.stamp_ns(msg))
+        else:  # images: the stamp without decoding megabytes of pixels
+            s.header_ns.append(_raw_stamp(raw, reader.is2))
     return stamps, infos
+
+
+def _raw_stamp(raw: bytes | memoryview, is2: bool) -> int:
+    """header.stamp (ns) of a serialised message that starts with a std_msgs/Header:
+    CDR (4-byte encapsulation, int32 sec, uint32 nanosec) or ROS 1 (uint32 seq, sec, nsec)."""
+    b = bytes(raw[:12])
+    if len(b) < 12:
+        return 0
+    if is2:
+        order = "<" if b[1] == 1 else ">"
+        sec, nsec = struct.unpack(order + "iI", b[4:12])
+    else:
+        sec, nsec = struct.unpack("<II", b[4:12])
+    return sec * 1_000_000_000 + nsec
 
 
 def _pair(times: list[int], targets: list[int], tol_ns: float) -> list[int]:
@@ -376,7 +393,10 @@ def _iter_scenes(path: Path, plan: _Plan, opts: ConvertOptions) -> Iterator[tupl
         topics = reader.topics
         names = [plan.depth.name] + ([plan.color.name] if plan.color else [])
         conns = [c for n in names for c in topics[n].connections]
-        wanted, need_color = set(plan.frames), set(plan.color_of.values())
+        wanted = set(plan.frames)
+        uses: dict[int, int] = {}  # colour index -> depth frames still to pair with it
+        for j in plan.color_of.values():
+            uses[j] = uses.get(j, 0) + 1
         counters = dict.fromkeys(names, -1)
         pending: dict[int, Any] = {}
         colors: dict[int, Any] = {}
@@ -385,13 +405,17 @@ def _iter_scenes(path: Path, plan: _Plan, opts: ConvertOptions) -> Iterator[tupl
             k = counters[conn.topic]
             if conn.topic == plan.depth.name and k in wanted:
                 pending[k] = reader.deserialize(raw, conn.msgtype)
-            elif conn.topic != plan.depth.name and k in need_color:
+            elif conn.topic != plan.depth.name and k in uses:
                 colors[k] = reader.deserialize(raw, conn.msgtype)
             for i in sorted(pending):
                 j = plan.color_of.get(i, -1)
                 if j < 0 or j in colors:
                     yield f"{stem}_{i:06d}", _scene(plan, i, pending.pop(i), colors.get(j),
                                                     path, opts)
+                    if j >= 0:
+                        uses[j] -= 1
+                        if not uses[j]:
+                            del colors[j]  # keep only colour frames still to be paired
 
 
 def _stem(path: Path) -> str:
