@@ -371,3 +371,19 @@ def test_pairing_uses_header_stamps(tmp_path, sample, kind):
     (out,) = convert(bag, tmp_path / "out", ConvertOptions(progress=False))
     s = load_scene(out)
     assert s.color is not None and s.meta["stamp_ns"] == t
+
+
+def test_empty_frames_among_several_are_skipped(tmp_path, sample, capsys):
+    """A first frame without depth (camera warming up) is skipped with a note; a single empty
+    frame is an error naming the topic."""
+    ts = cs.typestore(True)
+    d = np.nan_to_num(sample.depth_m).astype(np.float32)
+    frames = [("/i", 1, cs.info_msg(ts, sample, 1, "c", True))]
+    frames += [("/d", 10 + k, cs.image_msg(ts, d * (k > 0), "32FC1", 10 + k, "c", True))
+               for k in range(3)]
+    bag = cs.write_bag(tmp_path / "w.bag", frames, kind="ros1")
+    assert main(["convert", str(bag), str(tmp_path / "out")]) == 0
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["w_000001", "w_000002"]
+    assert "frame 0 of /d has no valid depth: skipped" in capsys.readouterr().err
+    err = _err(capsys, ["convert", str(bag), str(tmp_path / "one"), "--max-frames", "1"])
+    assert "/d (frame 0): depth has no valid measurement" in err

@@ -386,8 +386,22 @@ def _scene(plan: _Plan, i: int, depth_msg: Any, color_msg: Any, path: Path,
     return Scene(depth_m=depth, intrinsics=intr, color=color, meta=meta)
 
 
-def _iter_scenes(path: Path, plan: _Plan, opts: ConvertOptions) -> Iterator[tuple[str, Scene]]:
-    """Decode the planned frames in bag order, pairing colour as it arrives."""
+def _scene_or_skip(plan: _Plan, i: int, depth_msg: Any, color_msg: Any, path: Path,
+                   opts: ConvertOptions, notes: list[str]) -> Scene | None:
+    """:func:`_scene`, or None (noted) for an empty frame among several."""
+    try:
+        return _scene(plan, i, depth_msg, color_msg, path, opts)
+    except StudioError as exc:
+        if len(plan.frames) == 1 or not exc.problem.startswith("depth has no"):
+            raise
+        notes.append(f"frame {i} of {plan.depth.name} has no valid depth: skipped")
+        return None
+
+
+def _iter_scenes(path: Path, plan: _Plan, opts: ConvertOptions,
+                 notes: list[str]) -> Iterator[tuple[str, Scene]]:
+    """Decode the planned frames in bag order, pairing colour as it arrives; of several
+    frames, one without any valid depth (a camera warming up) is skipped with a note."""
     stem = _stem(path)
     with _reader(path) as reader:
         topics = reader.topics
@@ -410,8 +424,10 @@ def _iter_scenes(path: Path, plan: _Plan, opts: ConvertOptions) -> Iterator[tupl
             for i in sorted(pending):
                 j = plan.color_of.get(i, -1)
                 if j < 0 or j in colors:
-                    yield f"{stem}_{i:06d}", _scene(plan, i, pending.pop(i), colors.get(j),
-                                                    path, opts)
+                    scene = _scene_or_skip(plan, i, pending.pop(i), colors.get(j), path, opts,
+                                           notes)
+                    if scene is not None:
+                        yield f"{stem}_{i:06d}", scene
                     if j >= 0:
                         uses[j] -= 1
                         if not uses[j]:
@@ -435,5 +451,6 @@ def open_bag_source(path: Path, opts: ConvertOptions) -> SceneSource:
     stem = _stem(path)
     chosen = f"depth {plan.depth.name}" + (f", colour {plan.color.name}" if plan.color else "") \
         + (f", CameraInfo {plan.info.name}" if plan.info else ", --intrinsics")
+    notes.insert(0, chosen)
     return SceneSource("bag", [f"{stem}_{i:06d}" for i in plan.frames],
-                       lambda: _iter_scenes(path, plan, opts), [chosen] + notes)
+                       lambda: _iter_scenes(path, plan, opts, notes), notes)
