@@ -24,12 +24,10 @@ from ..errors import StudioError
 from ..scene_io import Scene
 from . import ros_images as ri
 from .common import ConvertOptions, SceneSource, check_depth, select_frames
+from .ros_topics import Topic, pick_color, pick_depth, pick_info, survey
 
-__all__ = ["is_bag", "open_bag_source", "list_topics", "IMAGE", "COMPRESSED", "INFO"]
+__all__ = ["is_bag", "open_bag_source", "list_topics"]
 
-IMAGE = "sensor_msgs/msg/Image"
-COMPRESSED = "sensor_msgs/msg/CompressedImage"
-INFO = "sensor_msgs/msg/CameraInfo"
 _MAGIC = {b"#ROSBAG V2.0": ".bag", b"\x89MCAP0\r\n": ".mcap", b"SQLite format 3\x00": ".db3"}
 
 
@@ -91,148 +89,12 @@ def _reader(path: Path) -> Iterator[Any]:
             reader.close()
 
 
-@dataclass
-class _Topic:
-    """One image or CameraInfo topic: its connections, kind and first message's facts."""
-
-    name: str
-    msgtype: str
-    conns: list[Any]
-    count: int
-    kind: str = "other"          # depth | color | info | other
-    frame_id: str = ""
-    size: tuple[int, int] = (0, 0)
-
-    @property
-    def compressed(self) -> bool:
-        """Whether it carries sensor_msgs/CompressedImage."""
-        return self.msgtype == COMPRESSED
-
-
-def _first(reader: Any, topic: _Topic) -> Any:
-    """The first message of ``topic``, deserialised (None if it has none)."""
-    for conn, _, raw in reader.messages(connections=topic.conns):
-        return reader.deserialize(raw, conn.msgtype)
-    return None
-
-
-def _survey(reader: Any, path: Path) -> dict[str, _Topic]:
-    """Every image and CameraInfo topic of the bag, classified from its first message."""
-    topics: dict[str, _Topic] = {}
-    for name, info in reader.topics.items():
-        if info.msgtype not in (IMAGE, COMPRESSED, INFO):
-            continue
-        t = _Topic(name, info.msgtype, list(info.connections), int(info.msgcount))
-        msg = _first(reader, t)
-        if msg is None:
-            continue
-        t.frame_id = str(getattr(msg.header, "frame_id", "")).lstrip("/")
-        if t.msgtype == INFO:
-            t.kind, t.size = "info", (int(msg.width), int(msg.height))
-        else:
-            try:
-                t.kind = ri.image_kind(msg, t.compressed)
-            except StudioError:
-                t.kind = "other"
-            if t.kind != "other":
-                t.size = _image_size(msg, t, path)
-        topics[name] = t
-    return topics
-
-
-def _image_size(msg: Any, topic: _Topic, path: Path) -> tuple[int, int]:
-    """(w, h) of an image message (compressed ones are decoded)."""
-    if not topic.compressed:
-        return (int(msg.width), int(msg.height))
-    img = (ri.decode_depth(msg, True, topic.name, None) if topic.kind == "depth"
-           else ri.decode_color(msg, True, topic.name))
-    return (img.shape[1], img.shape[0])
-
-
 def list_topics(path: Path) -> list[str]:
     """One line per image / CameraInfo topic: name, type, count, kind, size, frame_id."""
     with _reader(path) as reader:
-        topics = _survey(reader, path)
+        topics = survey(reader, path)
     return [f"{t.name}  {t.msgtype.split('/')[-1]}  {t.count} msgs  {t.kind}  "
             f"{t.size[0]}x{t.size[1]}  frame_id={t.frame_id or '-'}" for t in topics.values()]
-
-
-def _named(topics: dict[str, _Topic], name: str, kinds: tuple[str, ...], opt: str,
-           path: Path) -> _Topic:
-    """The topic the user named (a leading '/' optional); raise listing the candidates."""
-    t = topics.get(name) or topics.get("/" + name.lstrip("/"))
-    if t is None or t.kind not in kinds:
-        cands = [n for n, x in topics.items() if x.kind in kinds]
-        raise StudioError("no such topic of the right type in the bag", file=path, field=opt,
-                          expected=cands or f"a {'/'.join(kinds)} topic", actual=name)
-    return t
-
-
-def _pick_depth(topics: dict[str, _Topic], opts: ConvertOptions, path: Path) -> _Topic:
-    """The depth topic: named, or the single depth-encoded image topic."""
-    if opts.depth_topic:
-        return _named(topics, opts.depth_topic, ("depth",), "--depth-topic", path)
-    cands = [t for t in topics.values() if t.kind == "depth"]
-    if not cands:
-        raise StudioError("no depth image topic (sensor_msgs/Image 16UC1/32FC1/mono16 or a "
-                          "16-bit CompressedImage)", file=path, field="--depth-topic",
-                          actual=[f"{t.name} ({t.kind})" for t in topics.values()] or "no images")
-    if len(cands) > 1:
-        raise StudioError("several depth topics: choose one with --depth-topic", file=path,
-                          field="--depth-topic", expected=[t.name for t in cands])
-    return cands[0]
-
-
-def _namespace(topic: str) -> str:
-    """The topic's namespace ('/cam/depth/image_raw' -> '/cam/depth')."""
-    return topic.rsplit("/", 1)[0]
-
-
-def _pick_info(topics: dict[str, _Topic], depth: _Topic, opts: ConvertOptions,
-               path: Path) -> _Topic | None:
-    """The CameraInfo topic: named, or the one beside the depth topic (None with --intrinsics)."""
-    if opts.info_topic:
-        return _named(topics, opts.info_topic, ("info",), "--info-topic", path)
-    cands = [t for t in topics.values() if t.kind == "info"]
-    if opts.intrinsics is not None:
-        return None
-    if not cands:
-        raise StudioError("missing CameraInfo: the bag has no sensor_msgs/CameraInfo topic "
-                          "(give --intrinsics fx,fy,cx,cy)", file=path, field="--info-topic")
-    for rule in (lambda t: t.frame_id == depth.frame_id and t.size == depth.size,
-                 lambda t: _namespace(t.name) == _namespace(depth.name),
-                 lambda t: t.frame_id == depth.frame_id, lambda t: True):
-        hits = [t for t in cands if rule(t)]
-        if len(hits) == 1:
-            return hits[0]
-    raise StudioError(f"several CameraInfo topics: choose the one of {depth.name} with "
-                      "--info-topic", file=path, field="--info-topic",
-                      expected=[t.name for t in cands])
-
-
-def _pick_color(topics: dict[str, _Topic], depth: _Topic, opts: ConvertOptions,
-                path: Path, notes: list[str]) -> _Topic | None:
-    """The colour topic: named ("none" = off), or the pixel-aligned one if it is clear."""
-    if opts.color_topic and opts.color_topic.lower() == "none":
-        return None
-    if opts.color_topic:
-        t = _named(topics, opts.color_topic, ("color",), "--color-topic", path)
-        if t.size != depth.size:
-            raise StudioError("colour is not pixel-aligned with depth: sizes differ", file=path,
-                              field=f"--color-topic {t.name}",
-                              expected=f"{depth.size[0]}x{depth.size[1]} ({depth.name})",
-                              actual=f"{t.size[0]}x{t.size[1]}")
-        return t
-    cands = [t for t in topics.values() if t.kind == "color" and t.size == depth.size]
-    same_frame = [t for t in cands if t.frame_id == depth.frame_id]
-    pick = same_frame if len(same_frame) == 1 else cands
-    if len(pick) == 1:
-        return pick[0]
-    others = [t.name for t in topics.values() if t.kind == "color"]
-    if others:
-        notes.append(f"no colour: none of {others} is clearly pixel-aligned with {depth.name} "
-                     "(name one with --color-topic)")
-    return None
 
 
 @dataclass
@@ -258,7 +120,7 @@ def _clock(a: _Stamps, b: _Stamps) -> tuple[list[int], list[int]]:
     return (a.header_ns, b.header_ns) if both else (a.bag_ns, b.bag_ns)
 
 
-def _collect(reader: Any, topics: list[_Topic]) -> tuple[dict[str, _Stamps], dict[str, list]]:
+def _collect(reader: Any, topics: list[Topic]) -> tuple[dict[str, _Stamps], dict[str, list]]:
     """Stamps of every message on ``topics``; CameraInfo messages are kept (they are small)."""
     stamps = {t.name: _Stamps() for t in topics}
     infos: dict[str, list] = {t.name: [] for t in topics if t.kind == "info"}
@@ -316,9 +178,9 @@ def _window(times: list[int], opts: ConvertOptions) -> list[int]:
 class _Plan:
     """What to read: depth frame indices, each one's colour index (or -1) and CameraInfo."""
 
-    depth: _Topic
-    info: _Topic | None
-    color: _Topic | None
+    depth: Topic
+    info: Topic | None
+    color: Topic | None
     frames: list[int]
     color_of: dict[int, int]
     info_of: dict[int, Any]
@@ -327,10 +189,10 @@ class _Plan:
 
 def _plan(reader: Any, path: Path, opts: ConvertOptions, notes: list[str]) -> _Plan:
     """Choose topics, frames and pairs (one pass over the chosen topics' messages)."""
-    topics = _survey(reader, path)
-    depth = _pick_depth(topics, opts, path)
-    info = _pick_info(topics, depth, opts, path)
-    color = _pick_color(topics, depth, opts, path, notes)
+    topics = survey(reader, path)
+    depth = pick_depth(topics, opts, path)
+    info = pick_info(topics, depth, opts, path)
+    color = pick_color(topics, depth, opts, path, notes)
     stamps, infos = _collect(reader, [t for t in (depth, info, color) if t is not None])
     dtimes = stamps[depth.name].times()
     window = _window(dtimes, opts)
