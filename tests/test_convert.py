@@ -322,6 +322,10 @@ def test_bad_files_name_the_file(tmp_path, sample, capsys):
     cloud = cs.write_cloud(sample, tmp_path / "u.ply", organised=False)
     assert "--intrinsics" in _err(capsys, ["convert", str(cloud), out])
 
+    bag = cs.scene_bag(sample, tmp_path / "cut.bag", kind="ros1")
+    bag.write_bytes(bag.read_bytes()[: bag.stat().st_size // 2])
+    assert "cut.bag: cannot read bag" in _err(capsys, ["convert", str(bag), out])
+
     (tmp_path / "junk").mkdir()
     assert "unknown source format" in _err(capsys, ["convert", str(tmp_path / "junk"), out])
 

@@ -59,7 +59,7 @@ def _storage_files(folder: Path) -> list[Path]:
 @contextmanager
 def _reader(path: Path) -> Iterator[Any]:
     """An open rosbags AnyReader for ``path`` (a file of any suffix, or a rosbag2 folder)."""
-    from rosbags.highlevel import AnyReader, AnyReaderError
+    from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
     with tempfile.TemporaryDirectory(prefix="studio-bag-") as tmp:
@@ -79,14 +79,26 @@ def _reader(path: Path) -> Iterator[Any]:
         try:
             reader = AnyReader([target], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
             reader.open()
-        except (AnyReaderError, Exception) as exc:  # rosbags raises several error types
-            if isinstance(exc, StudioError):
-                raise
+        except StudioError:
+            raise
+        except Exception as exc:  # rosbags, sqlite, lz4, zstd: several error types on open
             raise StudioError(f"cannot read bag: {exc}", file=path) from None
         try:
             yield reader
+        except _rosbags_errors() as exc:  # a damaged chunk or message met while reading
+            raise StudioError(f"cannot read bag: {exc}", file=path) from None
         finally:
             reader.close()
+
+
+def _rosbags_errors() -> tuple[type[BaseException], ...]:
+    """The exception types rosbags raises for unreadable bags and messages."""
+    from rosbags.highlevel import AnyReaderError
+    from rosbags.rosbag1 import ReaderError as ReaderError1
+    from rosbags.rosbag2 import ReaderError as ReaderError2
+    from rosbags.serde import SerdeError
+
+    return (AnyReaderError, ReaderError1, ReaderError2, SerdeError)
 
 
 def list_topics(path: Path) -> list[str]:
