@@ -326,6 +326,8 @@ def test_bad_files_name_the_file(tmp_path, sample, capsys):
     bag.write_bytes(bag.read_bytes()[: bag.stat().st_size // 2])
     assert "cut.bag: cannot read bag" in _err(capsys, ["convert", str(bag), out])
 
+    assert "already a scene folder" in _err(capsys, ["convert", str(SAMPLE), out])
+
     (tmp_path / "junk").mkdir()
     assert "unknown source format" in _err(capsys, ["convert", str(tmp_path / "junk"), out])
 

@@ -36,6 +36,9 @@ def detect_format(src: Path) -> str:
         return "cloud"
     if rosbag.is_bag(src):
         return "bag"
+    if (src / "scene.json").is_file():
+        raise StudioError("already a scene folder: studio detect / serve read it as it is",
+                          file=src)
     if src.is_dir():
         for name, module in (("arc", arc), ("graspnet", graspnet), ("bop", bop)):
             if module.looks_like(src):
