@@ -20,7 +20,7 @@ from studio.cli import main
 from studio.convert import convert, detect_format
 from studio.convert.common import ConvertOptions
 from studio.resources import sample_scenes_dir
-from studio.scene_io import Intrinsics, load_scene
+from studio.scene_io import Intrinsics, Scene, load_scene
 
 from . import convert_sources as cs
 from .conftest import REAL_SCENES
@@ -35,11 +35,11 @@ def grasps(scene) -> list:
     return detect(scene, quality="analytic", top_k=20).grasps
 
 
-def assert_same_grasps(src: Path, converted: Path, *, background: bool = False) -> None:
+def assert_same_grasps(src: Path | Scene, converted: Path, *, background: bool = False) -> None:
     """Same count; every grasp of the source scene as the format carries it (depth, colour,
     intrinsics; the empty-bin depth only where ``background``) has a converted twin within the
     stated tolerance."""
-    s = load_scene(src)
+    s = src if isinstance(src, Scene) else load_scene(src)
     carried = replace(s, background_depth_m=s.background_depth_m if background else None,
                       instances=None, quality_gt=None)
     a, b = grasps(carried), grasps(converted)
@@ -225,7 +225,11 @@ def test_compressed_images(tmp_path, sample):
     s = load_scene(out)
     np.testing.assert_allclose(s.depth_m, mm * np.float32(1e-3), atol=1e-6)
     assert np.abs(s.color.astype(int) - sample.color).mean() < 6  # JPEG
-    assert len(grasps(out)) > 0
+    (depth_only,) = convert(bag, tmp_path / "d", ConvertOptions(color_topic="none",
+                                                                progress=False))
+    assert load_scene(depth_only).color is None
+    assert_same_grasps(Scene(depth_m=mm * np.float32(1e-3), intrinsics=sample.intrinsics),
+                       depth_only)
 
 
 def test_frames_time_range_and_pairing(tmp_path, sample):
