@@ -22,7 +22,7 @@ from ..params.stages import WorkspaceParams
 
 __all__ = ["Plane", "Box", "Workspace", "WorkspaceParams", "support_height", "support_surface",
            "smooth_normals", "pixels_per_mm", "drop_narrow",
-           "drop_rims", "steep_surfaces"]
+           "drop_rims", "drop_frames", "steep_surfaces"]
 
 #: Largest size of a bin or box side (m): anything larger is a unit mistake.
 MAX_SIDE_M = 20.0
@@ -149,6 +149,34 @@ def drop_rims(mask: np.ndarray, max_width_px: float, min_length_px: float) -> np
         ys, xs = np.nonzero(piece)
         (_, _), (a, b), _ = cv2.minAreaRect(np.stack([xs, ys], 1).astype(np.float32))
         if max(a, b) >= min_length_px:
+            out[y:y + h, x:x + w][piece] = False
+    return drop_frames(out, 3 * max_width_px, min_length_px)
+
+
+def drop_frames(mask: np.ndarray, max_width_px: float, min_length_px: float,
+                max_solidity: float = 0.35) -> np.ndarray:
+    """A mask (H, W bool) without its frames: connected parts that are thin (90 % of their
+    pixels nearer than ``max_width_px / 2`` to their border), long (minimum-area rectangle at
+    least ``min_length_px``) and hollow (area at most ``max_solidity`` of their convex hull):
+    the rim of a bin seen whole, or three sides of it, also with a small object touching it."""
+    m = mask.astype(np.uint8)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
+    if n <= 1:
+        return mask
+    dist = cv2.distanceTransform(m, cv2.DIST_L2, 3)
+    out = mask.copy()
+    for k in range(1, n):
+        x, y, w, h = (int(stats[k, i]) for i in (cv2.CC_STAT_LEFT, cv2.CC_STAT_TOP,
+                                                 cv2.CC_STAT_WIDTH, cv2.CC_STAT_HEIGHT))
+        if math.hypot(w, h) < min_length_px or stats[k, cv2.CC_STAT_AREA] < 10:
+            continue
+        piece = labels[y:y + h, x:x + w] == k
+        if 2 * float(np.percentile(dist[y:y + h, x:x + w][piece], 90)) > max_width_px:
+            continue
+        pts = np.stack(np.nonzero(piece)[::-1], 1).astype(np.float32)
+        (_, _), (a, b), _ = cv2.minAreaRect(pts)
+        hull = cv2.contourArea(cv2.convexHull(pts))
+        if max(a, b) >= min_length_px and stats[k, cv2.CC_STAT_AREA] <= max_solidity * hull:
             out[y:y + h, x:x + w][piece] = False
     return out
 

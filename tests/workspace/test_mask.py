@@ -82,3 +82,19 @@ def test_narrow_parts_go():
     mask[100:160, 100:160] = True
     out = drop_narrow(mask, 8)
     assert not out[50:54].any() and out[110:150, 110:150].all()
+
+
+def test_a_wide_frame_goes_objects_inside_it_stay():
+    frame = np.zeros((H, W), bool)
+    frame[20:220, 20:300] = True
+    frame[36:204, 36:284] = False  # a frame 16 px wide: wider than a rim piece, but hollow
+    nub = np.zeros((H, W), bool)
+    nub[60:75, 40:60] = True  # a small object touching the frame
+    inside = np.zeros((H, W), bool)
+    inside[100:170, 100:200] = True  # an object inside, not touching it
+    out = drop_rims(frame | nub | inside, max_width_px=10, min_length_px=150)
+    assert out[frame & ~nub].mean() < 0.05
+    assert out[inside].all()
+    solid = np.zeros((H, W), bool)
+    solid[60:180, 60:260] = True  # a large solid object: not hollow, kept
+    assert drop_rims(solid, 10, 150)[solid].all()
