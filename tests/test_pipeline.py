@@ -12,8 +12,11 @@ import pytest
 
 import studio
 from studio.errors import StudioError
-from studio.pipeline import DetectParams, detect
+from studio.footprints import load_library
+from studio.pipeline import DetectParams, detect, match_and_pose, prepare
 from studio.poses import quaternion_to_rotation
+from studio.quality.network import InferenceParams, NetworkQuality, default_checkpoint
+from studio.scene_io import load_scene
 from tests.conftest import REPO, box_scene
 
 
@@ -81,14 +84,21 @@ def arc_counts(det) -> tuple[int, int]:
 
 @pytest.fixture(scope="module")
 def arc_detection(real_scenes):
-    """detect(arc scene ``name``, quality=...), each computed once for the module."""
+    """detect(arc scene ``name``, quality=...), each computed once for the module; ``gate=False``
+    runs the shipped network without its empty-bin gate."""
     cache = {}
 
-    def get(name: str, quality: str):
-        if (name, quality) not in cache:
+    def get(name: str, quality: str, gate: bool = True):
+        if (name, quality, gate) not in cache:
             d = next(p for p in real_scenes if p.name == name)
-            cache[name, quality] = detect(d, quality=quality)
-        return cache[name, quality]
+            if gate:
+                cache[name, quality, gate] = detect(d, quality=quality)
+            else:
+                net = NetworkQuality.load(default_checkpoint(), InferenceParams(background_gate=False))
+                p = DetectParams(quality=quality)
+                cache[name, quality, gate] = match_and_pose(
+                    prepare(load_scene(d), p, quality_source=net), load_library(), p)
+        return cache[name, quality, gate]
 
     return get
 
@@ -103,9 +113,26 @@ def test_arc_grasps_lie_on_objects_not_on_the_tote(arc_detection, name):
     assert on_object >= 0.8 * len(det.grasps)
 
 
-@pytest.mark.parametrize("name", sorted(ARC_MIN_GRASPS))
-def test_arc_network_never_grasps_the_tote(arc_detection, name):
-    """The shipped network with the empty-bin gate: no grasp on the tote (needs the checkpoint)."""
+#: Grasps the shipped network finds at least; on the other arc scenes it finds none (the xfail
+#: below), so those are checked through the gate instead.
+NETWORK_MIN_GRASPS = {"arc_test-image": 1}
+
+
+@pytest.mark.parametrize("name", sorted(NETWORK_MIN_GRASPS))
+def test_arc_network_grasps_objects_not_the_tote(arc_detection, name):
+    """The shipped network with the empty-bin gate finds grasps, every one on an object."""
+    det = arc_detection(name, "network")
+    on_object, on_tote = arc_counts(det)
+    assert len(det.grasps) >= NETWORK_MIN_GRASPS[name]
+    assert on_tote == 0 and on_object == len(det.grasps)
+
+
+@pytest.mark.parametrize("name", ["arc_input-0", "arc_input-1"])
+def test_arc_background_gate_removes_the_networks_tote_grasps(arc_detection, name):
+    """Without its gate the network grasps the tote of these scenes; with it, never."""
+    _, ungated_on_tote = arc_counts(arc_detection(name, "network", gate=False))
+    assert ungated_on_tote >= 1, "the ungated network no longer grasps the tote: pick a scene "\
+                                 "where it does, or this test guards nothing"
     det = arc_detection(name, "network")
     on_object, on_tote = arc_counts(det)
     assert on_tote == 0 and on_object == len(det.grasps)

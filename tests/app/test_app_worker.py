@@ -10,16 +10,17 @@ from studio.app.worker import LatestWorker
 
 def test_latest_wins_while_busy() -> None:
     ran: list[int] = []
-    release = threading.Event()
+    started, release = threading.Event(), threading.Event()
 
     def job(k: int) -> None:
         if k == 0:
+            started.set()
             release.wait(5.0)
         ran.append(k)
 
     w = LatestWorker(job).start()
     w.submit(0)
-    time.sleep(0.05)  # job 0 is running and blocked
+    assert started.wait(5.0)  # job 0 is running and blocked
     for k in range(1, 6):
         w.submit(k)
     release.set()
