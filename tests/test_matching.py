@@ -196,15 +196,43 @@ def test_bad_inputs():
         match_footprints(q, n, fp, MatchParams(px_per_mm=99))
 
 
-def test_eager_backend_gives_the_same_maps(monkeypatch):
+def test_compiled_backend_ran_and_gives_the_eager_maps(monkeypatch):
+    from studio.matching import backend_override
+
     q, n = random_inputs(32, 40, seed=11)
     fps = load_gripper(REPO / "footprints" / "quad-4cup.yaml").footprints()
     p = MatchParams(px_per_mm=0.3, rotation_step_deg=30)
-    compiled = match_footprints(q, n, fps, p)
+    with backend_override("compiled"):
+        compiled = match_footprints(q, n, fps, p)
+    assert compiled.backend == "compiled"  # torch.compile ran: no fallback to eager
     monkeypatch.setenv("STUDIO_MATCH_BACKEND", "eager")
     eager = match_footprints(q, n, fps, p)
     assert eager.backend == "eager"
     assert np.abs(compiled.o_q - eager.o_q).max() < 1e-6
+    assert np.array_equal(compiled.o_type, eager.o_type)
+
+
+def test_compiled_matching_restores_the_process_wide_compiler_settings():
+    """The kernels' dynamo settings hold only during a matching call, and are restored after."""
+    import torch._dynamo
+    import torch.fx.experimental._config as fx_config
+
+    from studio.matching import backend_override
+    from studio.matching.kernels import compile_settings
+
+    dyn = torch._dynamo.config
+    with dyn.patch(cache_size_limit=3), fx_config.patch(use_duck_shape=True):
+        with compile_settings():
+            assert (dyn.cache_size_limit, fx_config.use_duck_shape) == (64, False)
+            with compile_settings():  # nested (another thread matching): still in force
+                pass
+            assert (dyn.cache_size_limit, fx_config.use_duck_shape) == (64, False)
+        assert (dyn.cache_size_limit, fx_config.use_duck_shape) == (3, True)
+        q, n = random_inputs(24, 30, seed=3)
+        with backend_override("compiled"):
+            r = match_footprints(q, n, all_footprints()[:2], MatchParams(px_per_mm=0.4))
+        assert r.backend == "compiled"
+        assert (dyn.cache_size_limit, fx_config.use_duck_shape) == (3, True)
 
 
 def test_backend_override_is_per_thread():

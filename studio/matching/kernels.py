@@ -14,7 +14,7 @@ import torch
 from ..errors import StudioError
 
 __all__ = ["BACKENDS", "match_backend", "backend_override", "set_long_running", "quick_backend",
-           "requested_backend"]
+           "requested_backend", "compile_settings"]
 
 log = logging.getLogger(__name__)
 
@@ -152,27 +152,64 @@ def _kernel(per_cup: bool) -> Callable:
         return fn
     with _lock:
         if per_cup not in _compiled:
-            import torch._dynamo
-
-            torch._dynamo.config.cache_size_limit = max(torch._dynamo.config.cache_size_limit, 64)
-            _no_duck_shapes()
             _compiled[per_cup] = torch.compile(fn, dynamic=True)
         return _compiled[per_cup]
 
 
-def _no_duck_shapes() -> None:
-    """Stop dynamo equating sizes that happen to coincide (view offsets, cup map sizes).
+#: Compiler settings of the matching kernels, applied only while they run (see compile_settings).
+_RECOMPILE_LIMIT = 64
+_scope_lock = threading.Lock()
+_scope_depth = 0
+_scope_saved: list[Callable[[], None]] = []
 
-    With duck shapes, the kernels compiled during warm-up carried guards such as "the storage
-    offsets of two views are equal", which real scenes break: the first edit after warm-up then
-    recompiled for 15-20 s. Without them one compiled graph per (cups, yaw-group) serves all.
-    """
+
+def _apply_compile_settings() -> list[Callable[[], None]]:
+    """Set the kernels' dynamo settings; return the undo steps (previous values)."""
+    import torch._dynamo
+
+    undo: list[Callable[[], None]] = []
+    dyn = torch._dynamo.config
+    before = dyn.cache_size_limit
+    dyn.cache_size_limit = max(before, _RECOMPILE_LIMIT)
+    undo.append(lambda: setattr(dyn, "cache_size_limit", before))
+    # Stop dynamo equating sizes that happen to coincide (view offsets, cup map sizes). With
+    # duck shapes, the kernels compiled during warm-up carried guards such as "the storage
+    # offsets of two views are equal", which real scenes break: the first edit after warm-up
+    # then recompiled for 15-20 s. Without them one compiled graph per (cups, yaw-group) serves
+    # all. Both settings are read when dynamo traces, i.e. inside a kernel call.
     try:
         import torch.fx.experimental._config as fx_config
 
+        duck = fx_config.use_duck_shape
         fx_config.use_duck_shape = False
+        undo.append(lambda: setattr(fx_config, "use_duck_shape", duck))
     except (ImportError, AttributeError):  # other torch versions: recompiles stay possible
         pass
+    return undo
+
+
+@contextlib.contextmanager
+def compile_settings() -> Iterator[None]:
+    """Within the block, the compiler settings the kernels need; the previous values after.
+
+    torch's compiler settings are process-wide: they are set when the first thread enters and
+    restored when the last one leaves, so other code in the process never sees them outside a
+    matching call.
+    """
+    global _scope_depth, _scope_saved
+    with _scope_lock:
+        if _scope_depth == 0:
+            _scope_saved = _apply_compile_settings()
+        _scope_depth += 1
+    try:
+        yield
+    finally:
+        with _scope_lock:
+            _scope_depth -= 1
+            if _scope_depth == 0:
+                for step in reversed(_scope_saved):
+                    step()
+                _scope_saved = []
 
 
 def _run_update(per_cup: bool, *args) -> str:
@@ -183,7 +220,8 @@ def _run_update(per_cup: bool, *args) -> str:
         fn(*args)
         return "eager"
     try:
-        fn(*args)
+        with compile_settings():
+            fn(*args)
         return "compiled"
     except Exception as exc:  # no C++ compiler, inductor bug: the eager path is the same maths
         _compile_failed = True
