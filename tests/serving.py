@@ -6,7 +6,6 @@ import contextlib
 import os
 import queue
 import re
-import shutil
 import socket
 import subprocess
 import sys
@@ -100,13 +99,12 @@ def chromium(extra_args: Sequence[str] = ()) -> Iterator[object]:
 @contextlib.contextmanager
 def served_demo(root: Path, name: str, size_wh: tuple[int, int],
                 extra: Sequence[str] = ()) -> Iterator[tuple[str, Path]]:
-    """Serve a generated bin of ``size_wh`` with a copy of the shipped library: (url, library)."""
+    """Serve a generated bin of ``size_wh`` with the tests' library: (url, library folder)."""
     from studio.app.demo_scene import write_demo_scene
-    from studio.footprints import default_library_dir
+    from tests.library_fixture import write_library
 
     scene = write_demo_scene(root / "scenes" / name, *size_wh)
-    lib = root / "footprints"
-    shutil.copytree(default_library_dir(), lib)
+    lib = write_library(root / "footprints")
     with served([str(scene), "--footprints", str(lib), "--upload-dir", str(root / "uploads"),
                  *extra]) as url:
         yield url, lib

@@ -1,17 +1,17 @@
-"""Fixtures of the dashboard tests: small generated bins, a copy of the gripper library, and
+"""Fixtures of the dashboard tests: small generated bins, the tests' own gripper library, and
 the real app on a real viser server (port 0, no browser)."""
 
 from __future__ import annotations
 
 import os
-import shutil
 from pathlib import Path
 
 import pytest
 
 from studio.app.demo_scene import write_demo_scene
 from studio.app.launch import matching_threads
-from studio.footprints import default_library_dir
+from studio.footprints import Gripper
+from tests.library_fixture import load_fixture_library, write_library
 
 REPO = Path(__file__).resolve().parents[2]
 #: Working resolution of the unit-test app (longer side, pixels).
@@ -54,12 +54,14 @@ def scenes_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture
 def library_dir(tmp_path: Path) -> Path:
-    """A writable copy of the shipped footprint library."""
-    dst = tmp_path / "footprints"
-    dst.mkdir()
-    for f in default_library_dir().glob("*.yaml"):
-        shutil.copy2(f, dst / f.name)
-    return dst
+    """A writable footprint library: the tests' own (tests/library_fixture.py)."""
+    return write_library(tmp_path / "footprints")
+
+
+@pytest.fixture(scope="session")
+def fixture_library(tmp_path_factory: pytest.TempPathFactory) -> list[Gripper]:
+    """The tests' footprint library, loaded (tests/library_fixture.py)."""
+    return load_fixture_library(tmp_path_factory.mktemp("library"))
 
 
 @pytest.fixture

@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from tests import serving
+from tests.library_fixture import FIRST_CUP_RADIUS_MM
 
 pytestmark = pytest.mark.browser
 
@@ -128,7 +129,7 @@ def test_editing_a_cup_radius_changes_the_grasps(page) -> None:
     status_before, n_before = status_line(page), update_number(page)
     page.get_by_role("tab", name="Gripper").click()
     radius = page.get_by_label("Cup radius (mm)")
-    assert radius.input_value() == "12"  # cup a of linear-3cup
+    assert radius.input_value() == str(FIRST_CUP_RADIUS_MM)  # cup a of the first gripper
     radius.fill("20")
     radius.press("Enter")
     page.wait_for_function(

@@ -6,13 +6,12 @@ import pytest
 
 from studio.app import editing
 from studio.errors import StudioError
-from studio.footprints import load_library
 
 
 @pytest.fixture
-def linear():
-    """The shipped linear 3-cup gripper (cups a, b, c at x = -50, 0, 50 mm, radius 12)."""
-    return next(g for g in load_library() if g.name == "linear-3cup")
+def linear(fixture_library):
+    """The test library's linear 3-cup gripper (cups a, b, c at x = -50, 0, 50 mm, radius 12)."""
+    return next(g for g in fixture_library if g.name == "linear-3cup")
 
 
 def test_set_cup_moves_and_resizes(linear) -> None:
@@ -56,8 +55,8 @@ def test_remove_cup_updates_groups(linear) -> None:
     assert g.groups == {"all": ("a", "c"), "left-pair": ("a",), "right-pair": ("c",)}
 
 
-def test_remove_last_cup_refused() -> None:
-    single = next(g for g in load_library() if g.name == "single-cup")
+def test_remove_last_cup_refused(fixture_library) -> None:
+    single = next(g for g in fixture_library if g.name == "single-cup")
     with pytest.raises(StudioError, match="at least one cup"):
         editing.remove_cup(single, "a")
 

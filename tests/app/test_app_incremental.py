@@ -9,7 +9,6 @@ import pytest
 
 from studio.app import editing
 from studio.app.incremental import IncrementalMatcher
-from studio.footprints import load_library
 from studio.pipeline import DetectParams, match_and_pose, prepare
 from studio.scene_io import load_scene
 
@@ -51,15 +50,16 @@ def assert_same(inc, ref) -> None:
 
 
 @pytest.mark.parametrize("preference", [0.0, 0.1, 0.7])
-def test_equal_to_matching_the_library_at_once(prepared, preference: float) -> None:
-    lib = load_library()
+def test_equal_to_matching_the_library_at_once(prepared, fixture_library,
+                                               preference: float) -> None:
+    lib = list(fixture_library)
     p = PARAMS.replace(footprint_preference=preference)
     assert_same(IncrementalMatcher().match_and_pose(prepared, lib, p),
                 match_and_pose(prepared, lib, p))
 
 
-def test_only_the_edited_gripper_is_rematched(prepared) -> None:
-    lib = load_library()
+def test_only_the_edited_gripper_is_rematched(prepared, fixture_library) -> None:
+    lib = list(fixture_library)
     p = PARAMS
     m = IncrementalMatcher()
     m.match_and_pose(prepared, lib, p)

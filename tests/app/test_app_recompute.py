@@ -10,9 +10,9 @@ import pytest
 from studio.app.recompute import Recomputer, Request, edge_wrap_changes, warm_up_steps
 from studio.app.state import MATCH_SCOPES, AppState, SceneEntry, scene_labels
 from studio.errors import StudioError
-from studio.footprints import load_library
 from studio.pipeline import DetectParams
 from studio.poses import Grasp
+from tests.library_fixture import CUP_COUNTS
 
 
 def _grasp(cluster: int, gripper: str = "g", group: str = "all", yaw: float = 0.0,
@@ -54,8 +54,8 @@ def test_recomputer_caches_preparation(scenes_root: Path) -> None:
     assert rc.prepared(scenes_root / "bin-a", p) is not a
 
 
-def test_run_with_and_without_penalty(scenes_root: Path) -> None:
-    lib = tuple(load_library())
+def test_run_with_and_without_penalty(scenes_root: Path, fixture_library) -> None:
+    lib = tuple(fixture_library)
     p = DetectParams(quality="analytic", max_side_px=120)
     req = Request(1, scenes_root / "bin-a", lib, p, True, 0.0)
     out = Recomputer().run(req)
@@ -67,10 +67,14 @@ def test_run_with_and_without_penalty(scenes_root: Path) -> None:
     assert plain.no_penalty is None
 
 
-def test_warm_up_covers_library_cup_counts_first() -> None:
-    lib = load_library()  # footprints with 1, 2, 3 and 4 cups
-    steps = list(warm_up_steps(lib, range(1, 7)))
-    assert len(steps) == 4 * 2 + 2 * 2  # library counts x 2 modes, then 5 and 6 cups x 2
+def test_warm_up_covers_library_cup_counts_first(fixture_library) -> None:
+    assert sorted({len(f.cups) for g in fixture_library for f in g.footprints()}) == \
+        list(CUP_COUNTS)
+    steps = list(warm_up_steps(fixture_library, range(1, 7)))
+    extra = set(range(1, 7)) - set(CUP_COUNTS)
+    assert len(steps) == 2 * len(CUP_COUNTS) + 2 * len(extra)  # library counts x 2 modes first
+    single = [g for g in fixture_library if g.name == "single-cup"]  # one footprint of 1 cup
+    assert len(list(warm_up_steps(single, range(1, 7)))) == 2 * 1 + 2 * 5
 
 
 def test_scene_labels_are_unique() -> None:
@@ -79,8 +83,8 @@ def test_scene_labels_are_unique() -> None:
     assert labels == ["a/x", "b/x", "y", "b/x (2)"] and len(set(labels)) == 4
 
 
-def test_state_scope_and_name_clash() -> None:
-    lib = load_library()
+def test_state_scope_and_name_clash(fixture_library) -> None:
+    lib = list(fixture_library)
     st = AppState([SceneEntry("s", Path("/s"))], list(lib), DetectParams())
     assert [g.name for g in st.matched_grippers()] == [g.name for g in lib]
     st.match_scope = MATCH_SCOPES[1]

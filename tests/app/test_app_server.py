@@ -17,6 +17,7 @@ import yaml
 
 from studio.app import editing
 from studio.app.launch import is_loopback, resolve_scenes
+from studio.app.recompute import edge_wrap_changes
 from studio.errors import StudioError
 from studio.footprints import load_gripper, parse_gripper
 
@@ -202,14 +203,17 @@ def test_selecting_and_clicking_grasps(app) -> None:
 
 
 def test_edge_wrapping_debug_mode(app) -> None:
+    app.editor.sigma.value = 0.02  # a strong penalty: some grasps of the bins must change
     app.inspector.debug.value = True
     settle(app)
     out = app.state.good
     assert out.no_penalty is not None
+    changes = edge_wrap_changes(out.detection, out.no_penalty)
+    assert changes, "the penalty changed no grasp: the test would check nothing"
     text = app.inspector.debug_text.content
-    assert "F_Std penalty" in text
+    assert f"**{len(changes)} grasp(s) would differ without the F_Std penalty**" in text
     alts = app.view.instance_owners("/debug/cups")
-    assert ("would differ" in text) == (len(alts) > 0)
+    assert sorted(set(alts.tolist())) == list(range(len(changes)))  # magenta cups of each one
     app.inspector.debug.value = False
     settle(app)
     assert app.state.good.no_penalty is None and len(app.view.instance_owners("/debug/cups")) == 0

@@ -30,18 +30,15 @@ UPDATE_RE = re.compile(r"update #(\d+)")
 @pytest.fixture(scope="module")
 def app(tmp_path_factory: pytest.TempPathFactory):
     """The dashboard on one generated bin (analytic Q, 240 px), first result published."""
-    import shutil
-
     import viser
 
     from studio.app.server import StudioApp
     from studio.app.state import AppConfig
-    from studio.footprints import default_library_dir
+    from tests.library_fixture import write_library
 
     root = tmp_path_factory.mktemp("ws-browser")
     scene = write_demo_scene(root / "scenes" / "bin", 240, 180, seed=0)
-    lib = root / "footprints"
-    shutil.copytree(default_library_dir(), lib)
+    lib = write_library(root / "footprints")
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     app = StudioApp(server, AppConfig((scene,), lib, root / "uploads", max_side_px=240,
                                       quality="analytic")).start()
