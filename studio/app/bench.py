@@ -13,66 +13,76 @@ re-match the whole library.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import statistics
 import tempfile
 import time
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Iterator, Sequence
 
 import numpy as np
 
 from ..errors import StudioError
 from ..footprints import default_library_dir
 
-__all__ = ["bench_dashboard"]
+__all__ = ["bench_dashboard", "start_app"]
 
 DEFAULT_MAX_SIDE_PX = 640
 #: Radius offsets (mm) cycled through by the edits: every edit changes the value.
 RADIUS_STEPS_MM = (-1.0, 0.0, 1.0, 0.5, -0.5, 0.0)
 
 
-def _scenes(scene_paths: Sequence[str | os.PathLike[str]] | None, tmp: Path) -> list[Path]:
-    """The benchmark's scenes: given ones, else sample_scenes/, else the generated demo bin."""
+@contextlib.contextmanager
+def start_app(scene_paths: Sequence[str | os.PathLike[str]] | None, root: Path,
+              footprints_dir: Path, *, max_side_px: int, quality: str = "auto",
+              threads: int | None = None, label: str = "bench") -> Iterator[tuple[Any, int]]:
+    """(app, torch threads): the dashboard on a free 127.0.0.1 port, ready and warm; stopped after.
+
+    Scenes are the given ones, else sample_scenes/, else a generated bin written under ``root``
+    (uploads go there too). Waits for the first result and the kernel compilation (10 min at
+    most), printing progress prefixed by ``label``.
+    """
     import io
 
-    from .launch import resolve_scenes
+    import viser
 
-    return resolve_scenes(list(scene_paths or []), tmp, out=io.StringIO())
+    from .launch import matching_threads, resolve_scenes
+    from .server import StudioApp
+    from .state import AppConfig
+
+    scenes = resolve_scenes(list(scene_paths or []), root, out=io.StringIO())
+    config = AppConfig(tuple(scenes), footprints_dir, root / "uploads", max_side_px=max_side_px,
+                       quality=quality)
+    n_threads = matching_threads(threads)
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    app = None
+    try:
+        t0 = time.perf_counter()
+        app = StudioApp(server, config).start()
+        print(f"{label}: {len(scenes)} scene(s) at max side {max_side_px} px; waiting for the "
+              "first result and kernel compilation...", flush=True)
+        if not app.wait_ready(600.0, warm=True):
+            raise StudioError("the dashboard did not become ready within 10 minutes")
+        print(f"{label}: ready after {time.perf_counter() - t0:.1f} s", flush=True)
+        yield app, n_threads
+    finally:
+        if app is not None:
+            app.stop()
+        server.stop()
 
 
 def bench_dashboard(scene_paths: Sequence[str | os.PathLike[str]] | None = None, edits: int = 50,
                     max_side_px: int | None = None, threads: int | None = None) -> dict:
     """Median / p90 edit-to-update latency (ms) over ``edits`` cup-radius edits; prints progress."""
-    import viser
-
-    from .launch import matching_threads
-    from .server import StudioApp
-    from .state import AppConfig
-
     if edits < 1:
         raise StudioError("at least one edit is needed", field="--edits", actual=edits)
     side = int(max_side_px or DEFAULT_MAX_SIDE_PX)
     with tempfile.TemporaryDirectory(prefix="studio-bench-") as tmp:
-        scenes = _scenes(scene_paths, Path(tmp))
-        config = AppConfig(tuple(scenes), default_library_dir(), Path(tmp) / "uploads",
-                           max_side_px=side)
-        n_threads = matching_threads(threads)
-        server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-        app = None
-        try:
-            t0 = time.perf_counter()
-            app = StudioApp(server, config).start()
-            print(f"bench dashboard: {len(scenes)} scene(s) at max side {side} px; waiting for the "
-                  "first result and kernel compilation...", flush=True)
-            if not app.wait_ready(600.0, warm=True):
-                raise StudioError("the dashboard did not become ready within 10 minutes")
-            print(f"bench dashboard: ready after {time.perf_counter() - t0:.1f} s", flush=True)
+        with start_app(scene_paths, Path(tmp), default_library_dir(), max_side_px=side,
+                       threads=threads, label="bench dashboard") as (app, n_threads):
+            scenes = list(app.config.scene_paths)
             return {**_measure(app, scenes, edits, side), "threads": n_threads}
-        finally:
-            if app is not None:
-                app.stop()
-            server.stop()
 
 
 def _timed_edit(app, handle, value: float) -> float:

@@ -35,6 +35,7 @@ from .recompute import Outcome, Recomputer, Request, edge_wrap_changes, warm_up_
 from .scene_view import SceneView
 from .state import COLOR_MODES, AppConfig, AppState, SceneEntry, scene_labels
 from .uploads import UploadLimits, extract_scene_zip
+from .viser_compat import UploadGuard, install_upload_guard
 from .workspace_actions import WorkspaceActions, workspace_hint
 from .workspace_panel import WorkspacePanel, WorkspaceView
 
@@ -64,6 +65,8 @@ class StudioApp(EditorActions, WorkspaceActions):
         self.state = AppState(scenes=scenes, library=list(grippers), params=params)
         self.notices: deque[tuple[str, str]] = deque(maxlen=100)
         """(title, body) of every notification sent, newest last (for tests and logs)."""
+        self.notice_listeners: list[Callable[[str, str, bool], None]] = []
+        """Called as ``listener(title, body, error)`` for every notification (benchmarks)."""
         self.updates = 0
         self.last_update_ms: float | None = None
         self._tls = threading.local()
@@ -95,7 +98,7 @@ class StudioApp(EditorActions, WorkspaceActions):
         with self.syncing():
             self.editor.sync(self.state.edited, self.state.gripper_names(), self.state.match_scope)
         server.on_client_connect(self._client_connected)
-        self._guard_upload_size()
+        self.upload_guard = self._guard_upload_size()
 
     # -- lifecycle --------------------------------------------------------------------------
 
@@ -161,6 +164,8 @@ class StudioApp(EditorActions, WorkspaceActions):
                error: bool = False) -> None:
         """Show a notification to one client, or to every client when ``client`` is None."""
         self.notices.append((title, body))
+        for listener in list(self.notice_listeners):
+            listener(title, body, error)
         targets = [client] if client is not None else list(self.server.get_clients().values())
         for c in targets:
             try:
@@ -382,33 +387,17 @@ class StudioApp(EditorActions, WorkspaceActions):
 
     # -- upload guard -----------------------------------------------------------------------
 
-    def _guard_upload_size(self) -> None:
-        """Drop oversized uploads as they start, before viser buffers their parts.
-
-        Uses viser internals (the upload-start message and the GUI's in-flight table); if they
-        change, :meth:`upload_zip` still refuses the file once it has arrived.
-        """
-        try:
-            from viser import _messages
-
-            gui = self.server.gui
-            states = gui._current_file_upload_states  # noqa: SLF001 (viser internal)
-            ws = self.server._websock_server  # noqa: SLF001
-        except AttributeError:  # pragma: no cover - other viser version
-            log.warning("viser internals changed: uploads are size-checked only on arrival")
-            return
+    def _guard_upload_size(self) -> UploadGuard:
+        """Drop oversized uploads as they start, before viser buffers their parts (see
+        :mod:`studio.app.viser_compat`; without it :meth:`upload_zip` refuses them on arrival)."""
         limit = self.limits.max_upload_bytes
 
-        def on_start(client_id: int, message: Any) -> None:
-            if getattr(message, "size_bytes", 0) <= limit:
-                return
-            states.pop(message.transfer_uuid, None)
-            client = self.server.get_clients().get(client_id)
-            self.notify("Upload refused", f"{message.filename}: upload too large (expected <= "
-                        f"{limit // (1024 * 1024)} MB, got {message.size_bytes / 2**20:.1f} MB)",
-                        client, error=True)
+        def refuse(client_id: int, filename: str, size_bytes: int) -> None:
+            self.notify("Upload refused", f"{filename}: upload too large (expected <= "
+                        f"{limit // (1024 * 1024)} MB, got {size_bytes / 2**20:.1f} MB)",
+                        self.server.get_clients().get(client_id), error=True)
 
-        ws.register_handler(_messages.FileTransferStartUpload, on_start)
+        return install_upload_guard(self.server, limit, refuse)
 
 
 def _validate_params(p: DetectParams) -> None:

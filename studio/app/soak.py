@@ -72,7 +72,7 @@ def _settled_rss_mb() -> float:
 
 
 class _Counter:
-    """Counts the notifications the app sends, by kind, while installed on ``app.notify``."""
+    """Counts the notifications the app sends, by kind, while listening (``with`` block)."""
 
     def __init__(self, app: "StudioApp") -> None:
         self.app = app
@@ -80,24 +80,23 @@ class _Counter:
         self.internal = 0
         self.info = 0
         self.internal_messages: list[str] = []
-        self._real = app.notify
+
+    def _heard(self, title: str, body: str, error: bool) -> None:
+        """One notification: an internal error, an expected (validation) error, or information."""
+        if error and body.startswith("internal error"):
+            self.internal += 1
+            self.internal_messages.append(body)
+        elif error:
+            self.expected += 1
+        else:
+            self.info += 1
 
     def __enter__(self) -> "_Counter":
-        def counting(title: str, body: str, client: Any = None, *, error: bool = False) -> None:
-            if error and body.startswith("internal error"):
-                self.internal += 1
-                self.internal_messages.append(body)
-            elif error:
-                self.expected += 1
-            else:
-                self.info += 1
-            self._real(title, body, client, error=error)
-
-        self.app.notify = counting  # type: ignore[method-assign]
+        self.app.notice_listeners.append(self._heard)
         return self
 
     def __exit__(self, *exc: object) -> None:
-        del self.app.notify  # back to the class's method
+        self.app.notice_listeners.remove(self._heard)
 
 
 class _Editor:
@@ -416,40 +415,23 @@ def bench_soak(scene_paths: list[str] | None = None, edits: int = 3000, seed: in
                max_side_px: int | None = None, quality: str = "analytic",
                threads: int | None = None) -> dict:
     """``studio bench soak``: the dashboard on a free port with a copy of the gripper library."""
-    import io
     import shutil
     import tempfile
 
-    import viser
-
     from ..footprints import default_library_dir
-    from .launch import matching_threads, resolve_scenes
-    from .server import StudioApp
-    from .state import AppConfig
+    from .bench import start_app
 
+    side = max_side_px or 320
     with tempfile.TemporaryDirectory(prefix="studio-soak-") as tmp:
         root = Path(tmp)
-        scenes = resolve_scenes(list(scene_paths or []), root, out=io.StringIO())
         lib = root / "footprints"
         lib.mkdir()
         for f in default_library_dir().glob("*.yaml"):
             shutil.copy2(f, lib / f.name)
-        config = AppConfig(tuple(scenes), lib, root / "uploads", max_side_px=max_side_px or 320,
-                           quality=quality)
-        n_threads = matching_threads(threads)
-        server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-        app = None
-        try:
-            app = StudioApp(server, config).start()
-            print(f"bench soak: {len(scenes)} scene(s) at max side {config.max_side_px} px; "
-                  "waiting for the first result and kernel compilation...", flush=True)
-            if not app.wait_ready(600.0, warm=True):
-                raise StudioError("the dashboard did not become ready within 10 minutes")
+        with start_app(scene_paths, root, lib, max_side_px=side, quality=quality,
+                       threads=threads, label="bench soak") as (app, n_threads):
             res = run_soak(app, edits, seed, progress=lambda m: print(m, flush=True))
-            return {**res, "threads": n_threads, "scenes": [p.name for p in scenes],
-                    "max_side_px": config.max_side_px, "quality": quality,
+            return {**res, "threads": n_threads,
+                    "scenes": [p.name for p in app.config.scene_paths],
+                    "max_side_px": side, "quality": quality,
                     "backend": app.state.good.detection.match.backend}
-        finally:
-            if app is not None:
-                app.stop()
-            server.stop()
