@@ -294,7 +294,7 @@ def evaluate(
     for m in methods:
         if m not in METHODS:
             raise StudioError("unknown method", field="methods", expected=", ".join(METHODS), actual=m)
-    dirs = find_scenes(list(scenes))
+    dirs = find_scenes(list(scenes), recursive=True)
     if not dirs:
         raise StudioError("no scene folders found", file=scenes[0] if scenes else None)
     grippers = list(grippers) if grippers is not None else load_library()

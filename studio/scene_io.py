@@ -103,11 +103,6 @@ class Scene:
             return None
         return cv2.cvtColor(self.color, cv2.COLOR_RGB2GRAY).astype(np.float32) / 255.0
 
-    def valid_mask(self) -> np.ndarray:
-        """Pixels with a measured, finite, positive depth (H, W) bool."""
-        d = self.depth_m
-        return np.isfinite(d) & (d > 0)
-
     def resized(self, width: int, height: int) -> "Scene":
         """The scene resampled to (width, height): nearest for depth/ids, area for colour."""
         h, w = self.shape
@@ -138,8 +133,13 @@ def is_scene_dir(path: str | os.PathLike[str]) -> bool:
     return (Path(path) / "scene.json").is_file()
 
 
-def find_scenes(paths: list[str | os.PathLike[str]] | str | os.PathLike[str]) -> list[Path]:
-    """Scene folders named by ``paths``: each a scene folder or a folder of them (sorted)."""
+def find_scenes(paths: list[str | os.PathLike[str]] | str | os.PathLike[str], *,
+                recursive: bool = False) -> list[Path]:
+    """Scene folders named by ``paths``: each a scene folder or a folder of them (sorted).
+
+    With ``recursive`` the folders of scenes are searched at any depth (e.g. ``DIR/simple/x``);
+    a scene folder's own subfolders and hidden folders are not searched.
+    """
     if isinstance(paths, (str, os.PathLike)):
         paths = [paths]
     found: list[Path] = []
@@ -147,10 +147,22 @@ def find_scenes(paths: list[str | os.PathLike[str]] | str | os.PathLike[str]) ->
         if is_scene_dir(p):
             found.append(p)
         elif p.is_dir():
-            found.extend(sorted(q for q in p.iterdir() if is_scene_dir(q)))
+            found.extend(_scenes_below(p) if recursive else
+                         sorted(q for q in p.iterdir() if is_scene_dir(q)))
         else:
             raise StudioError("not a scene folder or a folder of scenes", file=p)
     return found
+
+
+def _scenes_below(root: Path) -> list[Path]:
+    """Scene folders at any depth below ``root`` (sorted by path; symlinked folders not followed)."""
+    found: list[Path] = []
+    for here, dirs, _ in os.walk(root):
+        dirs[:] = [d for d in dirs if not d.startswith(".")]
+        scenes = {d for d in dirs if is_scene_dir(Path(here) / d)}
+        found.extend(Path(here) / d for d in scenes)
+        dirs[:] = [d for d in dirs if d not in scenes]  # a scene folder is a leaf
+    return sorted(found)
 
 
 def _read_json(path: Path) -> dict[str, Any]:

@@ -10,7 +10,6 @@ import pytest
 from studio.collision import CollisionParams, check_collisions, gripper_shape
 from studio.errors import StudioError
 from studio.footprints import load_gripper
-from studio.geometry import GeometryParams, compute_geometry
 from studio.matching import MatchParams, match_footprints
 from studio.poses import PoseParams, grasps_from_matches
 from studio.scene_io import Intrinsics

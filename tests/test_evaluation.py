@@ -102,9 +102,10 @@ def test_evaluate_all_methods_on_a_hand_built_scene(tmp_path):
 
 
 def test_eval_cli_writes_report_and_chart(tmp_path):
-    d = scene_with_gt(tmp_path)
+    """`studio eval DIR` finds the scenes in DIR's subfolders (as `studio synth` lays them out)."""
+    scene_with_gt(tmp_path / "set" / "simple")
     out = tmp_path / "r.md"
-    r = subprocess.run([sys.executable, "-m", "studio", "eval", str(tmp_path), "--quality",
+    r = subprocess.run([sys.executable, "-m", "studio", "eval", str(tmp_path / "set"), "--quality",
                         "analytic", "--methods", "ours,top-k-pixels", "--out", str(out)],
                        capture_output=True, text=True, cwd=REPO, timeout=300)
     assert r.returncode == 0, r.stderr

@@ -47,6 +47,17 @@ def test_round_trip_keeps_arrays_and_unknown_keys(tmp_path):
     assert find_scenes(tmp_path) == [tmp_path / "s"]
 
 
+def test_find_scenes_searches_subfolders_when_recursive(tmp_path):
+    from tests.conftest import box_scene
+
+    for rel in ("simple/a", "typical/b", "typical/deep/c", "typical/b/inner", ".tmp/d"):
+        save_scene(box_scene(24, 32), tmp_path / rel)
+    assert find_scenes(tmp_path) == []  # one level only: no scene directly in tmp_path
+    assert find_scenes(tmp_path, recursive=True) == [
+        tmp_path / "simple/a", tmp_path / "typical/b", tmp_path / "typical/deep/c"]
+    assert find_scenes(tmp_path / "typical" / "b", recursive=True) == [tmp_path / "typical/b"]
+
+
 def test_depth_only_scene_loads(tmp_path):
     sc = box_scene()
     sc.color = None

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import math
-import time
 from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
@@ -54,8 +53,6 @@ class Outcome:
     prepared: Prepared
     detection: Detection
     no_penalty: Detection | None
-    compute_ms: float
-    """Scene preparation (if not cached) + matching + poses, in milliseconds."""
 
     @property
     def grasps(self) -> list[Grasp]:
@@ -100,22 +97,15 @@ class Recomputer:
             self._cache.popitem(last=False)
         return prep
 
-    def forget(self, scene_path: Path) -> None:
-        """Drop cached preparations of one scene."""
-        name = str(Path(scene_path).resolve())
-        for k in [k for k in self._cache if k[0] == name]:
-            del self._cache[k]
-
     def run(self, req: Request) -> Outcome:
         """Prepare (cached), match and pose; in debug mode also without the F_Std penalty."""
-        t0 = time.perf_counter()
         prep = self.prepared(req.scene_path, req.params, req.workspace)
         det = self.matcher.match_and_pose(prep, req.grippers, req.params)
         no_pen = None
         if req.debug_edge and req.params.edge_sigma > 0:
             no_pen = self._matcher_no_penalty.match_and_pose(
                 prep, req.grippers, req.params.replace(edge_sigma=0.0))
-        return Outcome(req, prep, det, no_pen, (time.perf_counter() - t0) * 1e3)
+        return Outcome(req, prep, det, no_pen)
 
 
 def _file_stamp(scene_path: Path, p: DetectParams) -> tuple | None:

@@ -25,7 +25,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "are categories of their own, e.g. tabletop:typical. Methods: "
         + "; ".join(f"{k} = {v}" for k, v in METHODS.items()) + ".",
     )
-    p.add_argument("scenes", nargs="+", help="scene folders or folders of scene folders")
+    p.add_argument("scenes", nargs="+",
+                   help="scene folders, or folders searched for scene folders at any depth")
     p.add_argument("--methods", default=",".join(METHODS),
                    help=f"comma-separated methods (default: all: {','.join(METHODS)})")
     p.add_argument("--quality", choices=["auto", "network", "analytic"], default="auto",

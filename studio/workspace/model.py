@@ -97,13 +97,6 @@ class Box:
             out.append((self.T_camera_box @ T, np.array([hx, hy, 0.5 * H])))
         return out
 
-    def corners_m(self) -> np.ndarray:
-        """The 8 corners of the inner volume in the camera frame (8, 3), m."""
-        L, W, H = self.size_m
-        c = np.array([[sx * L / 2, sy * W / 2, z] for sx in (-1, 1) for sy in (-1, 1)
-                      for z in (0.0, H)])
-        return c @ self.T_camera_box[:3, :3].T + self.T_camera_box[:3, 3]
-
 
 def support_height(plane: Plane, points_m: np.ndarray, normals: np.ndarray, valid: np.ndarray,
                    band_m: float = 0.03, max_samples: int = 20000) -> np.ndarray:

@@ -6,7 +6,6 @@ import json
 
 import cv2
 import numpy as np
-import pytest
 
 from studio.cli import main
 from studio.geometry import compute_geometry
