@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 
@@ -32,6 +33,7 @@ def test_bench_matching_json_last_line():
     assert res["max_abs_diff"] <= 1e-4 and res["argmax_agreement"] > 0.99
     assert res["channels"] == 4 * 36 and res["footprints"] == 4
     assert res["fast_ms"] > 0 and res["peak_rss_mb"] > res["baseline_rss_mb"] > 0
+    assert "fast path: median" in r.stdout and "speed-up x" in r.stdout  # the readable summary
 
 
 def test_bench_collision_json_last_line():
@@ -44,6 +46,7 @@ def test_bench_collision_json_last_line():
     assert res["fast_ms"] > 0 and res["dense_reference_ms"] > res["fast_ms"]
     assert 0.8 <= res["decision_agreement"] <= 1.0
     assert 0 <= res["colliding"] <= 30
+    assert "collision check: 30 candidates at 640x480 in" in r.stdout
 
 
 def test_bench_detect_json_last_line(tmp_path):
@@ -63,6 +66,17 @@ def test_bench_detect_json_last_line(tmp_path):
         assert res["ratio_to_paper"][size] == res["warm_ms"][size] / 628.0
     assert res["paper_ms"] == 628.0 and isinstance(res["amx_bf16"], bool)
     assert res["by_backend"]["eager"]["cold_s"] > 0 and "cpu" in res["machine"]
+    assert "detect cold start" in r.stdout and "the paper's 628 ms" in r.stdout
     bad = subprocess.run([sys.executable, "-m", "studio", "bench", "detect", "--backends", "gpu"],
                          capture_output=True, text=True, cwd=REPO, timeout=300)
     assert bad.returncode == 2 and "unknown backend" in bad.stderr
+
+
+def test_bench_inference_without_json_prints_a_readable_summary():
+    r = subprocess.run([sys.executable, "-m", "studio", "bench", "inference", "--repeats", "1"],
+                       capture_output=True, text=True, cwd=REPO, timeout=600)
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.strip().splitlines()
+    assert lines and not lines[-1].startswith("{")  # no JSON without --json
+    assert re.search(r"640x480 median \d+ ms \(min \d+\), 1280x800 median \d+ ms", r.stdout), \
+        r.stdout

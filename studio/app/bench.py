@@ -82,7 +82,13 @@ def bench_dashboard(scene_paths: Sequence[str | os.PathLike[str]] | None = None,
         with start_app(scene_paths, Path(tmp), default_library_dir(), max_side_px=side,
                        threads=threads, label="bench dashboard") as (app, n_threads):
             scenes = list(app.config.scene_paths)
-            return {**_measure(app, scenes, edits, side), "threads": n_threads}
+            res = {**_measure(app, scenes, edits, side), "threads": n_threads}
+    print(f"bench dashboard: cup-radius edit to update median {res['median_ms']:.0f} ms, p90 "
+          f"{res['p90_ms']:.0f} ms ({res['edits']} edits at {res['width']}x{res['height']}, "
+          f"{res['backend']} matching, median {res['matching_median_ms']:.0f} ms); sigma edit "
+          f"(whole library) median {res['param_median_ms']:.0f} ms; {n_threads} threads, load "
+          f"average {res['loadavg_after'][0]:.1f}", flush=True)
+    return res
 
 
 def _timed_edit(app, handle, value: float) -> float:

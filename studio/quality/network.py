@@ -280,12 +280,13 @@ class NetworkQuality:
 
 
 def bench_inference(sizes: tuple[tuple[int, int], ...] = ((640, 480), (1280, 800)),
-                    repeats: int = 5, checkpoint: str | Path | None = None) -> dict[str, Any]:
+                    repeats: int = 5, checkpoint: str | Path | None = None,
+                    log=print) -> dict[str, Any]:
     """Median time (ms) of one network inference (pad, forward, crop) per (W, H) image size.
 
     Uses ``checkpoint`` (default: the shipped one; random weights if there is none, which time
     the same). Returns {"checkpoint", "device", "threads", "repeats", "machine", "sizes": {"WxH":
-    {"median_ms", "min_ms", "times_ms"}}, "load_avg_1min"}.
+    {"median_ms", "min_ms", "times_ms"}}, "load_avg_1min"}; ``log`` gets a readable summary.
     """
     if repeats < 1:
         raise StudioError("must be at least 1", field="repeats", actual=repeats)
@@ -322,4 +323,9 @@ def bench_inference(sizes: tuple[tuple[int, int], ...] = ((640, 480), (1280, 800
         out["load_avg_1min"] = round(os.getloadavg()[0], 2)
     except OSError:
         pass
+    log(f"inference ({used or 'random weights'}; {out['device']}, {out['threads']} threads, "
+        f"{net.precision}): " + ", ".join(
+            f"{k} median {v['median_ms']:.0f} ms (min {v['min_ms']:.0f})"
+            for k, v in out["sizes"].items())
+        + f" over {repeats} runs; load average {out.get('load_avg_1min', '?')}")
     return out

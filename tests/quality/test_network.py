@@ -217,7 +217,9 @@ class TestRefusal:
 
 
 def test_bench_inference_reports_each_size(ckpt):
-    res = bench_inference(sizes=((64, 48), (96, 64)), repeats=2, checkpoint=ckpt)
+    said = []
+    res = bench_inference(sizes=((64, 48), (96, 64)), repeats=2, checkpoint=ckpt, log=said.append)
+    assert len(said) == 1 and "64x48 median" in said[0] and "96x64 median" in said[0]
     assert res["checkpoint"] == str(ckpt) and set(res["sizes"]) == {"64x48", "96x64"}
     for v in res["sizes"].values():
         assert len(v["times_ms"]) == 2 and v["median_ms"] > 0 and v["min_ms"] <= v["median_ms"]
