@@ -193,8 +193,8 @@ def compile_settings() -> Iterator[None]:
     """Within the block, the compiler settings the kernels need; the previous values after.
 
     torch's compiler settings are process-wide: they are set when the first thread enters and
-    restored when the last one leaves, so other code in the process never sees them outside a
-    matching call.
+    restored when the last one leaves, so code elsewhere in the process sees them only while
+    some thread is running a compiled matching kernel.
     """
     global _scope_depth, _scope_saved
     with _scope_lock:
