@@ -9,6 +9,8 @@ import sys
 
 import numpy as np
 
+import pytest
+
 from studio.benchmarks import synthetic_inputs
 from tests.conftest import REPO
 
@@ -23,6 +25,7 @@ def test_synthetic_inputs_are_valid_and_deterministic():
     assert np.array_equal(q, q2)
 
 
+@pytest.mark.slow
 def test_bench_matching_json_last_line():
     r = subprocess.run([sys.executable, "-m", "studio", "bench", "matching", "--width", "160",
                         "--height", "100", "--px-per-mm", "0.5", "--repeats", "2", "--json"],
@@ -36,6 +39,7 @@ def test_bench_matching_json_last_line():
     assert "fast path: median" in r.stdout and "speed-up x" in r.stdout  # the readable summary
 
 
+@pytest.mark.slow
 def test_bench_collision_json_last_line():
     r = subprocess.run([sys.executable, "-m", "studio", "bench", "collision", "--candidates",
                         "30", "--repeats", "2", "--json"],
@@ -49,6 +53,7 @@ def test_bench_collision_json_last_line():
     assert "collision check: 30 candidates at 640x480 in" in r.stdout
 
 
+@pytest.mark.slow
 def test_bench_detect_json_last_line(tmp_path):
     from studio.scene_io import save_scene
     from tests.conftest import box_scene
@@ -72,6 +77,7 @@ def test_bench_detect_json_last_line(tmp_path):
     assert bad.returncode == 2 and "unknown backend" in bad.stderr
 
 
+@pytest.mark.slow
 def test_bench_inference_without_json_prints_a_readable_summary():
     r = subprocess.run([sys.executable, "-m", "studio", "bench", "inference", "--repeats", "1"],
                        capture_output=True, text=True, cwd=REPO, timeout=600)

@@ -149,6 +149,7 @@ def _wait(cond, timeout_s: float) -> bool:
     return cond()
 
 
+@pytest.mark.slow
 def test_watch_process_detects_complete_folders_once_and_stops_on_sigterm(scenes, tmp_path):
     inn, out = tmp_path / "in", tmp_path / "out"
     inn.mkdir()

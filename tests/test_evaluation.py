@@ -101,6 +101,7 @@ def test_evaluate_all_methods_on_a_hand_built_scene(tmp_path):
     assert t["ours"]["multi_cup_grasps"] >= 1
 
 
+@pytest.mark.slow
 def test_eval_cli_writes_report_and_chart(tmp_path):
     """`studio eval DIR` finds the scenes in DIR's subfolders (as `studio synth` lays them out)."""
     scene_with_gt(tmp_path / "set" / "simple")

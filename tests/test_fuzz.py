@@ -13,6 +13,8 @@ import yaml
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
+import pytest
+
 from studio.errors import StudioError
 from studio.footprints import dump_gripper_yaml, load_gripper, parse_gripper
 from studio.scene_io import load_scene, save_scene
@@ -33,6 +35,7 @@ def _base_scene(tmp: Path) -> Path:
     return save_scene(box_scene(h=24, w=32), tmp)
 
 
+@pytest.mark.slow
 @SETTINGS
 @given(key=st.sampled_from(["format", "version", "intrinsics", "depth_scale_m", "camera"]),
        value=json_values)
@@ -49,6 +52,7 @@ def test_scene_json_fields_never_crash(tmp_path_factory, key, value):
         assert s.depth_m.shape == (24, 32) and math.isfinite(s.intrinsics.fx)
 
 
+@pytest.mark.slow
 @SETTINGS
 @given(intr=st.dictionaries(st.sampled_from(["fx", "fy", "cx", "cy", "k1"]),
                             st.one_of(st.floats(allow_nan=True, allow_infinity=True),
@@ -66,6 +70,7 @@ def test_intrinsics_never_crash(tmp_path_factory, intr):
         assert 1 <= s.intrinsics.fx <= 1e5 and 1 <= s.intrinsics.fy <= 1e5
 
 
+@pytest.mark.slow
 @SETTINGS
 @given(name=st.sampled_from(["depth.png", "color.png", "background_depth.png", "instances.png",
                              "quality_gt.png", "scene.json"]),
@@ -84,6 +89,7 @@ def test_truncated_or_garbled_files_are_clear_errors(tmp_path_factory, name, cut
         assert name in str(e) or str(d) in str(e)
 
 
+@pytest.mark.slow
 @SETTINGS
 @given(h=st.integers(1, 40), w=st.integers(1, 40), dtype=st.sampled_from([np.uint8, np.uint16]),
        channels=st.sampled_from([1, 3, 4]), target=st.sampled_from(["depth.png", "color.png",

@@ -98,6 +98,7 @@ def synth_scene():
     return generate_scene("typical", 3, (120, 76), scene_type="tabletop")
 
 
+@pytest.mark.slow
 def test_regenerated_meshes_match_the_scene(synth_scene):
     from studio.gt_collision import scene_meshes
 
@@ -132,6 +133,7 @@ def test_a_tampered_layout_is_refused(synth_scene):
         scene_meshes(sc)
 
 
+@pytest.mark.slow
 def test_evaluate_reports_collide_with_and_without_the_check(synth_scene, tmp_path):
     from studio.evaluation import aggregate, evaluate
     from studio.pipeline import DetectParams
@@ -163,6 +165,7 @@ def test_scene_category_and_bad_collision_modes(tmp_path):
         evaluate([tmp_path], collision_modes=())
 
 
+@pytest.mark.slow
 def test_evaluate_names_the_switch_when_meshes_cannot_be_regenerated(synth_scene, tmp_path):
     import copy
 
@@ -180,6 +183,7 @@ def test_evaluate_names_the_switch_when_meshes_cannot_be_regenerated(synth_scene
     assert all(o.collides is None for r in res for o in r.outcomes)
 
 
+@pytest.mark.slow
 def test_eval_cli_collision_off_and_no_background(tmp_path):
     import subprocess
     import sys

@@ -44,6 +44,7 @@ def assert_equal(fast, ref, q, n):
         assert got == pytest.approx(float(ref.o_q[v, u]), abs=1e-5), (v, u)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("per_cup", [False, True])
 @pytest.mark.parametrize("edge_sigma", [0.15, 0.0])
 def test_fast_path_equals_reference_for_every_footprint(per_cup, edge_sigma):
@@ -196,6 +197,7 @@ def test_bad_inputs():
         match_footprints(q, n, fp, MatchParams(px_per_mm=99))
 
 
+@pytest.mark.slow
 def test_compiled_backend_ran_and_gives_the_eager_maps(monkeypatch):
     from studio.matching import backend_override
 
@@ -212,6 +214,7 @@ def test_compiled_backend_ran_and_gives_the_eager_maps(monkeypatch):
     assert np.array_equal(compiled.o_type, eager.o_type)
 
 
+@pytest.mark.slow
 def test_compiled_matching_restores_the_process_wide_compiler_settings():
     """The kernels' dynamo settings hold only during a matching call, and are restored after."""
     import torch._dynamo
@@ -252,6 +255,7 @@ def test_backend_override_is_per_thread():
             match_backend()
 
 
+@pytest.mark.slow
 def test_kernels_compiled_on_small_images_serve_real_scenes_without_recompiling():
     """The dashboard's warm-up compiles on two tiny images; a real scene must not recompile.
 
@@ -276,6 +280,7 @@ def test_kernels_compiled_on_small_images_serve_real_scenes_without_recompiling(
         "a real-sized scene recompiled the matching kernels"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("per_cup", [False, True])
 @pytest.mark.parametrize("backend", ["native", "compiled", "eager"])
 def test_every_backend_equals_the_reference(backend, per_cup):

@@ -37,6 +37,7 @@ def check_grasps(grasps: list[dict], shape: tuple[int, int]) -> None:
                           "yaw_deg", "score", "quality"}
 
 
+@pytest.mark.slow
 def test_detect_every_real_scene(real_scenes):
     for d in real_scenes:
         det = detect(d, quality="analytic")
@@ -118,6 +119,7 @@ def test_arc_grasps_lie_on_objects_not_on_the_tote(arc_detection, name):
 NETWORK_MIN_GRASPS = {"arc_test-image": 1}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(NETWORK_MIN_GRASPS))
 def test_arc_network_grasps_objects_not_the_tote(arc_detection, name):
     """The shipped network with the empty-bin gate finds grasps, every one on an object."""
@@ -127,6 +129,7 @@ def test_arc_network_grasps_objects_not_the_tote(arc_detection, name):
     assert on_tote == 0 and on_object == len(det.grasps)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["arc_input-0", "arc_input-1"])
 def test_arc_background_gate_removes_the_networks_tote_grasps(arc_detection, name):
     """Without its gate the network grasps the tote of these scenes; with it, never."""
@@ -138,6 +141,7 @@ def test_arc_background_gate_removes_the_networks_tote_grasps(arc_detection, nam
     assert on_tote == 0 and on_object == len(det.grasps)
 
 
+@pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="known gap: the network, trained on synthetic bins only, "
                    "finds few grasps on the real arc_* totes (README, Results)")
 def test_arc_network_finds_as_many_grasps_as_the_analytic_q(arc_detection):
@@ -150,6 +154,7 @@ def test_arc_network_finds_as_many_grasps_as_the_analytic_q(arc_detection):
     assert not short, f"grasps on objects below the target: {short}"
 
 
+@pytest.mark.slow
 def test_detect_cli_writes_json_and_overlay(tmp_path, real_scenes):
     d = next(p for p in real_scenes if p.name == "arc_test-image")
     out, ov = tmp_path / "g.json", tmp_path / "ov.png"
@@ -165,6 +170,7 @@ def test_detect_cli_writes_json_and_overlay(tmp_path, real_scenes):
     assert "grasps in" in r.stderr and "px/mm" in r.stderr
 
 
+@pytest.mark.slow
 def test_detect_cli_reports_bad_input_in_one_line(tmp_path):
     bad = tmp_path / "bad"
     bad.mkdir()
@@ -195,6 +201,7 @@ def test_unknown_parameter_is_refused():
     assert p.poses.top_k == 5 and p.edge_sigma == 0.2 and p.geometry.smooth_mm == 2.0
 
 
+@pytest.mark.slow
 def test_max_side_resamples_and_keeps_scale(real_scenes):
     d = next(p for p in real_scenes if p.name == "kpick_test")
     full = studio.detect(d, quality="analytic", px_per_mm=1.8, rotation_step_deg=30)

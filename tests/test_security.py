@@ -178,6 +178,7 @@ def _start_serve(scene: Path, lib: Path, extra: list[str]) -> ServeProcess:
                          "--quality", "analytic", *extra])
 
 
+@pytest.mark.slow
 def test_serve_listens_on_loopback_by_default_and_warns_when_exposed(tmp_path: Path) -> None:
     from studio.app.demo_scene import write_demo_scene
     from studio.footprints import default_library_dir

@@ -5,8 +5,12 @@ from __future__ import annotations
 import json
 import re
 
+import pytest
+
 from studio.app.demo_scene import write_demo_scene
 from studio.cli import main
+
+pytestmark = pytest.mark.slow
 
 #: The JSON keys of `studio bench dashboard --json` (README, Performance).
 DASHBOARD_KEYS = {

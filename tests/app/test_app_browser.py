@@ -21,7 +21,7 @@ import pytest
 from tests import serving
 from tests.library_fixture import FIRST_CUP_RADIUS_MM
 
-pytestmark = pytest.mark.browser
+pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 REPO = Path(__file__).resolve().parents[2]
 VIEWPORT = {"width": 1100, "height": 720}

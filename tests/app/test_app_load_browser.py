@@ -15,7 +15,7 @@ import pytest
 from studio.footprints import load_gripper
 from tests import serving
 
-pytestmark = pytest.mark.browser
+pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 CLIENTS = 4
 #: Smaller than the other browser tests: four pages render software WebGL at once on 2 cores.

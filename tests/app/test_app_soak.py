@@ -20,7 +20,11 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from studio.app.soak import run_soak
+
+pytestmark = pytest.mark.slow
 
 EDITS = 1500
 

@@ -21,7 +21,7 @@ from studio.app.demo_scene import write_demo_scene
 from studio.workspace import read_workspace
 from tests import serving
 
-pytestmark = pytest.mark.browser
+pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 VIEWPORT = {"width": 1100, "height": 720}
 UPDATE_RE = re.compile(r"update #(\d+)")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import pytest
 import torch
 import torch.distributed as dist
 import torch.multiprocessing as mp
@@ -12,6 +13,8 @@ import torch.multiprocessing as mp
 from studio.quality.training import TrainConfig, init_distributed, train_on_samples
 from studio.quality.unet import QualityUNet, UNetConfig
 from tests.serving import free_port
+
+pytestmark = pytest.mark.slow
 
 TINY = UNetConfig(decoder_channels=(32, 16, 16, 8, 8))
 

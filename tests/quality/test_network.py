@@ -44,6 +44,7 @@ def _inputs(scene):
 
 
 class TestRoundTrip:
+    @pytest.mark.slow
     def test_weights_only_load_and_same_outputs(self, ckpt):
         raw = torch.load(ckpt, weights_only=True)
         assert raw["format"] == CHECKPOINT_FORMAT and raw["version"] == 1
@@ -59,6 +60,7 @@ class TestRoundTrip:
             torch.testing.assert_close(net.model(x), m2(x))
         assert meta["train_px_per_mm"] == 0.4 and meta["model"]["decoder_channels"] == [32, 16, 16, 8, 8]
 
+    @pytest.mark.slow
     def test_fp16_storage_close_to_fp32_model(self, tmp_path):
         torch.manual_seed(2)
         m = QualityUNet(TINY).eval()
@@ -71,6 +73,7 @@ class TestRoundTrip:
         with torch.no_grad():
             torch.testing.assert_close(NetworkQuality.load(p32, device="cpu").model(x), m(x))
 
+    @pytest.mark.slow
     def test_predict_on_scene_shape_range_and_holes(self, ckpt):
         depth = boxes_scene().depth_m.copy()
         depth[10:30, 100:130] = 0  # a large hole on the floor
@@ -86,6 +89,7 @@ class TestRoundTrip:
         q2 = net.predict(_inputs(boxes_scene(color=False)))
         assert q2.shape == sc.shape
 
+    @pytest.mark.slow
     def test_empty_bin_gate_zeroes_q_off_the_objects(self, ckpt):
         sc = boxes_scene()  # box top rows 40:80, cols 30:90 at 0.9 m on a 1 m floor
         gated = NetworkQuality.load(ckpt, device="cpu").predict(_inputs(sc))
@@ -216,6 +220,7 @@ class TestRefusal:
             get_quality_source("network", tmp_path / "missing.pt")
 
 
+@pytest.mark.slow
 def test_bench_inference_reports_each_size(ckpt):
     said = []
     res = bench_inference(sizes=((64, 48), (96, 64)), repeats=2, checkpoint=ckpt, log=said.append)
@@ -227,6 +232,7 @@ def test_bench_inference_reports_each_size(ckpt):
         bench_inference(sizes=((64, 48),), repeats=1, checkpoint=ckpt.parent / "missing.pt")
 
 
+@pytest.mark.slow
 def test_bf16_inference_stays_within_0_01_of_fp32_on_the_sample_scenes():
     """--precision: bf16 autocast (where the CPU has it) changes Q by at most 0.01."""
     from studio.pipeline import DetectParams, prepare

@@ -38,6 +38,7 @@ def test_cli_overrides_preset():
     assert (paper.optimizer, paper.lr, paper.batch_size, paper.epochs) == ("sgd", 1e-4, 16, 30)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("preset", sorted(PRESETS))
 def test_every_preset_runs_a_step(preset, scenes, tmp_path):
     out, export = tmp_path / "run", tmp_path / "exported.pt"
@@ -54,6 +55,7 @@ def test_every_preset_runs_a_step(preset, scenes, tmp_path):
     assert net.meta["training"]["n_train"] == 4 and net.meta["training"]["n_val"] == 1
 
 
+@pytest.mark.slow
 def test_torchrun_two_gloo_processes(scenes, tmp_path):
     out = tmp_path / "ddp"
     env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=str(ROOT))
@@ -69,6 +71,7 @@ def test_torchrun_two_gloo_processes(scenes, tmp_path):
     assert len(log) == 2  # one line per epoch, written by rank 0 only
 
 
+@pytest.mark.slow
 def test_fine_tuning_starts_from_a_checkpoint_and_real_scenes_are_logged(scenes, tmp_path):
     """--init loads the weights (one step barely moves them); --real logs grasps per scene."""
     first, second = tmp_path / "a.pt", tmp_path / "b.pt"

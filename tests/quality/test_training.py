@@ -60,6 +60,7 @@ def _samples(n: int, seed: int = 0) -> list:
 
 
 class TestSteps:
+    @pytest.mark.slow
     def test_one_step_lowers_loss_on_the_batch(self):
         torch.manual_seed(0)
         ds = QualityDataset(_samples(4), (64, 96), augment=False)
@@ -75,6 +76,7 @@ class TestSteps:
             after = weighted_mse(model(x), lab, m)
         assert after.item() < before.item()
 
+    @pytest.mark.slow
     def test_few_steps_lower_loss_and_files_written(self, tmp_path):
         samples = _samples(6)  # 4 train, 2 val
         cfg = TrainConfig(out_dir=str(tmp_path / "run"), epochs=4, batch_size=2, optimizer="adamw",
@@ -94,6 +96,7 @@ class TestSteps:
         assert net.meta["training"]["n_train"] == 4 and net.meta["epoch"] >= 1
         assert net.train_px_per_mm == pytest.approx(0.4, rel=0.01)
 
+    @pytest.mark.slow
     def test_resume_continues_where_it_stopped(self, tmp_path):
         samples = _samples(4)
         common = dict(out_dir=str(tmp_path / "run"), epochs=2, batch_size=2, lr=1e-3,

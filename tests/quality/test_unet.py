@@ -104,6 +104,7 @@ class TestForward:
             d = (model(x) - model(y)).abs()[0, 0]
         assert float(d[31:36, 31:36].max()) > 0
 
+    @pytest.mark.slow
     def test_gradient_reaches_every_stage(self):
         torch.manual_seed(0)
         m = QualityUNet(UNetConfig(decoder_channels=(32, 16, 16, 8, 8)))

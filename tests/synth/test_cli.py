@@ -30,6 +30,7 @@ def test_help_documents_every_flag():
     assert "synth-stats" in sub.choices
 
 
+@pytest.mark.slow
 def test_generates_named_scene_folders(tmp_path, capsys):
     out = tmp_path / "out"
     rc = main(["synth", str(out), "--category", "simple", "--count", "2", "--seed", "3",
@@ -64,6 +65,7 @@ def test_bad_arguments_are_one_line_errors(tmp_path, capsys, args, message):
     assert message in err and "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_stats_table_next_to_real_scenes(tmp_path, capsys):
     real = real_scene_dirs()
     extra = ["--real", str(real[0])] if real else []

@@ -19,6 +19,7 @@ def complex_scene():
     return synthesize("complex", 3, SMALL)
 
 
+@pytest.mark.slow
 def test_deterministic(complex_scene):
     again = generate_scene("complex", 3, SMALL)
     a = complex_scene.scene
@@ -27,11 +28,13 @@ def test_deterministic(complex_scene):
     assert a.meta == again.meta
 
 
+@pytest.mark.slow
 def test_seed_changes_the_scene(complex_scene):
     other = generate_scene("complex", 4, SMALL)
     assert not np.array_equal(complex_scene.scene.depth_m, other.depth_m)
 
 
+@pytest.mark.slow
 def test_layout_does_not_depend_on_size(complex_scene):
     """Objects and camera pose come from (category, seed) only."""
     bigger = generate_scene("complex", 3, (320, 200))
@@ -53,6 +56,7 @@ def test_intrinsics_scale_with_size():
     assert s.intrinsics == zivid_two_intrinsics((97, 60))
 
 
+@pytest.mark.slow
 def test_round_trip_through_the_scene_format(tmp_path, complex_scene):
     scene = complex_scene.scene
     path = save_scene(scene, tmp_path / "complex_0000")
@@ -94,6 +98,7 @@ def test_scene_contents_are_consistent(complex_scene):
     assert np.median(s.background_depth_m[obj] - s.depth_m[obj]) > 0.01
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("category", list(CATEGORIES))
 def test_categories(category):
     cfg = CATEGORIES[category]
@@ -117,6 +122,7 @@ def test_complex_scenes_hold_challenging_objects():
     assert kinds & {"clear_box", "bottle"}
 
 
+@pytest.mark.slow
 def test_dataset_folders(tmp_path):
     paths = generate_dataset(tmp_path / "out", "simple", 2, seed=5, size=(64, 40))
     assert [p.name for p in paths] == ["simple_0000", "simple_0001"]

@@ -44,6 +44,7 @@ def heap(request) -> list[PlacedObject]:
     return place_objects(specs, BinConfig(), rng, cat.style, cat.tilt_probability)
 
 
+@pytest.mark.slow
 def test_heap_has_many_objects(heap):
     assert len(heap) >= 8
     assert [o.id for o in heap] == list(range(1, len(heap) + 1))
@@ -56,6 +57,7 @@ def _part_meshes(obj: PlacedObject) -> list[tuple[np.ndarray, np.ndarray]]:
              np.asarray(p.mesh.faces, np.uint32)) for p in obj.spec.parts]
 
 
+@pytest.mark.slow
 def test_no_interpenetration(heap):
     """No surface point of an object lies more than 0.2 mm inside another object."""
     meshes = [_world_mesh(o) for o in heap]
@@ -78,6 +80,7 @@ def test_no_interpenetration(heap):
                 assert depth < 2e-4, f"object {i + 1} enters object {j + 1} by {depth * 1e3:.2f} mm"
 
 
+@pytest.mark.slow
 def test_nothing_floats(heap):
     """Every object touches the floor or an object placed before it (within the 1.5 mm contact
     tolerance of the layout). Distances are measured both ways between dense surface samples
@@ -101,6 +104,7 @@ def test_nothing_floats(heap):
         assert low > -1e-4, f"object {obj.id} sinks {-low * 1e3:.2f} mm into the floor"
 
 
+@pytest.mark.slow
 def test_supports_are_consistent(heap):
     """An object supported by the floor only touches z = 0; ids below are earlier objects."""
     for obj in heap:
@@ -111,6 +115,7 @@ def test_supports_are_consistent(heap):
         assert all(c > obj.id for c in obj.covered_by)
 
 
+@pytest.mark.slow
 def test_inside_the_bin(heap):
     hx, hy = BinConfig().floor_half_extents_m
     for obj in heap:
@@ -177,6 +182,7 @@ def test_settle_slope_hand_worked():
     assert z == pytest.approx(0.005, abs=2e-4)
 
 
+@pytest.mark.slow
 def test_stacks_sit_on_their_base():
     """Complex scenes stack look-alike boxes: each stacked box rests on the one below."""
     rng = np.random.default_rng(4)
@@ -190,6 +196,7 @@ def test_stacks_sit_on_their_base():
             assert o.id - 1 in o.supports
 
 
+@pytest.mark.slow
 def test_layout_config_is_used():
     """No tilt allowed -> every object keeps a vertical z axis (up to lying cylinders)."""
     rng = np.random.default_rng(0)

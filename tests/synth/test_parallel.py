@@ -15,6 +15,7 @@ from studio.synth.options import SynthOptions
 SIZE = (64, 48)
 
 
+@pytest.mark.slow
 def test_two_workers_write_the_same_scenes_as_one(tmp_path):
     opts = SynthOptions(camera="realsense-d435", scene="tote")
     one = parallel.write_dataset(tmp_path / "a", "simple", 3, 10, SIZE, options=opts, workers=1)
@@ -26,6 +27,7 @@ def test_two_workers_write_the_same_scenes_as_one(tmp_path):
     assert not list((tmp_path / "b").glob(".tmp-*"))
 
 
+@pytest.mark.slow
 def test_a_failing_scene_is_reported_with_its_seed(tmp_path, monkeypatch):
     import studio.synth.generate as gen
 
@@ -45,6 +47,7 @@ def test_a_failing_scene_is_reported_with_its_seed(tmp_path, monkeypatch):
         generate_dataset(tmp_path / "x", "simple", 2, 5, SIZE)
 
 
+@pytest.mark.slow
 def test_resume_keeps_complete_scenes_and_redoes_broken_ones(tmp_path):
     first = parallel.write_dataset(tmp_path, "typical", 2, 0, SIZE)
     (tmp_path / ".tmp-typical_0002-999").mkdir()  # an interrupted run's half-written folder
@@ -66,6 +69,7 @@ def test_bad_workers(bad):
     assert parallel.check_workers(None) >= 1
 
 
+@pytest.mark.slow
 def test_cli_workers_resume_and_presets(tmp_path, capsys):
     out = tmp_path / "o"
     args = ["synth", str(out), "--count", "2", "--size", "64x48", "--camera", "kinect-v1",

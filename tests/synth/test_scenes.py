@@ -30,6 +30,7 @@ def _support_points(res) -> np.ndarray:
     return rend.points_camera("first")[on]
 
 
+@pytest.mark.slow
 def test_ground_truth_is_exact(result):
     s = result.scene
     np.testing.assert_array_equal(s.instances, result.render.instances)
@@ -75,6 +76,7 @@ def test_tabletop_shows_the_floor_far_below():
     assert (np.abs(z) < 1e-3).mean() > 0.1  # the table top
 
 
+@pytest.mark.slow
 def test_shelf_is_seen_from_the_front():
     res = synthesize("typical", 4, SMALL, options=SynthOptions(camera="realsense-d415", scene="shelf"))
     axis = res.camera.T_bin_camera[:3, 2]
@@ -88,6 +90,7 @@ def test_shelf_is_seen_from_the_front():
     assert "bin" not in res.scene.meta["synth"] and "layout_region" in res.scene.meta
 
 
+@pytest.mark.slow
 def test_default_is_the_original_generator():
     s = generate_scene("simple", 0, (96, 60))
     assert s.meta["camera"] == "synthetic (Zivid Two-like)" and s.meta["generator_version"] == 1
@@ -96,6 +99,7 @@ def test_default_is_the_original_generator():
     np.testing.assert_array_equal(s.depth_m, explicit.depth_m)
 
 
+@pytest.mark.slow
 def test_closerange_slice():
     label, category, opts = parse_category("closerange")
     assert (label, category) == ("closerange", "typical") and opts is not None
@@ -110,6 +114,7 @@ def test_closerange_slice():
         parse_category("closerange:hard")
 
 
+@pytest.mark.slow
 def test_random_camera_and_scene_are_deterministic_per_seed():
     opts = SynthOptions(camera="random", scene="random", pose=PoseSpec("random"))
     a = generate_scene("simple", 7, (64, 48), options=opts)

@@ -72,6 +72,7 @@ def stats() -> dict[str, DepthStatistics]:
 
 @pytest.mark.skipif(not real_scene_dirs(), reason="real scenes not available")
 class TestRealScenes:
+    @pytest.mark.slow
     def test_hole_fractions_match_the_readme(self, stats):
         # README: apc ~73 % holes (colour-aligned pattern), arc_test-image ~24 %.
         for name, s in stats.items():
