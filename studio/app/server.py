@@ -165,7 +165,10 @@ class StudioApp(EditorActions, WorkspaceActions):
         """Show a notification to one client, or to every client when ``client`` is None."""
         self.notices.append((title, body))
         for listener in list(self.notice_listeners):
-            listener(title, body, error)
+            try:
+                listener(title, body, error)
+            except Exception:  # a listener's bug must not cost the user the notification
+                log.exception("notification listener failed")
         targets = [client] if client is not None else list(self.server.get_clients().values())
         for c in targets:
             try:

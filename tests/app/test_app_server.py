@@ -332,3 +332,17 @@ def test_oversized_upload_is_dropped_when_it_starts(make_app) -> None:
     start("big", 10**9)
     assert "big" not in states  # dropped before any part is buffered
     assert app.notices[-1][0] == "Upload refused" and "too large" in app.notices[-1][1]
+
+
+def test_notice_listeners_hear_every_notification(app) -> None:
+    heard = []
+
+    def broken(title: str, body: str, error: bool) -> None:
+        raise RuntimeError("listener bug")
+
+    app.notice_listeners += [broken, lambda *a: heard.append(a)]
+    app.editor.radius.value = -3.0  # refused: an error notification
+    settle(app)
+    app.notify("Saved", "ok")
+    assert heard[0][2] is True and "radius" in heard[0][1]
+    assert heard[-1] == ("Saved", "ok", False) and app.notices[-1] == ("Saved", "ok")
