@@ -306,6 +306,7 @@ def test_native_kernel_is_the_eager_maths_bit_for_bit():
             nat = match_footprints(q, n, fps, p)
         with backend_override("eager"):
             eag = match_footprints(q, n, fps, p)
+        assert (nat.backend, eag.backend) == ("native", "eager")  # the C kernel ran
         assert np.array_equal(nat.o_q, eag.o_q)
         assert np.array_equal(nat.o_type, eag.o_type) and np.array_equal(nat.o_rot, eag.o_rot)
 
@@ -362,14 +363,17 @@ def test_native_kernel_works_in_a_forked_child_after_use_in_the_parent():
     p = MatchParams(px_per_mm=0.4, rotation_step_deg=30)
     with backend_override("native"):
         parent = match_footprints(q, n, fps, p)
+    assert parent.backend == "native"
     ctx = mp.get_context("fork")
     with ctx.Pool(1) as pool:  # the parent's row threads do not exist in the child
-        child = pool.apply_async(_match_native, (q, n, fps, p)).get(timeout=120)
-    assert np.array_equal(parent.o_q, child)
+        child, backend = pool.apply_async(_match_native, (q, n, fps, p)).get(timeout=120)
+    assert backend == "native" and np.array_equal(parent.o_q, child)
 
 
 def _match_native(q, n, fps, p):
+    """O_Q and the backend that ran, in a forked child."""
     from studio.matching import backend_override
 
     with backend_override("native"):
-        return match_footprints(q, n, fps, p).o_q
+        r = match_footprints(q, n, fps, p)
+    return r.o_q, r.backend
