@@ -353,6 +353,14 @@ def test_kernel_is_built_once_into_the_cache_and_loaded_without_a_compiler(fresh
     assert list((tmp_path / "kernels").glob("match-*.so")) == built
 
 
+def _native_backend_ran(q, n, fps, p) -> str:
+    """The backend that matched when asked for the native one (in a forked child)."""
+    from studio.matching import backend_override
+
+    with backend_override("native"):
+        return match_footprints(q, n, fps, p).backend
+
+
 def test_native_kernel_works_in_a_forked_child_after_use_in_the_parent():
     import multiprocessing as mp
 
@@ -366,14 +374,13 @@ def test_native_kernel_works_in_a_forked_child_after_use_in_the_parent():
     assert parent.backend == "native"
     ctx = mp.get_context("fork")
     with ctx.Pool(1) as pool:  # the parent's row threads do not exist in the child
-        child, backend = pool.apply_async(_match_native, (q, n, fps, p)).get(timeout=120)
+        child = pool.apply_async(_match_native, (q, n, fps, p)).get(timeout=120)
+        backend = pool.apply_async(_native_backend_ran, (q, n, fps, p)).get(timeout=120)
     assert backend == "native" and np.array_equal(parent.o_q, child)
 
 
 def _match_native(q, n, fps, p):
-    """O_Q and the backend that ran, in a forked child."""
     from studio.matching import backend_override
 
     with backend_override("native"):
-        r = match_footprints(q, n, fps, p)
-    return r.o_q, r.backend
+        return match_footprints(q, n, fps, p).o_q
