@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 
 import numpy as np
+
+import pytest
 
 from studio.benchmarks import synthetic_inputs
 from tests.conftest import REPO
@@ -22,6 +25,7 @@ def test_synthetic_inputs_are_valid_and_deterministic():
     assert np.array_equal(q, q2)
 
 
+@pytest.mark.slow
 def test_bench_matching_json_last_line():
     r = subprocess.run([sys.executable, "-m", "studio", "bench", "matching", "--width", "160",
                         "--height", "100", "--px-per-mm", "0.5", "--repeats", "2", "--json"],
@@ -32,8 +36,10 @@ def test_bench_matching_json_last_line():
     assert res["max_abs_diff"] <= 1e-4 and res["argmax_agreement"] > 0.99
     assert res["channels"] == 4 * 36 and res["footprints"] == 4
     assert res["fast_ms"] > 0 and res["peak_rss_mb"] > res["baseline_rss_mb"] > 0
+    assert "fast path: median" in r.stdout and "speed-up x" in r.stdout  # the readable summary
 
 
+@pytest.mark.slow
 def test_bench_collision_json_last_line():
     r = subprocess.run([sys.executable, "-m", "studio", "bench", "collision", "--candidates",
                         "30", "--repeats", "2", "--json"],
@@ -44,8 +50,10 @@ def test_bench_collision_json_last_line():
     assert res["fast_ms"] > 0 and res["dense_reference_ms"] > res["fast_ms"]
     assert 0.8 <= res["decision_agreement"] <= 1.0
     assert 0 <= res["colliding"] <= 30
+    assert "collision check: 30 candidates at 640x480 in" in r.stdout
 
 
+@pytest.mark.slow
 def test_bench_detect_json_last_line(tmp_path):
     from studio.scene_io import save_scene
     from tests.conftest import box_scene
@@ -63,6 +71,18 @@ def test_bench_detect_json_last_line(tmp_path):
         assert res["ratio_to_paper"][size] == res["warm_ms"][size] / 628.0
     assert res["paper_ms"] == 628.0 and isinstance(res["amx_bf16"], bool)
     assert res["by_backend"]["eager"]["cold_s"] > 0 and "cpu" in res["machine"]
+    assert "detect cold start" in r.stdout and "the paper's 628 ms" in r.stdout
     bad = subprocess.run([sys.executable, "-m", "studio", "bench", "detect", "--backends", "gpu"],
                          capture_output=True, text=True, cwd=REPO, timeout=300)
     assert bad.returncode == 2 and "unknown backend" in bad.stderr
+
+
+@pytest.mark.slow
+def test_bench_inference_without_json_prints_a_readable_summary():
+    r = subprocess.run([sys.executable, "-m", "studio", "bench", "inference", "--repeats", "1"],
+                       capture_output=True, text=True, cwd=REPO, timeout=600)
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.strip().splitlines()
+    assert lines and not lines[-1].startswith("{")  # no JSON without --json
+    assert re.search(r"640x480 median \d+ ms \(min \d+\), 1280x800 median \d+ ms", r.stdout), \
+        r.stdout

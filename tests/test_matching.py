@@ -44,6 +44,7 @@ def assert_equal(fast, ref, q, n):
         assert got == pytest.approx(float(ref.o_q[v, u]), abs=1e-5), (v, u)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("per_cup", [False, True])
 @pytest.mark.parametrize("edge_sigma", [0.15, 0.0])
 def test_fast_path_equals_reference_for_every_footprint(per_cup, edge_sigma):
@@ -196,15 +197,45 @@ def test_bad_inputs():
         match_footprints(q, n, fp, MatchParams(px_per_mm=99))
 
 
-def test_eager_backend_gives_the_same_maps(monkeypatch):
+@pytest.mark.slow
+def test_compiled_backend_ran_and_gives_the_eager_maps(monkeypatch):
+    from studio.matching import backend_override
+
     q, n = random_inputs(32, 40, seed=11)
     fps = load_gripper(REPO / "footprints" / "quad-4cup.yaml").footprints()
     p = MatchParams(px_per_mm=0.3, rotation_step_deg=30)
-    compiled = match_footprints(q, n, fps, p)
+    with backend_override("compiled"):
+        compiled = match_footprints(q, n, fps, p)
+    assert compiled.backend == "compiled"  # torch.compile ran: no fallback to eager
     monkeypatch.setenv("STUDIO_MATCH_BACKEND", "eager")
     eager = match_footprints(q, n, fps, p)
     assert eager.backend == "eager"
     assert np.abs(compiled.o_q - eager.o_q).max() < 1e-6
+    assert np.array_equal(compiled.o_type, eager.o_type)
+
+
+@pytest.mark.slow
+def test_compiled_matching_restores_the_process_wide_compiler_settings():
+    """The kernels' dynamo settings hold only during a matching call, and are restored after."""
+    import torch._dynamo
+    import torch.fx.experimental._config as fx_config
+
+    from studio.matching import backend_override
+    from studio.matching.kernels import compile_settings
+
+    dyn = torch._dynamo.config
+    with dyn.patch(cache_size_limit=3), fx_config.patch(use_duck_shape=True):
+        with compile_settings():
+            assert (dyn.cache_size_limit, fx_config.use_duck_shape) == (64, False)
+            with compile_settings():  # nested (another thread matching): still in force
+                pass
+            assert (dyn.cache_size_limit, fx_config.use_duck_shape) == (64, False)
+        assert (dyn.cache_size_limit, fx_config.use_duck_shape) == (3, True)
+        q, n = random_inputs(24, 30, seed=3)
+        with backend_override("compiled"):
+            r = match_footprints(q, n, all_footprints()[:2], MatchParams(px_per_mm=0.4))
+        assert r.backend == "compiled"
+        assert (dyn.cache_size_limit, fx_config.use_duck_shape) == (3, True)
 
 
 def test_backend_override_is_per_thread():
@@ -224,6 +255,7 @@ def test_backend_override_is_per_thread():
             match_backend()
 
 
+@pytest.mark.slow
 def test_kernels_compiled_on_small_images_serve_real_scenes_without_recompiling():
     """The dashboard's warm-up compiles on two tiny images; a real scene must not recompile.
 
@@ -248,6 +280,7 @@ def test_kernels_compiled_on_small_images_serve_real_scenes_without_recompiling(
         "a real-sized scene recompiled the matching kernels"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("per_cup", [False, True])
 @pytest.mark.parametrize("backend", ["native", "compiled", "eager"])
 def test_every_backend_equals_the_reference(backend, per_cup):
@@ -273,6 +306,7 @@ def test_native_kernel_is_the_eager_maths_bit_for_bit():
             nat = match_footprints(q, n, fps, p)
         with backend_override("eager"):
             eag = match_footprints(q, n, fps, p)
+        assert (nat.backend, eag.backend) == ("native", "eager")  # the C kernel ran
         assert np.array_equal(nat.o_q, eag.o_q)
         assert np.array_equal(nat.o_type, eag.o_type) and np.array_equal(nat.o_rot, eag.o_rot)
 
@@ -319,6 +353,14 @@ def test_kernel_is_built_once_into_the_cache_and_loaded_without_a_compiler(fresh
     assert list((tmp_path / "kernels").glob("match-*.so")) == built
 
 
+def _native_backend_ran(q, n, fps, p) -> str:
+    """The backend that matched when asked for the native one (in a forked child)."""
+    from studio.matching import backend_override
+
+    with backend_override("native"):
+        return match_footprints(q, n, fps, p).backend
+
+
 def test_native_kernel_works_in_a_forked_child_after_use_in_the_parent():
     import multiprocessing as mp
 
@@ -329,10 +371,12 @@ def test_native_kernel_works_in_a_forked_child_after_use_in_the_parent():
     p = MatchParams(px_per_mm=0.4, rotation_step_deg=30)
     with backend_override("native"):
         parent = match_footprints(q, n, fps, p)
+    assert parent.backend == "native"
     ctx = mp.get_context("fork")
     with ctx.Pool(1) as pool:  # the parent's row threads do not exist in the child
         child = pool.apply_async(_match_native, (q, n, fps, p)).get(timeout=120)
-    assert np.array_equal(parent.o_q, child)
+        backend = pool.apply_async(_native_backend_ran, (q, n, fps, p)).get(timeout=120)
+    assert backend == "native" and np.array_equal(parent.o_q, child)
 
 
 def _match_native(q, n, fps, p):
