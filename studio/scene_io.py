@@ -280,22 +280,25 @@ def _read_depth_png(path: Path, scale: float, shape: tuple[int, int] | None) -> 
     return img.astype(np.float32) * np.float32(scale)
 
 
-def _read_color_png(path: Path, shape: tuple[int, int]) -> np.ndarray:
-    """Read colour (RGB, gray, RGBA, 8 or 16 bit) as RGB uint8 of the depth's size."""
-    img = read_png(path, flags=cv2.IMREAD_UNCHANGED)
+def color_to_rgb(img: np.ndarray, path: Path | None = None) -> np.ndarray:
+    """An image as read by OpenCV (gray, BGR or BGRA; 8 or 16 bit) -> RGB uint8 (H, W, 3)."""
     if img.dtype == np.uint16:
         img = (img >> 8).astype(np.uint8)
     elif img.dtype != np.uint8:
         raise StudioError("colour must be 8- or 16-bit", file=path, actual=str(img.dtype))
     if img.ndim == 2:
-        img = cv2.cvtColor(img, cv2.COLOR_GRAY2RGB)
-    elif img.shape[2] == 4:
-        img = cv2.cvtColor(img, cv2.COLOR_BGRA2RGB)
-    elif img.shape[2] == 3:
-        img = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
-    else:
-        raise StudioError("colour must have 1, 3 or 4 channels", file=path,
-                          actual=f"{img.shape[2]} channels")
+        return cv2.cvtColor(img, cv2.COLOR_GRAY2RGB)
+    if img.shape[2] == 4:
+        return cv2.cvtColor(img, cv2.COLOR_BGRA2RGB)
+    if img.shape[2] == 3:
+        return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+    raise StudioError("colour must have 1, 3 or 4 channels", file=path,
+                      actual=f"{img.shape[2]} channels")
+
+
+def _read_color_png(path: Path, shape: tuple[int, int]) -> np.ndarray:
+    """Read colour (RGB, gray, RGBA, 8 or 16 bit) as RGB uint8 of the depth's size."""
+    img = color_to_rgb(read_png(path, flags=cv2.IMREAD_UNCHANGED), path)
     if img.shape[:2] != shape:
         raise StudioError("colour is not pixel-aligned with depth: sizes differ", file=path,
                           expected=f"{shape[1]}x{shape[0]} (depth.png)",

@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 
 from ..errors import StudioError
-from ..scene_io import MAX_FILE_BYTES, read_png
+from ..scene_io import MAX_FILE_BYTES, color_to_rgb, read_png
 from .common import check_depth, to_metres
 
 __all__ = ["read_depth_file", "read_color_file", "read_label_file", "first_existing"]
@@ -53,15 +53,7 @@ def read_depth_file(path: Path, unit_m: float, shape: tuple[int, int] | None = N
 
 def read_color_file(path: Path, shape: tuple[int, int]) -> np.ndarray:
     """A colour or gray image -> RGB uint8 of the depth's (h, w)."""
-    img = _read_any(path)
-    if img.dtype == np.uint16:
-        img = (img >> 8).astype(np.uint8)
-    if img.dtype != np.uint8:
-        raise StudioError("colour must be 8- or 16-bit", file=path, actual=str(img.dtype))
-    if img.ndim == 2:
-        img = cv2.cvtColor(img, cv2.COLOR_GRAY2RGB)
-    else:
-        img = cv2.cvtColor(img, cv2.COLOR_BGRA2RGB if img.shape[2] == 4 else cv2.COLOR_BGR2RGB)
+    img = color_to_rgb(_read_any(path), path)
     if img.shape[:2] != shape:
         raise StudioError("colour is not pixel-aligned with depth: sizes differ", file=path,
                           expected=_wxh(shape), actual=_wxh(img.shape))
