@@ -27,6 +27,7 @@ from .poses import CollisionCheck, Grasp, grasps_from_matches
 from .preprocessing import Preprocessed, preprocess_depth
 from .quality import QualityInputs, get_quality_source
 from .scene_io import Scene, load_scene, validate_scene
+from .sensor_noise import depth_noise_m, noise_adapted
 from .params import DetectParams
 from .workspace import Workspace, resolve_workspace
 
@@ -113,10 +114,15 @@ def prepare(scene: Scene, params: DetectParams = DetectParams(), quality_source=
             raise exc.with_file(scene.path / "depth.png") from exc
         raise
     t1 = time.perf_counter()
-    geometry = compute_geometry(prep.depth_m, scene.intrinsics, prep.working_depth_m,
-                                params.geometry)
+    noise_m = depth_noise_m(prep.depth_m, prep.measured)
+    geo_params = noise_adapted(params.geometry, noise_m)
+    geometry = compute_geometry(prep.depth_m, scene.intrinsics, prep.working_depth_m, geo_params)
     t2 = time.perf_counter()
     messages = []
+    if geo_params is not params.geometry:
+        messages.append(f"geometry: depth noise {noise_m * 1e3:.1f} mm: normals smoothed "
+                        f"over {geo_params.smooth_mm:.1f} mm, S_Std over "
+                        f"{geo_params.std_window_mm:.0f} mm")
     trusted = ~prep.large_holes & (prep.depth_m > 0)
     ws = workspace if workspace is not None else resolve_workspace(
         scene, geometry.points_m, geometry.normals, trusted, params.workspace,

@@ -57,7 +57,8 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from ..errors import StudioError
-    from ..geometry import compute_geometry
+    from ..geometry import GeometryParams, compute_geometry
+    from ..sensor_noise import depth_noise_m, noise_adapted
     from ..preprocessing import preprocess_depth
     from ..quality.labels import make_labels
     from ..quality.preview import label_preview
@@ -77,7 +78,9 @@ def run(args: argparse.Namespace) -> int:
         if size is not None:
             scene = scene.resized(*size)
         prep = preprocess_depth(scene.depth_m)
-        geo = compute_geometry(prep.depth_m, scene.intrinsics, prep.working_depth_m)
+        geo = compute_geometry(prep.depth_m, scene.intrinsics, prep.working_depth_m,
+                               noise_adapted(GeometryParams(),
+                                             depth_noise_m(prep.depth_m, prep.measured)))
         lab = make_labels(scene, prep, geo, params)
         d = out / path.name
         d.mkdir(parents=True, exist_ok=True)

@@ -58,6 +58,10 @@ class GeometryParams(Params):
                                       "(mm)", above=0.0, hi=500.0, unit="mm")
     std_saturation: float = param(0.5, "spread of normals that maps to S_Std = 1; S_Std = min(1, "
                                        "spread / this)", above=0.0, hi=1.0)
+    adapt_to_noise: bool = param(True, "widen the smoothing, tangent baseline and S_Std window "
+                                       "with the measured depth noise (1x, 2x, 3x its robust "
+                                       "sigma), so that a noisy camera's flat surfaces keep a "
+                                       "low S_Std", flag="--fixed-geometry-scales")
 
 
 @dataclass(frozen=True)

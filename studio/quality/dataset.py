@@ -19,6 +19,7 @@ from ..errors import StudioError
 from ..geometry import GeometryParams, compute_geometry
 from ..preprocessing import PreprocessParams, preprocess_depth
 from ..scene_io import Scene, load_scene
+from ..sensor_noise import depth_noise_m, noise_adapted
 from .inputs import DEPTH_CLIP, DEPTH_SCALE_M, INPUT_VERSION, network_input, reference_plane_depth
 from .labels import LabelParams, make_labels
 
@@ -53,6 +54,7 @@ def make_sample(scene: Scene, label_params: LabelParams = LabelParams(),
                 geometry: GeometryParams = GeometryParams()) -> Sample:
     """Pre-process, compute geometry and labels of a scene: a training :class:`Sample`."""
     prep = preprocess_depth(scene.depth_m, preprocess)
+    geometry = noise_adapted(geometry, depth_noise_m(prep.depth_m, prep.measured))
     geo = compute_geometry(prep.depth_m, scene.intrinsics, prep.working_depth_m, geometry)
     labels = make_labels(scene, prep, geo, label_params)
     image = network_input(scene.gray, prep.depth_m, prep.measured, geo.s_std)

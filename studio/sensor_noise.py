@@ -1,0 +1,66 @@
+"""Depth noise of a scene, and geometry scales that follow it.
+
+The paper's camera (a Zivid-class structured-light sensor) measures sub-millimetre noise, and
+the default normal and S_Std scales (:class:`GeometryParams`) are set for that. A short-baseline
+stereo or time-of-flight camera at a metre has millimetres to centimetres of axial noise: at the
+default scales its flat surfaces read as rough (S_Std near 1, Q near 0) and the same object gets
+a different Q on another camera. So the scales grow with the measured noise: the Gaussian
+smoothing to at least 1x, the tangent half-baseline to 2x and the S_Std window to 3x its robust
+standard deviation (never below the defaults, so a low-noise camera is unchanged).
+
+The noise is the robust standard deviation (1.4826 x MAD / sqrt(6)) of second differences of the
+measured depth along rows and columns at steps of 1, 2 and 4 pixels (the largest of the three:
+stereo noise is correlated over a few pixels); flat or gently curved surfaces contribute ~0, and
+depth edges are outliers the median ignores.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from .params.stages import GeometryParams
+
+__all__ = ["NOISE_SCALES", "depth_noise_m", "noise_adapted"]
+
+#: Multiples of the depth noise below which (smoothing sigma, tangent half-baseline, S_Std
+#: window) do not go (each also stays at or above its default).
+NOISE_SCALES = (1.0, 2.0, 3.0)
+
+
+def depth_noise_m(depth_m: np.ndarray, measured: np.ndarray, stride: int = 4) -> float:
+    """Robust axial noise (m) of the measured pixels of a depth image (H, W); 0 if too few.
+
+    Rows and columns are subsampled by ``stride`` (the estimate needs no more)."""
+    z = np.asarray(depth_m, np.float32)
+    m = np.asarray(measured, bool) & np.isfinite(z) & (z > 0)
+    best = 0.0
+    for step in (1, 2, 4):
+        parts = []
+        for a, ok in ((z[::stride], m[::stride]), (z[:, ::stride].T, m[:, ::stride].T)):
+            if a.shape[1] <= 2 * step:
+                continue
+            d2 = a[:, 2 * step:] - 2 * a[:, step:-step] + a[:, :-2 * step]
+            sel = ok[:, 2 * step:] & ok[:, step:-step] & ok[:, :-2 * step]
+            parts.append(np.abs(d2[sel]))
+        v = np.concatenate(parts) if parts else np.zeros(0)
+        if len(v) >= 200:
+            best = max(best, 1.4826 * float(np.median(v)) / math.sqrt(6.0))
+    return best
+
+
+def noise_adapted(params: GeometryParams, noise_m: float) -> GeometryParams:
+    """``params`` with its scales raised to :data:`NOISE_SCALES` times the noise (mm); the
+    same object if nothing changes (or ``params.adapt_to_noise`` is off)."""
+    if not params.adapt_to_noise or not math.isfinite(noise_m) or noise_m <= 0:
+        return params
+    s = noise_m * 1e3
+    a, b, c = NOISE_SCALES
+    new = {"smooth_mm": max(params.smooth_mm, a * s),
+           "normal_step_mm": max(params.normal_step_mm, b * s),
+           "std_window_mm": max(params.std_window_mm, c * s)}
+    if all(new[k] == getattr(params, k) for k in new):
+        return params
+    return dataclasses.replace(params, **{k: min(v, 49.0) for k, v in new.items()})

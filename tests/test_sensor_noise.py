@@ -1,0 +1,99 @@
+"""Depth noise estimate, geometry scales that follow it, and camera invariance of Q."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import cv2
+import numpy as np
+import pytest
+
+from studio.cli import main
+from studio.params import DetectParams
+from studio.params.stages import GeometryParams
+from studio.pipeline import prepare
+from studio.quality.base import get_quality_source
+from studio.scene_io import load_scene
+from studio.sensor_noise import NOISE_SCALES, depth_noise_m, noise_adapted
+
+H, W = 240, 320
+
+
+def _tilted_plane() -> np.ndarray:
+    """Depth (m) of a plane tilted about both image axes, 0.8-1.1 m."""
+    v, u = np.mgrid[0:H, 0:W]
+    return (0.8 + 0.0006 * u + 0.0004 * v).astype(np.float32)
+
+
+@pytest.mark.parametrize("sigma_m", [0.0005, 0.003, 0.012])
+def test_white_noise_on_a_tilted_plane_is_measured(sigma_m):
+    rng = np.random.default_rng(0)
+    z = _tilted_plane() + rng.normal(0, sigma_m, (H, W)).astype(np.float32)
+    est = depth_noise_m(z, np.ones((H, W), bool))
+    assert est == pytest.approx(sigma_m, rel=0.15)
+
+
+def test_correlated_noise_edges_and_holes():
+    rng = np.random.default_rng(1)
+    blobs = cv2.GaussianBlur(rng.normal(0, 1, (H, W)), (0, 0), 2)
+    z = _tilted_plane() + (0.005 * blobs / blobs.std()).astype(np.float32)
+    z[:, W // 2:] -= 0.15  # a depth edge: an outlier column, not noise
+    measured = rng.random((H, W)) > 0.3  # 30 % holes
+    est = depth_noise_m(z, measured)
+    assert 0.5 * 0.005 < est < 1.5 * 0.005  # stereo-like noise, correlated over a few pixels
+    assert depth_noise_m(_tilted_plane(), np.ones((H, W), bool)) < 1e-4  # a clean plane
+    assert depth_noise_m(z, np.zeros((H, W), bool)) == 0.0  # nothing measured
+
+
+def test_scales_follow_the_noise_and_never_drop_below_the_defaults():
+    p = GeometryParams()
+    assert noise_adapted(p, 0.0004) is p  # a Zivid-class camera: unchanged
+    assert noise_adapted(p, float("nan")) is p
+    q = noise_adapted(p, 0.010)
+    a, b, c = NOISE_SCALES
+    assert (q.smooth_mm, q.normal_step_mm, q.std_window_mm) == pytest.approx((10 * a, 10 * b, 10 * c))
+    q.validate()
+    assert noise_adapted(dataclasses.replace(p, adapt_to_noise=False), 0.010).std_window_mm == \
+        p.std_window_mm
+
+
+def _render(tmp_path, camera: str, distance: float) -> str:
+    """The same synthetic tote (typical, seed 7) seen straight down by ``camera``."""
+    out = tmp_path / f"{camera}_{distance}"
+    assert main(["synth", str(out), "--category", "typical", "--seed", "7", "--size", "320x240",
+                 "--camera", camera, "--scene", "tote", "--pose", "random", "--max-tilt", "0",
+                 "--distance", f"{distance}:{distance}", "--workers", "1"]) == 0
+    return str(out / "typical_0000")
+
+
+def _object_q(path: str, source: str, params: DetectParams) -> dict[int, float]:
+    """Median Q per object (instance ids with at least 40 visible pixels)."""
+    p = prepare(load_scene(path), params, quality_source=get_quality_source(source)[0])
+    inst = p.scene.instances
+    return {int(i): float(np.median(p.quality[inst == i])) for i in np.unique(inst)
+            if i and (inst == i).sum() >= 40}
+
+
+def _mean_gap(a: dict[int, float], b: dict[int, float]) -> float:
+    common = sorted(set(a) & set(b))
+    assert len(common) >= 5
+    return float(np.mean([abs(a[i] - b[i]) for i in common]))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("source", ["analytic", "network"])
+def test_q_on_objects_agrees_across_cameras_and_distances(tmp_path, source):
+    """Zivid Two at 0.7 m against a RealSense D435 (mm-scale stereo noise) at 0.6 and 0.9 m:
+    per object, the median Q on its pixels differs by at most 0.15 on average. Without the
+    noise-adapted scales the D435's flat surfaces read as rough and the gap is larger."""
+    ref_path = _render(tmp_path, "zivid-two", 0.7)
+    others = [_render(tmp_path, "realsense-d435", d) for d in (0.6, 0.9)]
+    adapted = DetectParams()
+    fixed = DetectParams().replace(adapt_to_noise=False)
+    ref = _object_q(ref_path, source, adapted)
+    gaps = [_mean_gap(ref, _object_q(o, source, adapted)) for o in others]
+    assert max(gaps) <= 0.15, gaps
+    if source == "analytic":  # the bound is one the fixed scales miss
+        fixed_gaps = [_mean_gap(_object_q(ref_path, source, fixed), _object_q(o, source, fixed))
+                      for o in others]
+        assert min(fixed_gaps) > 0.15, fixed_gaps
