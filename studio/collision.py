@@ -19,6 +19,7 @@ Everything is vectorised over candidates (numpy, float32).
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from dataclasses import dataclass
@@ -282,10 +283,12 @@ def _wall_clearance(workspace: Workspace | None, R: np.ndarray, t: np.ndarray,
 
 
 def _hidden_gap(pyramid: NearestPyramid, K: Intrinsics, R: np.ndarray, t: np.ndarray,
-                shapes: list[GripperShape], params: CollisionParams) -> np.ndarray:
+                shapes: list[GripperShape], params: CollisionParams,
+                noise_m: float = 0.0) -> np.ndarray:
     """Per candidate, the smallest (measured depth - depth) along the camera ray over the swept
     gripper's surface samples (m; negative: a part lies behind the measured surface, in solid
-    or unseen space), less a tolerance of margin + 0.4 % of the depth for sensor noise."""
+    or unseen space), less a tolerance of margin + 0.4 % of the depth + 3 x the measured depth
+    noise ``noise_m``."""
     C = len(shapes)
     surf = _pad([s.surface if s.coarse is None else s.coarse for s in shapes], 3,
                 np.array([np.nan, np.nan, np.nan]))
@@ -299,7 +302,7 @@ def _hidden_gap(pyramid: NearestPyramid, K: Intrinsics, R: np.ndarray, t: np.nda
     ok &= (u >= 0) & (u < d.shape[1]) & (v >= 0) & (v < d.shape[0])
     meas = np.full(zs.shape, np.inf, np.float32)
     meas[ok] = d[v[ok], u[ok]]
-    tol = np.float32(params.margin_mm * 1e-3)
+    tol = np.float32(params.margin_mm * 1e-3 + 3.0 * noise_m)
     gap = meas - zs * np.float32(0.996) + tol  # inf where unmeasured or outside the image
     return gap.min(1) if C else np.zeros(0)
 
@@ -308,14 +311,21 @@ def check_collisions(positions_m: np.ndarray, rotations: np.ndarray,
                      footprints: Sequence[Footprint], points_m: np.ndarray, valid: np.ndarray,
                      intrinsics: Intrinsics, workspace: Workspace | None = None,
                      params: CollisionParams = CollisionParams(),
-                     pyramid: NearestPyramid | None = None) -> tuple[np.ndarray, np.ndarray]:
+                     pyramid: NearestPyramid | None = None,
+                     noise_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """(collision_free (C,) bool, clearance_mm (C,) float) of C candidate grasps.
+
+    ``noise_m`` (the cloud's measured axial noise, metres) widens the grasped-surface band
+    under the cups to at least 3 x the noise and the tolerance of the hidden-part test by
+    3 x the noise, so that a noisy camera's own surface is not an obstacle.
 
     ``positions_m`` (C, 3) and ``rotations`` (C, 3, 3) are tool poses in the camera frame;
     ``points_m`` (H, W, 3) the measured cloud with ``valid`` (H, W) marking real measurements;
     ``pyramid`` the cloud's :class:`NearestPyramid` when the caller keeps one per scene.
     """
     params.validate()
+    if noise_m > 0 and 3e3 * noise_m > params.contact_mm:
+        params = dataclasses.replace(params, contact_mm=min(CUP_HEIGHT_MM, 3e3 * noise_m))
     C = len(footprints)
     if C == 0:
         return np.zeros(0, bool), np.zeros(0)
@@ -326,7 +336,7 @@ def check_collisions(positions_m: np.ndarray, rotations: np.ndarray,
     clear = np.minimum(_cloud_clearance(pyr, intrinsics, R, t, shapes, params, valid.shape),
                        _wall_clearance(workspace, R, t, shapes))
     clear_mm = np.minimum(clear * 1e3, CLEARANCE_CAP_MM)
-    hidden = _hidden_gap(pyr, intrinsics, R, t, shapes, params) < 0
+    hidden = _hidden_gap(pyr, intrinsics, R, t, shapes, params, noise_m) < 0
     # a part hidden behind the measured surface collides: its clearance reads negative
     clear_mm = np.where(hidden, np.minimum(clear_mm, -params.margin_mm), clear_mm)
     return (clear_mm >= params.margin_mm) & ~hidden, clear_mm

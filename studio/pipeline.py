@@ -27,7 +27,7 @@ from .poses import CollisionCheck, Grasp, grasps_from_matches
 from .preprocessing import Preprocessed, preprocess_depth
 from .quality import QualityInputs, get_quality_source
 from .scene_io import Scene, load_scene, validate_scene
-from .sensor_noise import depth_noise_m, noise_adapted
+from .sensor_noise import depth_noise_m, noise_adapted, noise_adapted_poses
 from .params import DetectParams
 from .workspace import Workspace, resolve_workspace
 
@@ -51,6 +51,8 @@ class Prepared:
     workspace: Workspace = field(default_factory=Workspace)
     """The scene's workspace (file or estimate); Q is 0 outside it."""
     workspace_mask: np.ndarray | None = None
+    depth_noise_m: float = 0.0
+    """Measured axial depth noise (robust sigma, metres; :func:`sensor_noise.depth_noise_m`)."""
     """Pixels inside the workspace and off the support surface (bool), None without one."""
 
     @property
@@ -148,7 +150,7 @@ def prepare(scene: Scene, params: DetectParams = DetectParams(), quality_source=
     return Prepared(scene, prep, geometry, q, quality_source.name,
                     messages, {"preprocess": (t1 - t0) * 1e3, "geometry": (t2 - t1) * 1e3,
                                "workspace": (t2b - t2) * 1e3, "quality": (t3 - t2b) * 1e3},
-                    scene.shape[1] / captured_w, ws, ws_mask)
+                    scene.shape[1] / captured_w, ws, ws_mask, noise_m)
 
 
 def footprints_of(grippers: Sequence[Gripper | Footprint]) -> list[Footprint]:
@@ -192,8 +194,11 @@ def pose_grasps(prepared: Prepared, match: MatchResult,
     rejected: list[Grasp] = []
     cp = params.collision
     check = collision_checker(prepared, cp) if cp.collision_check else None
+    poses = params.poses
+    if params.geometry.adapt_to_noise:
+        poses = noise_adapted_poses(poses, prepared.depth_noise_m)
     grasps = grasps_from_matches(match, prepared.quality, prepared.geometry.points_m,
-                                 prepared.geometry.normals, prepared.prep.measured, params.poses,
+                                 prepared.geometry.normals, prepared.prep.measured, poses,
                                  check, cp.candidates_per_area, rejected)
     add_frames(grasps + rejected, base_pose(prepared.scene, params), cp.approach_mm)
     return grasps, rejected
@@ -218,7 +223,8 @@ def collision_checker(prepared: Prepared, params: CollisionParams) -> CollisionC
             raise StudioError("grasp without a footprint cannot be checked", field="grasps")
         return check_collisions(pos, rot, fps, geo.points_m, prepared.prep.measured,
                                 prepared.scene.intrinsics,
-                                None if prepared.workspace.empty else prepared.workspace, params)
+                                None if prepared.workspace.empty else prepared.workspace, params,
+                                noise_m=prepared.depth_noise_m)
 
     return check
 

@@ -6,7 +6,8 @@ stereo or time-of-flight camera at a metre has millimetres to centimetres of axi
 default scales its flat surfaces read as rough (S_Std near 1, Q near 0) and the same object gets
 a different Q on another camera. So the scales grow with the measured noise: the Gaussian
 smoothing to at least 1x, the tangent half-baseline to 2x and the S_Std window to 3x its robust
-standard deviation (never below the defaults, so a low-noise camera is unchanged).
+standard deviation (never below the defaults, so a low-noise camera is unchanged), and a depth
+step splits a graspable area only above 4.5 times it.
 
 The noise is the robust standard deviation (1.4826 x MAD / sqrt(6)) of second differences of the
 measured depth along rows and columns at steps of 1, 2 and 4 pixels (the largest of the three:
@@ -21,13 +22,17 @@ import math
 
 import numpy as np
 
-from .params.stages import GeometryParams
+from .params.stages import GeometryParams, PoseParams
 
-__all__ = ["NOISE_SCALES", "depth_noise_m", "noise_adapted"]
+__all__ = ["NOISE_SCALES", "STEP_NOISE_SCALE", "depth_noise_m", "noise_adapted",
+           "noise_adapted_poses"]
 
 #: Multiples of the depth noise below which (smoothing sigma, tangent half-baseline, S_Std
 #: window) do not go (each also stays at or above its default).
 NOISE_SCALES = (1.0, 2.0, 3.0)
+#: A depth step between neighbouring pixels splits a graspable area only when it exceeds this
+#: many times the noise (the difference of two noisy pixels has sigma sqrt(2) x the noise).
+STEP_NOISE_SCALE = 4.5
 
 
 def depth_noise_m(depth_m: np.ndarray, measured: np.ndarray, stride: int = 4) -> float:
@@ -64,3 +69,14 @@ def noise_adapted(params: GeometryParams, noise_m: float) -> GeometryParams:
     if all(new[k] == getattr(params, k) for k in new):
         return params
     return dataclasses.replace(params, **{k: min(v, 49.0) for k, v in new.items()})
+
+
+def noise_adapted_poses(params: PoseParams, noise_m: float) -> PoseParams:
+    """``params`` whose ``depth_step_mm`` is at least :data:`STEP_NOISE_SCALE` times the noise,
+    so that noise alone does not cut the graspable areas into specks."""
+    if not math.isfinite(noise_m) or noise_m <= 0:
+        return params
+    step = STEP_NOISE_SCALE * noise_m * 1e3
+    if step <= params.depth_step_mm:
+        return params
+    return dataclasses.replace(params, depth_step_mm=min(step, 1000.0))

@@ -97,3 +97,25 @@ def test_q_on_objects_agrees_across_cameras_and_distances(tmp_path, source):
         fixed_gaps = [_mean_gap(_object_q(ref_path, source, fixed), _object_q(o, source, fixed))
                       for o in others]
         assert min(fixed_gaps) > 0.15, fixed_gaps
+
+
+def test_depth_steps_and_collision_bands_follow_the_noise():
+    from studio.params.stages import PoseParams
+    from studio.sensor_noise import STEP_NOISE_SCALE, noise_adapted_poses
+    from tests.test_collision import _check, _cloud
+
+    p = PoseParams()
+    assert noise_adapted_poses(p, 0.0005) is p
+    assert noise_adapted_poses(p, 0.004).depth_step_mm == pytest.approx(STEP_NOISE_SCALE * 4)
+    # a floor 1 m away with 6 mm of correlated axial noise: knowing the noise, the check no
+    # longer takes the floor's own bumps beside the cup for obstacles (clearance up by > 4 mm)
+    from studio.collision import check_collisions
+    from tests.test_collision import K, SINGLE
+    pts, valid = _cloud()
+    rng = np.random.default_rng(3)
+    bumps = cv2.GaussianBlur(rng.normal(0, 1, pts.shape[:2]), (0, 0), 3)
+    pts = pts * (1 + 0.006 * bumps / bumps.std())[..., None].astype(np.float32)
+    args = (np.array([[0.0, 0.0, 1.0]]), np.eye(3)[None], [SINGLE], pts, valid, K)
+    blind, aware = check_collisions(*args), check_collisions(*args, noise_m=0.006)
+    assert not blind[0][0] and aware[1][0] > blind[1][0] + 4.0
+    assert _check(*_cloud())[0][0]  # the clean floor stays free
