@@ -31,6 +31,7 @@ __all__ = [
     "quaternion_to_rotation",
     "grasps_from_matches",
     "grasps_top_pixels",
+    "grasp_at",
 ]
 
 
@@ -292,7 +293,7 @@ def grasps_from_matches(
     labels, stats, dist = cluster_graspable(quality, px_per_mm, params, points_m[..., 2])
     areas = cluster_candidates(labels, stats, dist, match.o_q, measured, params,
                                per_area if check is not None else 1)
-    cands = [[_grasp_at(match, quality, points_m, normals, v, u, k) for v, u, k in area
+    cands = [[grasp_at(match, quality, points_m, normals, v, u, k) for v, u, k in area
               if float(match.o_q[v, u]) >= params.min_score] for area in areas]
     if check is not None:
         flat = [g for area in cands for g in area]
@@ -310,7 +311,7 @@ def grasps_from_matches(
     return grasps[: int(params.top_k)]
 
 
-def _grasp_at(match: MatchResult, quality: np.ndarray, points_m: np.ndarray, normals: np.ndarray,
+def grasp_at(match: MatchResult, quality: np.ndarray, points_m: np.ndarray, normals: np.ndarray,
               v: int, u: int, cluster: int) -> Grasp:
     """The grasp of the best channel at pixel (v, u), with its footprint and score terms."""
     ch = match.channel_at(v, u)
@@ -348,4 +349,4 @@ def grasps_top_pixels(
     idx = np.argpartition(-o, k - 1)[:k]
     idx = idx[np.argsort(-o[idx], kind="stable")]
     w = match.o_q.shape[1]
-    return [_grasp_at(match, quality, points_m, normals, int(i // w), int(i % w), -1) for i in idx]
+    return [grasp_at(match, quality, points_m, normals, int(i // w), int(i % w), -1) for i in idx]
