@@ -27,7 +27,7 @@ from .matching import ScoreTerms, score_terms
 from .pipeline import Detection, collision_checker
 from .poses import Grasp, cluster_graspable, grasp_at
 
-__all__ = ["FootprintProbe", "Probe", "probe", "pixel_from_ray", "probe_markdown"]
+__all__ = ["FootprintProbe", "Probe", "probe", "pixel_from_ray", "probe_markdown", "cluster_labels"]
 
 #: A ray passes a point when closer than this many pixel spacings (at that point's depth).
 RAY_TOLERANCE_PX = 1.5
@@ -121,7 +121,7 @@ def _footprint_probes(det: Detection, v: int, u: int) -> list[FootprintProbe]:
     return sorted(best.values(), key=lambda f: (-f.score, f.index))
 
 
-def _cluster_labels(det: Detection) -> np.ndarray:
+def cluster_labels(det: Detection) -> np.ndarray:
     """Graspable-area labels of the detection (as :func:`grasps_from_matches` made them)."""
     prep = det.prepared
     labels, _, _ = cluster_graspable(prep.quality, det.match.params.px_per_mm, det.params.poses,
@@ -186,7 +186,7 @@ def probe(det: Detection, u: int, v: int, labels: np.ndarray | None = None) -> P
         raise StudioError("pixel outside the image", field="probe pixel",
                           expected=f"0 <= u < {w}, 0 <= v < {h}", actual=(u, v))
     u, v = int(u), int(v)
-    labels = _cluster_labels(det) if labels is None else labels
+    labels = cluster_labels(det) if labels is None else labels
     fps = _footprint_probes(det, v, u)
     score = float(det.match.o_q[v, u])
     ch = det.match.channel_at(v, u)

@@ -324,6 +324,15 @@ class SceneView:
             position=tuple(float(v) for v in grasp.position), axes_length=0.05,
             axes_radius=0.0025)
 
+    def set_marked(self, prefix: str, grasps: Sequence[Grasp], grippers: dict[str, Gripper],
+                   color: tuple[int, int, int], opacity: float = 0.85) -> None:
+        """Draw the active cups of grippers at ``grasps`` in one colour under ``prefix``
+        (the probe's footprint); an empty list hides them."""
+        cyl, box = _gripper_instances(grasps, grippers, lambda g: color, opacity=opacity,
+                                      bodies=False, active_only=True)
+        self._set_batch(f"{prefix}/cups", cyl, self._cyl_mesh)
+        self._set_batch(f"{prefix}/pads", box, self._box_mesh)
+
     def instance_owners(self, name: str) -> np.ndarray:
         """Grasp rank of each instance of a batched mesh (for tests and picking)."""
         return self._owners.get(name, np.zeros(0, np.int64))

@@ -30,6 +30,7 @@ from ..quality import available_sources
 from .editor import EditorPanel
 from .editor_actions import EditorActions
 from .inspector import InspectorPanel
+from .probe_panel import ProbePanel
 from .panels import ScenePanel, StatusPanel, ViewsPanel, status_markdown
 from .recompute import Outcome, Recomputer, Request, edge_wrap_changes, warm_up_steps
 from .scene_view import SceneView
@@ -95,6 +96,10 @@ class StudioApp(EditorActions, WorkspaceActions):
             self.inspector = InspectorPanel(self)
         with tabs.add_tab("Workspace"):
             self.ws_panel = WorkspacePanel(self)
+        with tabs.add_tab("Probe"):
+            self.probe_panel = ProbePanel(self)
+        self.result_hooks: list[Callable[[Outcome], None]] = [self.probe_panel.refresh]
+        """Called (state lock held) after each published result: panels that follow it."""
         with self.syncing():
             self.editor.sync(self.state.edited, self.state.gripper_names(), self.state.match_scope)
         server.on_client_connect(self._client_connected)
@@ -231,12 +236,22 @@ class StudioApp(EditorActions, WorkspaceActions):
             changes = edge_wrap_changes(out.detection, out.no_penalty) \
                 if out.no_penalty is not None else None
             self._publish(out, changes)
+            self._run_hooks(out)
         except StudioError as exc:
             self._failed(req, workspace_hint(exc))
         except Exception as exc:
             log.exception("recompute failed")
             self._failed(req, f"internal error while matching ({type(exc).__name__}); the "
                               "server log has the details")
+
+    def _run_hooks(self, out: Outcome) -> None:
+        """Let the panels that follow the result update; their errors are only logged."""
+        with self.state.lock, self.syncing():
+            for hook in self.result_hooks:
+                try:
+                    hook(out)
+                except Exception:
+                    log.exception("panel update after a result failed")
 
     def _failed(self, req: Request, message: str) -> None:
         """A recompute failed: keep the last good result, say why."""
