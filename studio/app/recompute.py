@@ -83,6 +83,9 @@ class Recomputer:
         return (str(Path(scene_path).resolve()), p.quality, p.checkpoint, p.max_side_px,
                 p.preprocess, p.geometry, p.workspace, p.workspace_file, p.region, ws)
 
+    cache_key = _key
+    """The cache key of a preparation (public: other caches of prepared scenes use it)."""
+
     def prepared(self, scene_path: Path, params: DetectParams,
                  workspace: Workspace | None = None) -> Prepared:
         """Load and prepare a scene (with an edited workspace), or return the cached one."""

@@ -30,6 +30,7 @@ from ..quality import available_sources
 from .editor import EditorPanel
 from .editor_actions import EditorActions
 from .inspector import InspectorPanel
+from .coverage_panel import CoveragePanel
 from .probe_panel import ProbePanel
 from .panels import ScenePanel, StatusPanel, ViewsPanel, status_markdown
 from .recompute import Outcome, Recomputer, Request, edge_wrap_changes, warm_up_steps
@@ -98,7 +99,10 @@ class StudioApp(EditorActions, WorkspaceActions):
             self.ws_panel = WorkspacePanel(self)
         with tabs.add_tab("Probe"):
             self.probe_panel = ProbePanel(self)
-        self.result_hooks: list[Callable[[Outcome], None]] = [self.probe_panel.refresh]
+        with tabs.add_tab("Coverage"):
+            self.coverage = CoveragePanel(self)
+        self.result_hooks: list[Callable[[Outcome], None]] = [self.probe_panel.refresh,
+                                                              self.coverage.after_result]
         """Called (state lock held) after each published result: panels that follow it."""
         with self.syncing():
             self.editor.sync(self.state.edited, self.state.gripper_names(), self.state.match_scope)
@@ -118,7 +122,8 @@ class StudioApp(EditorActions, WorkspaceActions):
         return self
 
     def stop(self) -> None:
-        """Stop the worker thread."""
+        """Stop the worker threads."""
+        self.coverage.stop()
         if self.worker is not None:
             self.worker.stop()
 

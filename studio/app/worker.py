@@ -61,6 +61,11 @@ class LatestWorker(Generic[T]):
                                        timeout=timeout_s)
 
     @property
+    def pending(self) -> bool:
+        """True while a newer job waits (a long job may stop early: it would be dropped)."""
+        return self._has_pending
+
+    @property
     def idle_work_done(self) -> bool:
         """True once every idle step has run (background warm-up finished)."""
         return self._idle_done

@@ -1,0 +1,211 @@
+"""Coverage of a scene set per gripper and activation group: which objects does a layout reach?
+
+For every gripper, matched alone, and for each of its activation groups matched alone (a
+gripper with one group has only the gripper row), over a set of prepared scenes:
+
+* **Objects**: % of the scene's objects reached by a returned grasp. Objects are the instance ids
+  of ``instances.png`` (with ``quality_gt.png``: those with some graspable surface, at most 20
+  a scene, and a grasp reaches one when it is feasible, as in ``studio eval``; without it, when
+  every cup centre lies on that one object); scenes without ``instances.png`` count the
+  graspable areas (clusters) instead, each reached by its grasp.
+* **Score**: mean O_Q of the returned grasps.
+* **Multi**: mean number of grasps per reached object.
+
+No GUI here: the dashboard's 'Coverage' tab and ``studio eval --by-gripper`` both use it.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import cv2
+import numpy as np
+
+from .evaluation import graspable_objects, judge_grasp
+from .footprints import Footprint, Gripper
+from .pipeline import DetectParams, Prepared, match_and_pose
+from .poses import Grasp, cluster_graspable
+
+__all__ = ["GroupStats", "CoverageRow", "SceneObjects", "ALL_GROUPS", "scene_objects", "gripper_coverage",
+           "coverage_rows", "coverage", "rows_to_csv", "rows_to_markdown", "coverage_chart"]
+
+#: Group name of a gripper's row (every activation group matched together, as in detection).
+ALL_GROUPS = "(all groups)"
+#: Columns of the table, in order: (header, CoverageRow attribute).
+COLUMNS = (("Gripper", "gripper"), ("Group", "group"), ("Objects %", "objects"),
+           ("Reached", "reached"), ("Of", "total"), ("Score", "mean_score"),
+           ("Multi", "multi"), ("Grasps", "grasps"))
+
+
+@dataclass
+class GroupStats:
+    """Grasps of one gripper row on one scene: grasps per reached object, scores, objects."""
+
+    total: int
+    """Objects in the scene (instances or graspable areas)."""
+    per_object: dict[int, int] = field(default_factory=dict)
+    """Object id -> grasps that reach it."""
+    scores: list[float] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class CoverageRow:
+    """One row of the coverage table, over every scene of the set."""
+
+    gripper: str
+    group: str
+    objects: float
+    """% of the objects reached (0..100)."""
+    reached: int
+    total: int
+    mean_score: float
+    """Mean O_Q of the returned grasps (NaN without grasps)."""
+    multi: float
+    """Grasps per reached object (0 when none is reached)."""
+    grasps: int
+
+
+@dataclass(frozen=True)
+class SceneObjects:
+    """What counts as an object in one prepared scene."""
+
+    kind: str
+    """'instances' or 'clusters'."""
+    total: int
+    labels: np.ndarray
+    """(H, W) int object id per pixel (0 = none), working resolution."""
+    graspable: np.ndarray | None
+    """GT quality (H, W) if the scene has ``quality_gt.png``."""
+
+
+def scene_objects(prep: Prepared, params: DetectParams) -> SceneObjects:
+    """The objects of a prepared scene: instances where present, graspable areas otherwise."""
+    sc = prep.scene
+    if sc.instances is not None:
+        inst = np.asarray(sc.instances, np.int64)
+        if sc.quality_gt is not None:
+            return SceneObjects("instances", graspable_objects(sc.quality_gt, inst), inst,
+                                sc.quality_gt)
+        return SceneObjects("instances", int(len(np.unique(inst[inst > 0]))), inst, None)
+    labels, _, _ = cluster_graspable(prep.quality, prep.px_per_mm, params.poses,
+                                     prep.geometry.points_m[..., 2])
+    return SceneObjects("clusters", int(len(np.unique(labels[labels > 0]))), labels, None)
+
+
+def _reached_object(g: Grasp, objs: SceneObjects) -> int:
+    """The object id a grasp reaches, 0 if none."""
+    if objs.kind == "clusters":
+        return int(g.cluster) if g.cluster > 0 else 0
+    if objs.graspable is not None:
+        o = judge_grasp(g, objs.graspable, objs.labels)
+        return o.object_id if o.feasible else 0
+    h, w = objs.labels.shape
+    ids = {int(objs.labels[v, u]) if 0 <= u < w and 0 <= v < h else 0
+           for u, v in (g.cup_pixels or [g.pixel])}
+    return ids.pop() if len(ids) == 1 and 0 not in ids else 0
+
+
+def _stats(grasps: Sequence[Grasp], objs: SceneObjects) -> GroupStats:
+    """Grasps of one row on one scene, judged."""
+    st = GroupStats(objs.total, scores=[float(g.score) for g in grasps])
+    for g in grasps:
+        oid = _reached_object(g, objs)
+        if oid:
+            st.per_object[oid] = st.per_object.get(oid, 0) + 1
+    return st
+
+
+def gripper_coverage(prep: Prepared, gripper: Gripper, params: DetectParams,
+                     objs: SceneObjects) -> dict[str, GroupStats]:
+    """{group (or ALL_GROUPS): stats} of one gripper on one prepared scene."""
+    out = {ALL_GROUPS: _stats(match_and_pose(prep, [gripper], params).grasps, objs)}
+    fps: list[Footprint] = gripper.footprints()
+    if len(fps) > 1:
+        for fp in fps:
+            out[fp.group] = _stats(match_and_pose(prep, [fp], params).grasps, objs)
+    return out
+
+
+def coverage_rows(names: Sequence[str],
+                  per_scene: Sequence[dict[str, dict[str, GroupStats]]]) -> list[CoverageRow]:
+    """Rows over scenes: ``per_scene[i][gripper][group]``, in ``names`` and group order."""
+    rows = []
+    for name in names:
+        groups = list(dict.fromkeys(k for sc in per_scene for k in sc.get(name, {})))
+        for grp in groups:
+            stats = [sc[name][grp] for sc in per_scene if grp in sc.get(name, {})]
+            total = sum(min(s.total, len(s.per_object)) for s in stats)
+            objects = sum(s.total for s in stats)
+            counts = [c for s in stats for c in s.per_object.values()]
+            scores = [x for s in stats for x in s.scores]
+            rows.append(CoverageRow(
+                name, grp, 100.0 * total / objects if objects else 0.0, total, objects,
+                float(np.mean(scores)) if scores else float("nan"),
+                float(np.mean(counts)) if counts else 0.0, len(scores)))
+    return rows
+
+
+def coverage(prepared: Sequence[Prepared], grippers: Sequence[Gripper],
+             params: DetectParams = DetectParams(),
+             progress: Callable[[int, int, str], None] | None = None) -> list[CoverageRow]:
+    """The coverage table of grippers over prepared scenes (headless; progress per scene)."""
+    per_scene = []
+    for i, prep in enumerate(prepared):
+        if progress:
+            progress(i, len(prepared), prep.scene.name)
+        objs = scene_objects(prep, params)
+        per_scene.append({g.name: gripper_coverage(prep, g, params, objs) for g in grippers})
+    if progress:
+        progress(len(prepared), len(prepared), "done")
+    return coverage_rows([g.name for g in grippers], per_scene)
+
+
+def _cells(r: CoverageRow) -> list[str]:
+    """The row's values as table text."""
+    score = f"{r.mean_score:.3f}" if math.isfinite(r.mean_score) else "-"
+    return [r.gripper, r.group, f"{r.objects:.1f}", str(r.reached), str(r.total), score,
+            f"{r.multi:.2f}", str(r.grasps)]
+
+
+def rows_to_csv(rows: Sequence[CoverageRow]) -> str:
+    """The table as CSV text (header row first)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow([h for h, _ in COLUMNS])
+    for r in rows:
+        w.writerow(_cells(r))
+    return buf.getvalue()
+
+
+def rows_to_markdown(rows: Sequence[CoverageRow]) -> str:
+    """The table as Markdown."""
+    lines = ["| " + " | ".join(h for h, _ in COLUMNS) + " |",
+             "|---|---|" + "---:|" * (len(COLUMNS) - 2)]
+    lines += ["| " + " | ".join(_cells(r)) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+_BAR = (68, 119, 170)
+_BAR_GROUP = (150, 180, 215)
+
+
+def coverage_chart(rows: Sequence[CoverageRow], width: int = 480) -> np.ndarray:
+    """Horizontal bars of Objects % per row (RGB uint8); gripper rows dark, group rows light."""
+    bar_h, left, top = 18, 190, 8
+    img = np.full((top * 2 + bar_h * max(1, len(rows)), width, 3), 255, np.uint8)
+    span = width - left - 50
+    for i, r in enumerate(rows):
+        y = top + i * bar_h
+        name = r.gripper if r.group == ALL_GROUPS else f"  {r.group}"
+        cv2.putText(img, name[:26], (4, y + 13), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (0, 0, 0), 1,
+                    cv2.LINE_AA)
+        col = _BAR if r.group == ALL_GROUPS else _BAR_GROUP
+        x1 = left + int(round(span * min(100.0, r.objects) / 100.0))
+        cv2.rectangle(img, (left, y + 3), (max(left + 1, x1), y + bar_h - 3), col, -1)
+        cv2.putText(img, f"{r.objects:.0f}%", (x1 + 4, y + 13), cv2.FONT_HERSHEY_SIMPLEX, 0.42,
+                    (0, 0, 0), 1, cv2.LINE_AA)
+    return img

@@ -1,0 +1,101 @@
+"""Coverage per gripper and activation group on the bundled sample scenes."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from studio.app import editing
+from studio.coverage import (ALL_GROUPS, coverage, coverage_chart, rows_to_csv, rows_to_markdown,
+                             scene_objects)
+from studio.evaluation import graspable_objects
+from studio.footprints import load_library
+from studio.pipeline import DetectParams, match_and_pose, prepare
+from studio.scene_io import find_scenes, load_scene
+
+REPO = Path(__file__).resolve().parents[1]
+PARAMS = DetectParams(quality="analytic", max_side_px=320)
+
+
+@pytest.fixture(scope="module")
+def preps():
+    """Three sample scenes, prepared (analytic Q, 320 px)."""
+    dirs = find_scenes([REPO / "sample_scenes"])[::2]
+    return [prepare(load_scene(d), PARAMS) for d in dirs]
+
+
+@pytest.fixture(scope="module")
+def lib():
+    return load_library()
+
+
+@pytest.fixture(scope="module")
+def rows(preps, lib):
+    return coverage(preps, lib, PARAMS)
+
+
+def test_every_gripper_and_group_has_a_row(rows, lib) -> None:
+    want = []
+    for g in lib:
+        want.append((g.name, ALL_GROUPS))
+        if len(g.activation_groups) > 1:
+            want += [(g.name, n) for n, _ in g.activation_groups]
+    assert [(r.gripper, r.group) for r in rows] == want
+
+
+def test_figures_are_consistent(rows, preps, lib) -> None:
+    n_obj = sum(graspable_objects(p.scene.quality_gt, p.scene.instances) for p in preps)
+    for r in rows:
+        assert r.total == n_obj
+        assert r.objects == pytest.approx(100.0 * r.reached / r.total)
+        assert 0 < r.reached <= r.total and r.multi >= 1.0
+        assert r.grasps <= PARAMS.poses.top_k * len(preps)
+    for g in lib:  # the gripper row is the gripper's detection
+        n = sum(len(match_and_pose(p, [g], PARAMS).grasps) for p in preps)
+        row = next(r for r in rows if (r.gripper, r.group) == (g.name, ALL_GROUPS))
+        assert row.grasps == n
+
+
+def test_a_huge_cup_scores_lower_on_fewer_grasps(preps, lib, rows) -> None:
+    single = next(g for g in lib if g.name == "single-cup")
+    big = editing.set_cup(single, single.cups[0].id, x_mm=0, y_mm=0, radius_mm=45.0)
+    big_row = coverage(preps, [big], PARAMS)[0]
+    base = next(r for r in rows if r.gripper == "single-cup")
+    assert big_row.grasps < base.grasps and big_row.mean_score < base.mean_score
+    assert big_row.reached <= base.reached
+
+
+def test_scenes_without_instances_count_clusters(preps, lib) -> None:
+    prep = dataclasses.replace(preps[0], scene=dataclasses.replace(
+        preps[0].scene, instances=None, quality_gt=None))
+    objs = scene_objects(prep, PARAMS)
+    assert objs.kind == "clusters" and objs.total == len(np.unique(objs.labels[objs.labels > 0]))
+    g = lib[0]
+    row = coverage([prep], [g], PARAMS)[0]
+    grasps = match_and_pose(prep, [g], PARAMS).grasps
+    assert row.total == objs.total and row.reached == len({x.cluster for x in grasps})
+
+
+def test_instances_without_gt_need_all_cups_on_one_object(preps, lib) -> None:
+    prep = dataclasses.replace(preps[0], scene=dataclasses.replace(preps[0].scene,
+                                                                   quality_gt=None))
+    objs = scene_objects(prep, PARAMS)
+    inst = prep.scene.instances
+    assert objs.kind == "instances" and objs.total == len(np.unique(inst[inst > 0]))
+    row = coverage([prep], [lib[0]], PARAMS)[0]
+    assert 0 < row.reached <= objs.total
+
+
+def test_exports(rows) -> None:
+    table = list(csv.reader(io.StringIO(rows_to_csv(rows))))
+    assert table[0][:3] == ["Gripper", "Group", "Objects %"] and len(table) == len(rows) + 1
+    assert float(table[1][2]) == pytest.approx(rows[0].objects, abs=0.05)
+    md = rows_to_markdown(rows).splitlines()
+    assert md[0].startswith("| Gripper | Group | Objects % |") and len(md) == len(rows) + 2
+    img = coverage_chart(rows)
+    assert img.ndim == 3 and img.shape[0] > 18 * len(rows) and img.dtype == np.uint8
