@@ -99,3 +99,30 @@ def test_exports(rows) -> None:
     assert md[0].startswith("| Gripper | Group | Objects % |") and len(md) == len(rows) + 2
     img = coverage_chart(rows)
     assert img.ndim == 3 and img.shape[0] > 18 * len(rows) and img.dtype == np.uint8
+
+
+def test_eval_by_gripper_lists_every_gripper_and_group(tmp_path: Path, lib, capsys) -> None:
+    from studio.cli import main
+
+    scene = find_scenes([REPO / "sample_scenes"])[0]
+    out, table = tmp_path / "cov.md", tmp_path / "cov.csv"
+    assert main(["eval", str(scene), "--by-gripper", "--quality", "analytic", "--max-side",
+                 "320", "--out", str(out), "--csv", str(table)]) == 0
+    printed = capsys.readouterr().out
+    assert out.read_text().strip() in printed
+    rows = list(csv.reader(io.StringIO(table.read_text())))
+    assert rows[0] == ["Gripper", "Group", "Objects %", "Reached", "Of", "Score", "Multi",
+                       "Grasps"]
+    listed = {(r[0], r[1]) for r in rows[1:]}
+    for g in lib:
+        assert (g.name, ALL_GROUPS) in listed
+        for name, _ in g.activation_groups:
+            assert len(g.activation_groups) == 1 or (g.name, name) in listed
+    assert "| Objects % |" in printed and "Multi" in printed
+
+
+def test_eval_by_gripper_names_a_missing_folder(tmp_path: Path, capsys) -> None:
+    from studio.cli import main
+
+    assert main(["eval", str(tmp_path / "nope"), "--by-gripper"]) == 2
+    assert "nope" in capsys.readouterr().err

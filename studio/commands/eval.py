@@ -50,11 +50,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default=None, help="write the Markdown report here")
     p.add_argument("--chart", default=None, help="write a bar chart PNG here (default: beside --out)")
     p.add_argument("--json", default=None, help="write per-scene metrics as JSON here")
+    p.add_argument("--by-gripper", action="store_true",
+                   help="instead of the methods: the coverage table of every library gripper "
+                   "and activation group (Objects = %% of objects reached, Score, Multi), as the "
+                   "dashboard's Coverage tab; scenes need no ground truth (graspable areas are "
+                   "counted where instances.png is missing)")
+    p.add_argument("--csv", default=None, help="with --by-gripper: also write the table as CSV")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Execute ``studio eval``."""
+    if args.by_gripper:
+        return run_by_gripper(args)
     from tqdm import tqdm
 
     from ..evaluation import aggregate, bar_chart, evaluate, markdown_report, results_to_json
@@ -103,4 +111,42 @@ def run(args: argparse.Namespace) -> int:
         print(f"chart: {chart}", file=sys.stderr)
     if args.json:
         Path(args.json).write_text(json.dumps(results_to_json(results), indent=1))
+    return 0
+
+
+def run_by_gripper(args: argparse.Namespace) -> int:
+    """``studio eval --by-gripper``: the coverage table of the library over the scenes."""
+    from ..coverage import coverage, rows_to_csv, rows_to_markdown
+    from ..errors import StudioError
+    from ..footprints import load_library
+    from ..pipeline import DetectParams, prepare
+    from ..quality import get_quality_source
+    from ..scene_io import find_scenes, load_scene
+
+    params = DetectParams(quality=args.quality, checkpoint=args.checkpoint,
+                          max_side_px=args.max_side, workspace=args.workspace,
+                          ).replace(top_k=args.top, collision_check=args.collision != "off")
+    params.validate()
+    dirs = find_scenes(args.scenes)
+    if not dirs:
+        raise StudioError("no scene folders found", file=args.scenes[0])
+    grippers = load_library(args.footprints)
+    source, msg = get_quality_source(args.quality, args.checkpoint)
+    preps = []
+    for i, d in enumerate(dirs):
+        print(f"eval --by-gripper: preparing {i + 1}/{len(dirs)} {d.name}", file=sys.stderr)
+        preps.append(prepare(load_scene(d), params, source))
+    rows = coverage(preps, grippers, params)
+    report = (f"## Coverage by gripper\n\n{len(preps)} scenes, top {args.top} grasps per "
+              f"scene, {msg}, collision check {'off' if args.collision == 'off' else 'on'}.\n"
+              "Objects: % of the objects (instances with graspable surface, else graspable "
+              "areas) reached by a grasp; Score: mean O_Q; Multi: grasps per reached object. "
+              "Group rows match that activation group alone.\n\n" + rows_to_markdown(rows))
+    print(report)
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(report)
+    if args.csv:
+        Path(args.csv).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.csv).write_text(rows_to_csv(rows))
     return 0
