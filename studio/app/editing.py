@@ -29,6 +29,10 @@ __all__ = [
     "rename",
     "duplicate",
     "editable_cups",
+    "move_cups",
+    "add_cup_at",
+    "snap_mm",
+    "mirror_partner",
 ]
 
 #: Gap between a new cup and the outermost existing one (mm).
@@ -156,6 +160,54 @@ def remove_cup(g: Gripper, cup_id: str) -> Gripper:
     groups = {k: v for k, v in groups.items() if v}
     d["activation_groups"] = groups or {"all": [e["id"] for e in d["cups"]]}
     return rebuild(g, d)
+
+
+def move_cups(g: Gripper, centres: dict[str, tuple[float, float]]) -> Gripper:
+    """Move several cups at once to (x_mm, y_mm) (validated once: a mirrored pair may pass
+    through each other's old place)."""
+    _require_editable(g)
+    d = gripper_to_dict(g)
+    ids = [e["id"] for e in d["cups"]]
+    for cup_id in centres:
+        if cup_id not in ids:
+            raise StudioError("unknown cup id", file=_source(g), field="cups", actual=cup_id)
+    for i, e in enumerate(d["cups"]):
+        if e["id"] in centres:
+            x, y = centres[e["id"]]
+            e["x"], e["y"] = _finite(x, f"cups[{i}].x", g), _finite(y, f"cups[{i}].y", g)
+    return rebuild(g, d)
+
+
+def add_cup_at(g: Gripper, x_mm: float, y_mm: float) -> tuple[Gripper, str]:
+    """Add a round cup (the median radius) at (x_mm, y_mm), also to every group that holds all
+    cups: (gripper, new id)."""
+    _require_editable(g)
+    d = gripper_to_dict(g)
+    radii = [c.radius_mm for c in g.cups if c.shape == "circle"]
+    r = sorted(radii)[len(radii) // 2] if radii else 10.0
+    new_id = _next_cup_id(c.id for c in g.cups)
+    d["cups"].append({"id": new_id, "x": _finite(x_mm, "x", g), "y": _finite(y_mm, "y", g),
+                      "radius": r})
+    every = {c.id for c in g.cups}
+    for members in d["activation_groups"].values():
+        if set(members) == every:
+            members.append(new_id)
+    return rebuild(g, d), new_id
+
+
+def snap_mm(value_mm: float, grid_mm: float) -> float:
+    """``value_mm`` on a grid of ``grid_mm`` (0: no snapping), mm."""
+    return float(value_mm) if grid_mm <= 0 else round(round(value_mm / grid_mm) * grid_mm, 6)
+
+
+def mirror_partner(g: Gripper, cup_id: str, tol_mm: float = 0.5) -> str | None:
+    """The cup at the mirror image (-x, y) of ``cup_id`` (mirror about the tool y axis), None
+    if there is none or it is the cup itself (a cup on the axis)."""
+    c = g.cup(cup_id)
+    for o in g.cups:
+        if o.id != cup_id and math.hypot(o.x_mm + c.x_mm, o.y_mm - c.y_mm) <= tol_mm:
+            return o.id
+    return None
 
 
 def groups_to_text(g: Gripper) -> str:

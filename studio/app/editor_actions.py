@@ -19,7 +19,9 @@ from . import editing
 from .state import MATCH_SCOPES
 
 if TYPE_CHECKING:  # pragma: no cover
+    from .design_panel import DesignPanel
     from .editor import EditorPanel
+    from .history import EditHistory
     from .state import AppConfig, AppState
 
 __all__ = ["EditorActions"]
@@ -32,12 +34,26 @@ class EditorActions:
     state: "AppState"
     config: "AppConfig"
     editor: "EditorPanel"
+    history: "EditHistory | None" = None
+    """Undo / redo of gripper edits (set by the app)."""
+    design: "DesignPanel | None" = None
+    """The design plane (built after the editor; follows every editor sync)."""
 
     def _sync_editor(self) -> None:
-        """Show the edited gripper in the editor controls."""
+        """Show the edited gripper in the editor controls (and on the design plane)."""
         with self.syncing():
             st = self.state
             self.editor.sync(st.edited, st.gripper_names(), st.match_scope)
+            if self.design is not None:
+                self.design.sync()
+
+    def _replace_recorded(self, new: Gripper, gesture: object = None) -> None:
+        """Put ``new`` in the edited slot and remember the edit for undo."""
+        st = self.state
+        before = st.edited
+        st.replace_edited(new)
+        if self.history is not None:
+            self.history.record(st.edit_index, before, new, gesture)
 
     def choose_gripper(self, name: str) -> None:
         """Edit another library gripper."""
@@ -58,11 +74,12 @@ class EditorActions:
             self.state.match_scope = scope
             return self.request_recompute()
 
-    def edit_gripper(self, edit: Callable[[Gripper], Gripper]) -> int:
-        """Apply a validated edit to the edited gripper and rematch; errors keep the old one."""
+    def edit_gripper(self, edit: Callable[[Gripper], Gripper], gesture: object = None) -> int:
+        """Apply a validated edit to the edited gripper and rematch; errors keep the old one.
+        Edits of one ``gesture`` (a drag) are one undo step."""
         with self.state.lock:
             new = edit(self.state.edited)
-            self.state.replace_edited(new)
+            self._replace_recorded(new, gesture)
             self._sync_editor()
             return self.request_recompute()
 
@@ -70,7 +87,7 @@ class EditorActions:
         """Add a cup and show it in the cup fields."""
         with self.state.lock:
             new, cup_id = editing.add_cup(self.state.edited)
-            self.state.replace_edited(new)
+            self._replace_recorded(new)
             with self.syncing():
                 self.editor.cup.options = [c.id for c in new.cups]
                 self.editor.cup.value = cup_id
@@ -116,6 +133,8 @@ class EditorActions:
             copy = editing.duplicate(self.state.edited, self.state.gripper_names())
             self.state.library.insert(self.state.edit_index + 1, copy)
             self.state.edit_index += 1
+            if self.history is not None:
+                self.history.clear()  # library slots moved
             self._sync_editor()
             self.request_recompute()
             return copy.name
@@ -127,7 +146,7 @@ class EditorActions:
             if g.source is None or not Path(g.source).is_file():
                 raise StudioError("this gripper has not been saved yet", field="gripper",
                                   actual=g.name)
-            self.state.replace_edited(load_gripper(g.source))
+            self._replace_recorded(load_gripper(g.source))
             self._sync_editor()
             self.request_recompute()
 

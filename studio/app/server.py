@@ -31,6 +31,8 @@ from .editor import EditorPanel
 from .editor_actions import EditorActions
 from .inspector import InspectorPanel
 from .coverage_panel import CoveragePanel
+from .design_panel import DesignPanel
+from .history import EditHistory
 from .probe_panel import ProbePanel
 from .panels import ScenePanel, StatusPanel, ViewsPanel, status_markdown
 from .recompute import Outcome, Recomputer, Request, edge_wrap_changes, warm_up_steps
@@ -91,8 +93,11 @@ class StudioApp(EditorActions, WorkspaceActions):
             self.scene_panel = ScenePanel(self)
             with server.gui.add_folder("2D views"):
                 self.views = ViewsPanel(self)
+        self.history = EditHistory()
         with tabs.add_tab("Gripper"):
             self.editor = EditorPanel(self)
+            with server.gui.add_folder("Design in 3D"):
+                self.design = DesignPanel(self)
         with tabs.add_tab("Grasps"):
             self.inspector = InspectorPanel(self)
         with tabs.add_tab("Workspace"):
@@ -101,11 +106,12 @@ class StudioApp(EditorActions, WorkspaceActions):
             self.probe_panel = ProbePanel(self)
         with tabs.add_tab("Coverage"):
             self.coverage = CoveragePanel(self)
-        self.result_hooks: list[Callable[[Outcome], None]] = [self.probe_panel.refresh,
-                                                              self.coverage.after_result]
+        self.result_hooks: list[Callable[[Outcome], None]] = [
+            self.probe_panel.refresh, self.coverage.after_result, self.design.after_result]
         """Called (state lock held) after each published result: panels that follow it."""
         with self.syncing():
             self.editor.sync(self.state.edited, self.state.gripper_names(), self.state.match_scope)
+            self.design.sync()
         server.on_client_connect(self._client_connected)
         self.upload_guard = self._guard_upload_size()
 

@@ -1,0 +1,178 @@
+"""The design plane in the 3D view: the edited gripper's cups as draggable handles.
+
+Frame: the plane's frame ``/design`` has the axes of the viewer's world (= camera) frame, so the
+tool frame's x and y (mm) map to its x and y (metres) and the footprint looks as in the 2D
+preview (tool x to the right, y down); it sits between the initial viewpoint and the bin,
+facing the camera. Each cup is a transform control limited to the plane (x and y arrows and the
+xy slider, no rotation) carrying a disc of the cup's size; a translucent plane behind them
+takes clicks (add a cup), the discs too (select or remove one). No app logic here: drags and
+clicks go to the callbacks given.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import numpy as np
+import trimesh
+import viser
+
+from ..footprints import Cup, Gripper
+from ..pipeline import Prepared
+
+__all__ = ["DesignView", "plane_point"]
+
+ACTIVE_COLOR = (240, 150, 20)
+INACTIVE_COLOR = (150, 150, 160)
+PLANE_COLOR = (230, 235, 245)
+DISC_MM = 3.0
+"""Disc thickness (mm)."""
+MARGIN_MM = 40.0
+"""Plane margin around the footprint (mm)."""
+
+
+def plane_point(anchor: np.ndarray, origin: np.ndarray, direction: np.ndarray
+                ) -> tuple[float, float] | None:
+    """Where a ray (world frame, m) meets the design plane z = anchor z: (x_mm, y_mm) in the
+    plane's frame, None if it runs parallel or away."""
+    d = np.asarray(direction, np.float64)
+    o = np.asarray(origin, np.float64)
+    if abs(d[2]) < 1e-9:
+        return None
+    t = (anchor[2] - o[2]) / d[2]
+    if t <= 0:
+        return None
+    p = o + t * d - anchor
+    return 1000.0 * float(p[0]), 1000.0 * float(p[1])
+
+
+def _cup_mesh(cup: Cup) -> tuple[np.ndarray, np.ndarray]:
+    """A thin disc (round cup) or slab (pad) of the cup's contact size, metres, at z = 0."""
+    h = DISC_MM / 1000
+    if cup.shape == "rect":
+        m = trimesh.creation.box(extents=(cup.width_mm / 1000, cup.height_mm / 1000, h))
+    else:
+        r = cup.radius_mm if cup.shape == "circle" else math.sqrt(cup.area_mm2 / math.pi)
+        m = trimesh.creation.cylinder(radius=r / 1000, height=h, sections=32)
+    return np.asarray(m.vertices, np.float32), np.asarray(m.faces, np.uint32)
+
+
+class DesignView:
+    """Scene nodes of the design plane (see the module docstring)."""
+
+    def __init__(self, server: viser.ViserServer, *,
+                 on_drag: Callable[[str, str, tuple[float, float]], None],
+                 on_cup_click: Callable[[str], None],
+                 on_plane_click: Callable[[tuple[float, float]], None]) -> None:
+        self.server = server
+        self.on_drag = on_drag
+        """Called with (phase, cup id, (x_mm, y_mm)) while a cup handle is dragged."""
+        self.on_cup_click = on_cup_click
+        self.on_plane_click = on_plane_click
+        self.anchor = np.array([0.0, 0.0, 0.5])
+        self.visible = True
+        self.controls: dict[str, viser.TransformControlsHandle] = {}
+        self._discs: dict[str, viser.MeshHandle] = {}
+        self._shown: dict[str, tuple] = {}
+        self.dragging: set[str] = set()
+        self._frame = server.scene.add_frame("/design", show_axes=False,
+                                             position=tuple(self.anchor))
+        self._plane_size: tuple[float, float] | None = None
+
+    def place(self, prepared: Prepared, camera: tuple[np.ndarray, np.ndarray]) -> None:
+        """Put the plane 45 % of the way from the bin centre to the initial viewpoint."""
+        pos, look = camera
+        self.anchor = np.asarray(look, np.float64) + 0.45 * (np.asarray(pos) - np.asarray(look))
+        self._frame.position = tuple(float(v) for v in self.anchor)
+
+    def set_visible(self, visible: bool) -> None:
+        """Show or hide the plane and its handles."""
+        self.visible = bool(visible)
+        self._frame.visible = self.visible
+
+    def show(self, g: Gripper, active: set[str], editable: bool, grid_mm: float) -> None:
+        """Draw gripper ``g``: handles for its cups (active ones highlighted)."""
+        ids = [c.id for c in g.cups] if editable else []
+        for cid in [c for c in self.controls if c not in ids]:
+            self.controls.pop(cid).remove()
+            self._discs.pop(cid, None)
+            self._shown.pop(cid, None)
+        for cup in g.cups if editable else ():
+            self._show_cup(cup, cup.id in active)
+        self._show_plane(g, grid_mm)
+
+    def _show_cup(self, cup: Cup, active: bool) -> None:
+        """Create or update one cup's handle and disc (a dragged handle is left alone)."""
+        name = f"/design/cups/{cup.id}"
+        pos = (cup.x_mm / 1000, cup.y_mm / 1000, 0.0)
+        ctl = self.controls.get(cup.id)
+        if ctl is None:
+            ctl = self.server.scene.add_transform_controls(
+                name, scale=0.035, active_axes=(True, True, False), disable_rotations=True,
+                depth_test=False, position=pos)
+            ctl.on_update(lambda e, cid=cup.id: self._dragged(cid, e))
+            self.controls[cup.id] = ctl
+        elif cup.id not in self.dragging and tuple(ctl.position) != pos:
+            ctl.position = pos
+        shape = (cup.shape, cup.radius_mm, cup.width_mm, cup.height_mm, active)
+        if self._shown.get(cup.id) != shape:
+            v, f = _cup_mesh(cup)
+            disc = self.server.scene.add_mesh_simple(
+                f"{name}/disc", v, f, color=ACTIVE_COLOR if active else INACTIVE_COLOR,
+                opacity=0.9, cast_shadow=False, receive_shadow=False)
+            disc.on_click(lambda e, cid=cup.id: self.on_cup_click(cid))
+            self._discs[cup.id] = disc
+            self.server.scene.add_label(f"{name}/label", cup.id, position=(0.0, 0.0, -0.004))
+            self._shown[cup.id] = shape
+
+    def _show_plane(self, g: Gripper, grid_mm: float) -> None:
+        """The translucent plane (takes add-cup clicks) and the snapping grid."""
+        reach = max(c.reach_mm for c in g.cups) + MARGIN_MM
+        size = (2 * reach / 1000, 2 * reach / 1000)
+        if size == self._plane_size:
+            return
+        self._plane_size = size
+        w, h = size
+        verts = np.array([[-w / 2, -h / 2, 0.002], [w / 2, -h / 2, 0.002], [w / 2, h / 2, 0.002],
+                          [-w / 2, h / 2, 0.002]], np.float32)
+        faces = np.array([[0, 1, 2], [0, 2, 3]], np.uint32)
+        plane = self.server.scene.add_mesh_simple(
+            "/design/plane", verts, faces, color=PLANE_COLOR, opacity=0.35, side="double",
+            cast_shadow=False, receive_shadow=False)
+        plane.on_click(self._plane_clicked)
+        cell = max(grid_mm, 1.0) / 1000
+        self.server.scene.add_grid("/design/grid", width=w, height=h, plane="xy",
+                                   cell_size=5 * cell, section_size=25 * cell,
+                                   cell_color=(200, 200, 210), section_color=(150, 150, 170),
+                                   shadow_opacity=0.0)
+
+    def _plane_clicked(self, event: viser.SceneNodePointerEvent) -> None:
+        """A click on the plane: where, in the plane's frame (mm)."""
+        p = plane_point(self.anchor, np.asarray(event.ray_origin),
+                        np.asarray(event.ray_direction))
+        if p is not None:
+            self.on_plane_click(p)
+
+    def _dragged(self, cup_id: str, event: viser.TransformControlsEvent) -> None:
+        """A handle moved: report the cup centre (mm) with the drag phase."""
+        phase = getattr(event, "phase", "update")
+        if phase == "start":
+            self.dragging.add(cup_id)
+        elif phase == "end":
+            self.dragging.discard(cup_id)
+        x, y = (1000.0 * float(v) for v in event.target.position[:2])
+        self.on_drag(phase, cup_id, (x, y))
+
+    def drag_to(self, cup_id: str, xy_mm: tuple[float, float], phase: str = "update") -> None:
+        """Move a handle from Python as a browser drag does (benchmarks and tests)."""
+        ctl = self.controls[cup_id]
+        ctl.position = (xy_mm[0] / 1000, xy_mm[1] / 1000, 0.0)
+        self._dragged(cup_id, _Event(ctl, phase))
+
+
+class _Event:
+    """The fields of a TransformControlsEvent that :meth:`DesignView._dragged` reads."""
+
+    def __init__(self, target: viser.TransformControlsHandle, phase: str) -> None:
+        self.target, self.phase, self.client = target, phase, None
