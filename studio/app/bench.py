@@ -8,7 +8,9 @@ the worker has published the result, i.e. until its ``server.atomic()`` block ha
 Edits alternate the radius of the edited gripper's first cup around its file value and cycle
 over the scenes. A cup edit re-matches only the edited gripper (incremental matching); for
 comparison the result also holds ``param_median_ms``, edits of the edge-wrapping sigma, which
-re-match the whole library.
+re-match the whole library, and ``drag_median_ms``: moves of the first cup's handle on the design
+plane (the transform control's update callback, as a browser drag sends it, 1 mm snapping),
+each waited for like an edit.
 """
 
 from __future__ import annotations
@@ -91,17 +93,20 @@ def bench_dashboard(scene_paths: Sequence[str | os.PathLike[str]] | None = None,
     return res
 
 
-def _timed_edit(app, handle, value: float) -> float:
-    """Set a GUI handle and wait for the published result: milliseconds."""
+def _timed(app, change) -> float:
+    """Run ``change()`` (a GUI event) and wait for its published result: milliseconds."""
     t0 = time.perf_counter()
-    handle.value = value  # fires the GUI callback, as a browser edit does
-    gen = app.state.generation
-    if not app.state.wait_generation(gen, 60.0):
+    change()
+    if not app.state.wait_generation(app.state.generation, 60.0):
         raise StudioError("an edit was not published within 60 s")
-    dt = (time.perf_counter() - t0) * 1e3
     if app.state.error:
         raise StudioError(f"edit failed: {app.state.error}")
-    return dt
+    return (time.perf_counter() - t0) * 1e3
+
+
+def _timed_edit(app, handle, value: float) -> float:
+    """Set a GUI handle (fires its callback, as a browser edit does) and wait: milliseconds."""
+    return _timed(app, lambda: setattr(handle, "value", value))
 
 
 def _param_edits(app, n: int) -> list[float]:
@@ -110,6 +115,39 @@ def _param_edits(app, n: int) -> list[float]:
     base = float(sigma.value)
     out = [_timed_edit(app, sigma, round(base + 0.01 * (1 + k % 2), 2)) for k in range(n)]
     _timed_edit(app, sigma, base)
+    return out
+
+
+#: Offsets (mm) of the dragged cup along x and y, cycled: every step moves the handle.
+DRAG_STEPS_MM = ((-1.0, 0.0), (-2.0, 1.0), (-3.0, 2.0), (-2.0, 3.0), (-1.0, 2.0), (0.0, 1.0))
+
+
+def _drag_edits(app, n: int) -> list[float]:
+    """``n`` timed moves of the first cup's handle on the design plane, put back after."""
+    view = app.design.view
+    cup = app.state.edited.cups[0]
+    x0, y0 = cup.x_mm, cup.y_mm
+    out = [_timed(app, lambda dx=dx, dy=dy: view.drag_to(cup.id, (x0 + dx, y0 + dy)))
+           for dx, dy in (DRAG_STEPS_MM[k % len(DRAG_STEPS_MM)] for k in range(n))]
+    _timed(app, lambda: view.drag_to(cup.id, (x0, y0)))
+    return out
+
+
+def _coverage_refreshes(app, n: int) -> list[float]:
+    """Seconds from ``n`` cup-radius edits to the Coverage tab's table of each (all scenes;
+    every radius is new, so no figure comes from the coverage cache)."""
+    cov = app.coverage
+    if not cov.wait(app.state.generation, 600.0):  # the first table: every scene prepared
+        raise StudioError("the first coverage table took over 10 minutes")
+    radius = app.editor.radius
+    base = float(radius.value)
+    out = []
+    for k in range(n):
+        radius.value = base + (0.5 + 0.5 * (k // 2)) * (1 if k % 2 == 0 else -1)  # all new
+        if not cov.wait(app.state.generation, 120.0):
+            raise StudioError("a coverage refresh took over 2 minutes")
+        out.append(float(cov.refresh_s))
+    radius.value = base
     return out
 
 
@@ -144,6 +182,8 @@ def _measure(app, scenes: list[Path], edits: int, side: int) -> dict:
                 print(f"bench dashboard: {len(times_ms)}/{edits} edits, median so far "
                       f"{statistics.median(times_ms):.0f} ms", flush=True)
     params_ms = _param_edits(app, max(5, edits // 5))
+    drag_ms = _drag_edits(app, max(10, edits // 2))
+    cov_s = _coverage_refreshes(app, 3)
     w, h = max(sizes)
     arr = np.array(times_ms)
     return {
@@ -151,6 +191,10 @@ def _measure(app, scenes: list[Path], edits: int, side: int) -> dict:
         "mean_ms": float(arr.mean()), "min_ms": float(arr.min()), "max_ms": float(arr.max()),
         "matching_median_ms": float(np.median(matching_ms)), "edits": len(times_ms),
         "param_median_ms": float(np.median(params_ms)), "param_edits": len(params_ms),
+        "drag_median_ms": float(np.median(drag_ms)),
+        "drag_p90_ms": float(np.percentile(drag_ms, 90)), "drag_edits": len(drag_ms),
+        "coverage_refresh_s": [round(x, 2) for x in cov_s],
+        "coverage_refresh_max_s": round(max(cov_s), 2),
         "width": int(w), "height": int(h), "sizes": sorted(sizes),
         "scenes": [p.name for p in scenes],
         "grippers": [g.name for g in app.state.library],

@@ -17,6 +17,7 @@ DASHBOARD_KEYS = {
     "median_ms", "p90_ms", "mean_ms", "min_ms", "max_ms", "matching_median_ms", "edits",
     "param_median_ms", "param_edits", "width", "height", "sizes", "scenes", "grippers",
     "footprints", "backend", "loadavg_before", "loadavg_after", "cpu_count", "threads",
+    "drag_median_ms", "drag_p90_ms", "drag_edits", "coverage_refresh_s", "coverage_refresh_max_s",
 }
 
 
