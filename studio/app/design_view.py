@@ -28,7 +28,7 @@ INACTIVE_COLOR = (150, 150, 160)
 PLANE_COLOR = (230, 235, 245)
 DISC_MM = 3.0
 """Disc thickness (mm)."""
-MARGIN_MM = 40.0
+MARGIN_MM = 15.0
 """Plane margin around the footprint (mm)."""
 
 
@@ -81,9 +81,14 @@ class DesignView:
         self._plane_size: tuple[float, float] | None = None
 
     def place(self, prepared: Prepared, camera: tuple[np.ndarray, np.ndarray]) -> None:
-        """Put the plane 45 % of the way from the bin centre to the initial viewpoint."""
-        pos, look = camera
-        self.anchor = np.asarray(look, np.float64) + 0.45 * (np.asarray(pos) - np.asarray(look))
+        """Put the plane 45 % of the way from the bin centre to the initial viewpoint, towards
+        the left edge of that view (it covers the bin's left part, not its middle)."""
+        pos, look = (np.asarray(v, np.float64) for v in camera)
+        at = look + 0.45 * (pos - look)
+        visible_half = 0.55 * float(np.linalg.norm(pos - look)) * math.tan(math.radians(37.5))
+        half = 0.5 * (self._plane_size[0] if self._plane_size else 0.15)
+        at[0] -= max(0.0, visible_half - 1.1 * half)
+        self.anchor = at
         self._frame.position = tuple(float(v) for v in self.anchor)
 
     def set_visible(self, visible: bool) -> None:
@@ -138,7 +143,7 @@ class DesignView:
                           [-w / 2, h / 2, 0.002]], np.float32)
         faces = np.array([[0, 1, 2], [0, 2, 3]], np.uint32)
         plane = self.server.scene.add_mesh_simple(
-            "/design/plane", verts, faces, color=PLANE_COLOR, opacity=0.35, side="double",
+            "/design/plane", verts, faces, color=PLANE_COLOR, opacity=0.18, side="double",
             cast_shadow=False, receive_shadow=False)
         plane.on_click(self._plane_clicked)
         cell = max(grid_mm, 1.0) / 1000

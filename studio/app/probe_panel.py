@@ -58,7 +58,7 @@ class ProbePanel:
         scene = self.app.server.scene
         scene.remove_click_callback(self._clicked)
         if on:
-            scene.on_click(self._clicked)
+            scene.on_click()(self._clicked)
 
     def _clicked(self, event: Any) -> None:
         """A click in the 3D view: probe the surface point its ray hits."""

@@ -44,3 +44,11 @@ def test_the_probe_follows_an_edit(app) -> None:
     after = app.probe_panel.last
     assert after is not before and after.pixel == (u + 2, v + 2)
     assert [f.score for f in after.footprints] != [f.score for f in before.footprints]
+
+
+def test_probe_on_click_registers_and_removes_the_scene_click(app) -> None:
+    registered = lambda: [e.callback for e in app.server.scene._scene_pointer_cb]  # noqa: E731, SLF001
+    app.probe_panel.clicks.value = True
+    assert registered() == [app.probe_panel._clicked]
+    app.probe_panel.clicks.value = False
+    assert registered() == []

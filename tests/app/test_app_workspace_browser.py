@@ -20,6 +20,7 @@ import pytest
 from studio.app.demo_scene import write_demo_scene
 from studio.workspace import read_workspace
 from tests import serving
+from tests.app.screen import screen_point
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -144,25 +145,11 @@ def test_shrinking_the_box_in_the_size_fields_drops_the_grasps_outside(app, page
     _settled_screenshot(page, tmp_path, "narrow-box.png")  # for a look when it fails
 
 
-def _screen_point(app, page, p_world: np.ndarray) -> tuple[float, float]:
-    """Where a point of the 3D scene is on the page (pinhole of the tab's viser camera)."""
-    from viser import transforms as vtf
-
-    cam = next(iter(app.server.get_clients().values())).camera
-    pc = vtf.SO3(cam.wxyz).as_matrix().T @ (np.asarray(p_world) - cam.position)
-    f = 0.5 * cam.image_height / np.tan(0.5 * cam.fov)
-    rect = page.locator("canvas").first.bounding_box()
-    u = 0.5 * cam.image_width + f * pc[0] / pc[2]
-    v = 0.5 * cam.image_height + f * pc[1] / pc[2]
-    return (rect["x"] + u * rect["width"] / cam.image_width,
-            rect["y"] + v * rect["height"] / cam.image_height)
-
-
 def test_dragging_the_gizmo_arrow_moves_the_box_and_the_grasps(app, page) -> None:
     box = app.state.workspace_edit.box
     before = list(app.state.good.grasps)
     T, gizmo = box.T_camera_box, app.ws_view.gizmo
-    x, y = _screen_point(app, page, T[:3, 3] + T[:3, 0] * 0.85 * gizmo.scale)  # the x arrow
+    x, y = screen_point(app, page, T[:3, 3] + T[:3, 0] * 0.85 * gizmo.scale)  # the x arrow
     n = _update(page)
     page.mouse.move(x, y)
     page.mouse.down()

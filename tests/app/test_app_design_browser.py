@@ -1,0 +1,172 @@
+"""The design loop in headless Chromium against the real app on a real viser server.
+
+The app runs in this process (the tests read its state), the browser drives the real GUI and
+3D view: a cup handle of the design plane dragged with the mouse, a probe click on the cloud,
+the Coverage tab following a cup-radius edit, Undo back to the file's layout.
+The scene is a generated 240x180 bin (43k points: software WebGL is slow).
+"""
+
+from __future__ import annotations
+
+import re
+import time
+
+import numpy as np
+import pytest
+
+from studio.app.demo_scene import write_demo_scene
+from studio.footprints import load_gripper
+from tests import serving
+from tests.app.screen import screen_point
+
+pytestmark = pytest.mark.browser
+
+VIEWPORT = {"width": 1100, "height": 720}
+UPDATE_RE = re.compile(r"update #(\d+)")
+
+
+@pytest.fixture(scope="module")
+def app(tmp_path_factory: pytest.TempPathFactory):
+    """The dashboard on one generated bin (analytic Q, 240 px), first result published."""
+    import shutil
+
+    import viser
+
+    from studio.app.server import StudioApp
+    from studio.app.state import AppConfig
+    from studio.footprints import default_library_dir
+
+    root = tmp_path_factory.mktemp("design-browser")
+    scene = write_demo_scene(root / "scenes" / "bin", 240, 180, seed=0)
+    lib = root / "footprints"
+    shutil.copytree(default_library_dir(), lib)
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    app = StudioApp(server, AppConfig((scene,), lib, root / "uploads", max_side_px=240,
+                                      quality="analytic")).start()
+    assert app.wait_ready(120.0, warm=False)
+    yield app
+    app.stop()
+    server.stop()
+
+
+@pytest.fixture(scope="module")
+def page(app):
+    """One Chromium tab on the app (shaders compile once per tab)."""
+    with serving.chromium() as browser:
+        pg = browser.new_page(viewport=VIEWPORT)
+        pg.goto(f"http://127.0.0.1:{app.server.get_port()}")
+        pg.wait_for_function("() => /update #\\d+/.test(document.body.innerText)",
+                             timeout=45_000)
+        for _ in range(100):  # the tab's camera has reported its pose
+            if app.server.get_clients():
+                break
+            time.sleep(0.1)
+        time.sleep(2.0)  # the scene has faded in
+        yield pg
+        pg.close()
+
+
+def _update(page) -> int:
+    """The status line's update counter."""
+    return int(UPDATE_RE.search(page.inner_text("body")).group(1))
+
+
+def _wait_update(page, after: int) -> None:
+    """Wait until the page shows an update newer than ``after``."""
+    page.wait_for_function(
+        f"() => {{ const m = /update #(\\d+)/.exec(document.body.innerText);"
+        f" return m && Number(m[1]) > {after}; }}", timeout=60_000)
+
+
+def _grasp_keys(app) -> list[tuple]:
+    """What identifies the grasps on screen: pixel, gripper and group."""
+    return [(tuple(g.pixel), g.gripper, g.activation_group) for g in app.state.good.grasps]
+
+
+def test_dragging_a_cup_handle_changes_the_grasps(app, page) -> None:
+    page.get_by_role("tab", name="Gripper").click()
+    view = app.design.view
+    cup = app.state.edited.cup("c")
+    handle = view.anchor + np.array([cup.x_mm / 1000, cup.y_mm / 1000, 0.0])
+    x, y = screen_point(app, page, handle + np.array([0.85 * 0.035, 0.0, 0.0]))  # x arrow
+    before, n = _grasp_keys(app), _update(page)
+    page.mouse.move(x, y)
+    page.mouse.down()
+    for k in range(1, 11):  # drag cup c outwards along the tool x axis
+        page.mouse.move(x + 6 * k, y, steps=2)
+        time.sleep(0.1)
+    page.mouse.up()
+    _wait_update(page, n)
+    for _ in range(200):  # the release has been handled and its result published
+        moved = app.state.edited.cup("c")
+        if not view.dragging and app.state.good.request.grippers[0] is app.state.edited:
+            break
+        time.sleep(0.1)
+    assert moved.x_mm > cup.x_mm + 5, f"cup c moved {moved.x_mm - cup.x_mm:.1f} mm"
+    assert moved.x_mm == round(moved.x_mm)  # on the 1 mm grid
+    assert _grasp_keys(app) != before
+    page.get_by_label("Cup x (mm)").wait_for(timeout=5_000)
+
+
+def test_a_probe_click_shows_the_breakdown(app, page) -> None:
+    page.get_by_role("tab", name="Probe").click()
+    page.get_by_label("Probe on click").check()
+    g = app.state.good.grasps[0]
+    for _ in range(50):  # the click callback is registered
+        if app.server.scene._scene_pointer_cb:  # noqa: SLF001
+            break
+        time.sleep(0.1)
+    x, y = screen_point(app, page, np.asarray(g.position))
+    page.mouse.click(x, y)
+    page.get_by_text("Q under cups").wait_for(timeout=20_000)
+    p = app.probe_panel.last
+    assert p is not None and np.hypot(p.pixel[0] - g.pixel[0], p.pixel[1] - g.pixel[1]) < 12
+    body = page.inner_text("body")
+    assert f"Pixel ({p.pixel[0]}, {p.pixel[1]})" in body
+    assert "F_Std" in body and "penalty" in body
+    assert "This is grasp #1." in body or "Not a grasp:" in body
+    for f in p.footprints:
+        assert f.label in body
+    assert app.view.instance_owners("/probe/cups").size > 0  # drawn at the point
+
+
+def test_the_coverage_table_updates_after_an_edit(app, page) -> None:
+    assert app.coverage.wait(app.state.generation, 60.0)
+    page.get_by_role("tab", name="Coverage").click()
+    page.get_by_text("refreshed").first.wait_for(timeout=20_000)
+    table = page.locator("table", has_text="Objects %").first.inner_text()
+    assert "linear-3cup" in table and "single-cup" in table
+    done = app.coverage.done_generation
+    page.get_by_role("tab", name="Gripper").click()
+    radius = page.get_by_label("Cup radius (mm)")
+    radius.fill("17")
+    radius.press("Enter")
+    t0 = time.monotonic()
+    page.get_by_role("tab", name="Coverage").click()
+    page.wait_for_function(
+        "(before) => { const t = Array.from(document.querySelectorAll('table'))"
+        ".find(x => x.innerText.includes('Objects %'));"
+        " return t && t.innerText !== before; }", arg=table, timeout=60_000)
+    assert app.coverage.done_generation > done
+    after = page.locator("table", has_text="Objects %").first.inner_text()
+    assert "linear-3cup (file)" in after  # the file beside the edit
+    print(f"coverage table in the browser {time.monotonic() - t0:.1f} s after the edit")
+
+
+def test_undo_restores_the_files_layout(app, page) -> None:
+    page.get_by_role("tab", name="Gripper").click()
+    saved = load_gripper(app.state.edited.source)
+    undo = page.get_by_role("button", name="Undo")
+    for _ in range(10):
+        if app.state.edited.same_as(saved):
+            break
+        n = _update(page)
+        undo.click()
+        _wait_update(page, n)
+    assert app.state.edited.same_as(saved)
+    assert not app.history.can_undo
+    page.get_by_label("Cup radius (mm)").wait_for(timeout=5_000)
+    assert float(page.get_by_label("Cup radius (mm)").input_value()) == \
+        saved.cup(app.editor.cup.value).radius_mm
+    np.testing.assert_allclose(app.design.view.controls["c"].position[:2],
+                               (saved.cup("c").x_mm / 1000, saved.cup("c").y_mm / 1000))
