@@ -16,7 +16,7 @@ import logging
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
@@ -113,6 +113,8 @@ class CoveragePanel:
         """Generation of the edit the table shows."""
         self.refresh_s: float | None = None
         """Seconds from the edit to the table of its job."""
+        self.listeners: list[Callable[[], None]] = []
+        """Called (state lock held) after each new table."""
         self.published: list[int] = []
         """Generations whose tables were shown, oldest first (superseded jobs are missing)."""
         self.worker: LatestWorker[CoverageJob] = LatestWorker(self._run, name="studio-coverage")
@@ -205,6 +207,8 @@ class CoveragePanel:
             self.refresh_s = dt
             self.done_generation = max(self.done_generation, job.generation)
             self.published.append(job.generation)
+            for fn in self.listeners:
+                fn()
 
     def figures(self) -> dict[str, Any]:
         """{row name: Objects %} of the gripper rows (for the compare view and tests)."""

@@ -30,6 +30,7 @@ from ..quality import available_sources
 from .editor import EditorPanel
 from .editor_actions import EditorActions
 from .inspector import InspectorPanel
+from .compare_panel import ComparePanel
 from .coverage_panel import CoveragePanel
 from .design_panel import DesignPanel
 from .history import EditHistory
@@ -106,8 +107,11 @@ class StudioApp(EditorActions, WorkspaceActions):
             self.probe_panel = ProbePanel(self)
         with tabs.add_tab("Coverage"):
             self.coverage = CoveragePanel(self)
+        with tabs.add_tab("Compare"):
+            self.compare = ComparePanel(self)
         self.result_hooks: list[Callable[[Outcome], None]] = [
-            self.probe_panel.refresh, self.coverage.after_result, self.design.after_result]
+            self.probe_panel.refresh, self.coverage.after_result, self.design.after_result,
+            lambda out: self.compare.refresh()]
         """Called (state lock held) after each published result: panels that follow it."""
         with self.syncing():
             self.editor.sync(self.state.edited, self.state.gripper_names(), self.state.match_scope)

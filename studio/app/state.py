@@ -102,6 +102,9 @@ class AppState:
     """Transform controls on the workspace box."""
     show_ghosts: bool = False
     """Draw the candidates the collision check rejected (red ghosts)."""
+    compare: tuple[str, Gripper] | None = None
+    """The compare toggle: ("A", _) matches the edited gripper alone, ("B", g) gripper ``g``
+    alone (another library gripper, or the edited one's file); None: the match scope."""
     lock: threading.RLock = field(default_factory=threading.RLock, repr=False)
 
     def __post_init__(self) -> None:
@@ -127,6 +130,9 @@ class AppState:
 
     def matched_grippers(self) -> tuple[Gripper, ...]:
         """Grippers matched now: the library (with the edited copy) or the edited one only."""
+        if self.compare is not None:
+            side, other = self.compare
+            return (self.edited,) if side == "A" else (other,)
         if self.match_scope == MATCH_SCOPES[1]:
             return (self.edited,)
         return tuple(self.library)

@@ -170,3 +170,28 @@ def test_undo_restores_the_files_layout(app, page) -> None:
         saved.cup(app.editor.cup.value).radius_mm
     np.testing.assert_allclose(app.design.view.controls["c"].position[:2],
                                (saved.cup("c").x_mm / 1000, saved.cup("c").y_mm / 1000))
+
+
+def test_compare_view_png_and_presentation_layout(app, page, tmp_path) -> None:
+    import cv2
+
+    page.get_by_role("tab", name="Compare").click()
+    page.get_by_text("Objects reached %").first.wait_for(timeout=20_000)
+    with page.expect_download(timeout=60_000) as dl:
+        page.get_by_role("button", name="Save view as PNG").click()
+    png = tmp_path / "view.png"
+    dl.value.save_as(png)
+    img = cv2.imread(str(png), cv2.IMREAD_UNCHANGED)
+    cam = next(iter(app.server.get_clients().values())).camera
+    assert img is not None and img.shape[:2] == (cam.image_height, cam.image_width)
+    assert float(img[..., :3].std()) > 10, "the exported view is blank"
+    width = page.locator("canvas").first.bounding_box()["width"]
+    page.get_by_label("Presentation layout").check()
+    page.wait_for_function(
+        f"() => document.querySelector('canvas').getBoundingClientRect().width > {width + 100}",
+        timeout=20_000)
+    assert app.design.view.visible is False
+    app.compare.present.value = False  # the panel is folded: restore it from here
+    page.wait_for_function(
+        f"() => document.querySelector('canvas').getBoundingClientRect().width < {width + 20}",
+        timeout=20_000)
