@@ -101,9 +101,9 @@ class CoveragePanel:
             hint="Refresh the table in the background after every edit (latest edit wins).")
         self.progress = gui.add_progress_bar(0.0, animated=False)
         self.status = gui.add_markdown("_coverage: waiting for the first result..._")
-        self.table = gui.add_markdown("")
         self.chart = gui.add_image(np.full((20, 480, 3), 255, np.uint8),
                                    label="Objects reached (%)", format="png")
+        self.table = gui.add_markdown("")
         self.csv = gui.add_button("Download CSV", hint="The coverage table as CSV.")
         self.md = gui.add_button("Download Markdown", hint="The coverage table as Markdown.")
         self.cache = CoverageCache()
