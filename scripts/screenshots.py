@@ -21,7 +21,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from tests.app.screen import screen_point  # noqa: E402
+from tests.app.browser_app import screen_point  # noqa: E402
 from tests.serving import chromium  # noqa: E402
 
 VIEWPORT = {"width": 1400, "height": 860}

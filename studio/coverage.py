@@ -30,8 +30,9 @@ from .footprints import Footprint, Gripper
 from .pipeline import DetectParams, Prepared, match_and_pose
 from .poses import Grasp, cluster_graspable
 
-__all__ = ["GroupStats", "CoverageRow", "SceneObjects", "ALL_GROUPS", "scene_objects", "gripper_coverage",
-           "coverage_rows", "coverage", "rows_to_csv", "rows_to_markdown", "coverage_chart"]
+__all__ = ["GroupStats", "CoverageRow", "SceneObjects", "ALL_GROUPS", "scene_objects",
+           "gripper_coverage", "coverage_rows", "coverage", "rows_to_csv", "rows_to_markdown",
+           "coverage_chart"]
 
 #: Group name of a gripper's row (every activation group matched together, as in detection).
 ALL_GROUPS = "(all groups)"
@@ -120,13 +121,17 @@ def _stats(grasps: Sequence[Grasp], objs: SceneObjects) -> GroupStats:
 
 
 def gripper_coverage(prep: Prepared, gripper: Gripper, params: DetectParams,
-                     objs: SceneObjects) -> dict[str, GroupStats]:
-    """{group (or ALL_GROUPS): stats} of one gripper on one prepared scene."""
-    out = {ALL_GROUPS: _stats(match_and_pose(prep, [gripper], params).grasps, objs)}
+                     objs: SceneObjects, stop: Callable[[], bool] | None = None
+                     ) -> dict[str, GroupStats] | None:
+    """{group (or ALL_GROUPS): stats} of one gripper on one prepared scene; None when
+    ``stop()`` turned true between two matchings (a newer request makes this one moot)."""
     fps: list[Footprint] = gripper.footprints()
-    if len(fps) > 1:
-        for fp in fps:
-            out[fp.group] = _stats(match_and_pose(prep, [fp], params).grasps, objs)
+    out: dict[str, GroupStats] = {}
+    for key, what in [(ALL_GROUPS, gripper)] + ([(f.group, f) for f in fps] if len(fps) > 1
+                                                else []):
+        if stop is not None and stop():
+            return None
+        out[key] = _stats(match_and_pose(prep, [what], params).grasps, objs)
     return out
 
 
@@ -158,7 +163,8 @@ def coverage(prepared: Sequence[Prepared], grippers: Sequence[Gripper],
         if progress:
             progress(i, len(prepared), prep.scene.name)
         objs = scene_objects(prep, params)
-        per_scene.append({g.name: gripper_coverage(prep, g, params, objs) for g in grippers})
+        per_scene.append({g.name: gripper_coverage(prep, g, params, objs)  # type: ignore[misc]
+                          for g in grippers})
     if progress:
         progress(len(prepared), len(prepared), "done")
     return coverage_rows([g.name for g in grippers], per_scene)

@@ -126,3 +126,21 @@ def test_eval_by_gripper_names_a_missing_folder(tmp_path: Path, capsys) -> None:
 
     assert main(["eval", str(tmp_path / "nope"), "--by-gripper"]) == 2
     assert "nope" in capsys.readouterr().err
+
+
+def test_a_stop_request_ends_a_gripper_between_matchings(preps, lib) -> None:
+    from studio.coverage import gripper_coverage
+
+    g = next(x for x in lib if len(x.activation_groups) > 1)
+    objs = scene_objects(preps[0], PARAMS)
+    assert gripper_coverage(preps[0], g, PARAMS, objs, stop=lambda: True) is None
+    calls = []
+
+    def stop_after_two() -> bool:
+        calls.append(1)
+        return len(calls) > 2
+
+    assert gripper_coverage(preps[0], g, PARAMS, objs, stop=stop_after_two) is None
+    assert len(calls) == 3  # checked before each matching
+    full = gripper_coverage(preps[0], g, PARAMS, objs, stop=lambda: False)
+    assert set(full) == {ALL_GROUPS, *(n for n, _ in g.activation_groups)}

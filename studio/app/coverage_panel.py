@@ -1,10 +1,11 @@
 """The 'Coverage' tab: objects reached per gripper and activation group over the loaded scenes.
 
 After every published result the tab submits a coverage job to its own latest-wins worker; the
-job waits :data:`DEBOUNCE_S` (a drag fires every ~50 ms), then computes
+job waits :data:`DEBOUNCE_S` after that result (a drag fires every ~50 ms), then computes
 :func:`studio.coverage.gripper_coverage` for every (scene, gripper) not in its cache (keyed by the
-gripper's YAML content, so an undo finds the old figures), and stops early when a newer job is
-waiting (the latest edit wins). An edited gripper that differs from its file gets a second row
+gripper's YAML content, so an undo finds the old figures), and stops between two matchings as
+soon as a newer edit is made (the dashboard's own rematch gets the CPU; the latest edit wins).
+An edited gripper that differs from its file gets a second row
 set, ``<name> (file)``: the file and the edit side by side. Results: a Markdown table, a bar
 chart, CSV and Markdown downloads.
 """
@@ -54,6 +55,8 @@ class CoverageJob:
     params: DetectParams
     submitted_s: float
     """time.perf_counter() of the edit that led to this job."""
+    queued_s: float
+    """time.perf_counter() when the job was queued (after that edit's result)."""
 
 
 def _gripper_key(g: Gripper) -> str:
@@ -70,9 +73,9 @@ class CoverageCache:
         self._stats: dict[tuple, dict[str, GroupStats]] = {}
         self._params: DetectParams | None = None
 
-    def stats(self, path: Path, ws: Workspace | None, g: Gripper,
-              params: DetectParams) -> dict[str, GroupStats]:
-        """Coverage stats of gripper ``g`` on one scene (cached)."""
+    def stats(self, path: Path, ws: Workspace | None, g: Gripper, params: DetectParams,
+              stop: Callable[[], bool] | None = None) -> dict[str, GroupStats] | None:
+        """Coverage stats of gripper ``g`` on one scene (cached); None if ``stop()`` ended it."""
         if params != self._params:
             self._objects.clear()
             self._stats.clear()
@@ -85,7 +88,9 @@ class CoverageCache:
             objs = self._objects.get(skey)
             if objs is None:
                 objs = self._objects[skey] = scene_objects(prep, params)
-            hit = self._stats[key] = gripper_coverage(prep, g, params, objs)
+            hit = gripper_coverage(prep, g, params, objs, stop)
+            if hit is not None:
+                self._stats[key] = hit
         return hit
 
 
@@ -139,7 +144,8 @@ class CoveragePanel:
             job = CoverageJob(st.generation, tuple((s.path, st.workspace_edits.get(s.path))
                                                    for s in st.scenes),
                               self._named_grippers(), st.params,
-                              time.perf_counter() if submitted_s is None else submitted_s)
+                              time.perf_counter() if submitted_s is None else submitted_s,
+                              time.perf_counter())
         self.worker.submit(job)
         return job.generation
 
@@ -169,18 +175,23 @@ class CoveragePanel:
         """Stop the coverage worker."""
         self.worker.stop()
 
+    def _stale(self, job: CoverageJob) -> bool:
+        """True once a newer job waits or the app took a newer request (an edit during the
+        job: the dashboard's own rematch goes first, this job's result would be dropped)."""
+        return self.worker.pending or self.app.state.generation > job.generation
+
     def _run(self, job: CoverageJob) -> None:
         """Worker body: debounce, compute what is not cached, publish (unless superseded)."""
-        time.sleep(max(0.0, job.submitted_s + DEBOUNCE_S - time.perf_counter()))
-        if self.worker.pending:
-            return
+        time.sleep(max(0.0, job.queued_s + DEBOUNCE_S - time.perf_counter()))
         units = [(p, ws, name, g) for p, ws in job.scenes for name, g in job.grippers]
         per_scene: dict[Path, dict[str, dict[str, GroupStats]]] = {p: {} for p, _ in job.scenes}
         try:
             for i, (p, ws, name, g) in enumerate(units):
-                if self.worker.pending:
-                    return  # a newer edit: its job starts now
-                per_scene[p][name] = self.cache.stats(p, ws, g, job.params)
+                stats = None if self._stale(job) else \
+                    self.cache.stats(p, ws, g, job.params, lambda: self._stale(job))
+                if stats is None:
+                    return  # a newer edit: its own job follows its result
+                per_scene[p][name] = stats
                 self._progress(100.0 * (i + 1) / len(units))
         except Exception as exc:  # a scene that fails to load: say so, keep the old table
             log.exception("coverage failed")

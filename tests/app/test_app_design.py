@@ -4,7 +4,6 @@ design plane, snapping, mirror symmetry, clicks that add and remove cups, undo a
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from studio.footprints import load_library, load_gripper
 

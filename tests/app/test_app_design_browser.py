@@ -8,74 +8,29 @@ The scene is a generated 240x180 bin (43k points: software WebGL is slow).
 
 from __future__ import annotations
 
-import re
 import time
 
 import numpy as np
 import pytest
 
-from studio.app.demo_scene import write_demo_scene
 from studio.footprints import load_gripper
-from tests import serving
-from tests.app.screen import screen_point
+from tests.app.browser_app import app_on_bin, screen_point, tab_on, update_number, wait_update
 
 pytestmark = pytest.mark.browser
-
-VIEWPORT = {"width": 1100, "height": 720}
-UPDATE_RE = re.compile(r"update #(\d+)")
-
 
 @pytest.fixture(scope="module")
 def app(tmp_path_factory: pytest.TempPathFactory):
     """The dashboard on one generated bin (analytic Q, 240 px), first result published."""
-    import shutil
-
-    import viser
-
-    from studio.app.server import StudioApp
-    from studio.app.state import AppConfig
-    from studio.footprints import default_library_dir
-
-    root = tmp_path_factory.mktemp("design-browser")
-    scene = write_demo_scene(root / "scenes" / "bin", 240, 180, seed=0)
-    lib = root / "footprints"
-    shutil.copytree(default_library_dir(), lib)
-    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    app = StudioApp(server, AppConfig((scene,), lib, root / "uploads", max_side_px=240,
-                                      quality="analytic")).start()
-    assert app.wait_ready(120.0, warm=False)
-    yield app
-    app.stop()
-    server.stop()
+    with app_on_bin(tmp_path_factory.mktemp("design-browser")) as a:
+        yield a
 
 
 @pytest.fixture(scope="module")
 def page(app):
-    """One Chromium tab on the app (shaders compile once per tab)."""
-    with serving.chromium() as browser:
-        pg = browser.new_page(viewport=VIEWPORT)
-        pg.goto(f"http://127.0.0.1:{app.server.get_port()}")
-        pg.wait_for_function("() => /update #\\d+/.test(document.body.innerText)",
-                             timeout=45_000)
-        for _ in range(100):  # the tab's camera has reported its pose
-            if app.server.get_clients():
-                break
-            time.sleep(0.1)
-        time.sleep(2.0)  # the scene has faded in
+    """One Chromium tab on the app, the scene faded in."""
+    with tab_on(app) as pg:
+        time.sleep(2.0)
         yield pg
-        pg.close()
-
-
-def _update(page) -> int:
-    """The status line's update counter."""
-    return int(UPDATE_RE.search(page.inner_text("body")).group(1))
-
-
-def _wait_update(page, after: int) -> None:
-    """Wait until the page shows an update newer than ``after``."""
-    page.wait_for_function(
-        f"() => {{ const m = /update #(\\d+)/.exec(document.body.innerText);"
-        f" return m && Number(m[1]) > {after}; }}", timeout=60_000)
 
 
 def _grasp_keys(app) -> list[tuple]:
@@ -89,14 +44,14 @@ def test_dragging_a_cup_handle_changes_the_grasps(app, page) -> None:
     cup = app.state.edited.cup("c")
     handle = view.anchor + np.array([cup.x_mm / 1000, cup.y_mm / 1000, 0.0])
     x, y = screen_point(app, page, handle + np.array([0.85 * 0.035, 0.0, 0.0]))  # x arrow
-    before, n = _grasp_keys(app), _update(page)
+    before, n = _grasp_keys(app), update_number(page)
     page.mouse.move(x, y)
     page.mouse.down()
     for k in range(1, 11):  # drag cup c outwards along the tool x axis
         page.mouse.move(x + 6 * k, y, steps=2)
         time.sleep(0.1)
     page.mouse.up()
-    _wait_update(page, n)
+    wait_update(page, n)
     for _ in range(200):  # the release has been handled and its result published
         moved = app.state.edited.cup("c")
         if not view.dragging and app.state.good.request.grippers[0] is app.state.edited:
@@ -160,9 +115,9 @@ def test_undo_restores_the_files_layout(app, page) -> None:
     for _ in range(10):
         if app.state.edited.same_as(saved):
             break
-        n = _update(page)
+        n = update_number(page)
         undo.click()
-        _wait_update(page, n)
+        wait_update(page, n)
     assert app.state.edited.same_as(saved)
     assert not app.history.can_undo
     page.get_by_label("Cup radius (mm)").wait_for(timeout=5_000)

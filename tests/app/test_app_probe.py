@@ -47,7 +47,9 @@ def test_the_probe_follows_an_edit(app) -> None:
 
 
 def test_probe_on_click_registers_and_removes_the_scene_click(app) -> None:
-    registered = lambda: [e.callback for e in app.server.scene._scene_pointer_cb]  # noqa: E731, SLF001
+    def registered() -> list:
+        return [e.callback for e in app.server.scene._scene_pointer_cb]  # noqa: SLF001
+
     app.probe_panel.clicks.value = True
     assert registered() == [app.probe_panel._clicked]
     app.probe_panel.clicks.value = False

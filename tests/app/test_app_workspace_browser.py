@@ -9,7 +9,6 @@ The scene is a generated 240x180 bin (43k points: software WebGL is slow).
 from __future__ import annotations
 
 import json
-import re
 import time
 from pathlib import Path
 
@@ -17,61 +16,25 @@ import cv2
 import numpy as np
 import pytest
 
-from studio.app.demo_scene import write_demo_scene
 from studio.workspace import read_workspace
-from tests import serving
-from tests.app.screen import screen_point
+from tests.app.browser_app import app_on_bin, screen_point, tab_on, update_number, wait_update
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
-
-VIEWPORT = {"width": 1100, "height": 720}
-UPDATE_RE = re.compile(r"update #(\d+)")
 
 
 @pytest.fixture(scope="module")
 def app(tmp_path_factory: pytest.TempPathFactory):
     """The dashboard on one generated bin (analytic Q, 240 px), first result published."""
-    import viser
-
-    from studio.app.server import StudioApp
-    from studio.app.state import AppConfig
-    from tests.library_fixture import write_library
-
-    root = tmp_path_factory.mktemp("ws-browser")
-    scene = write_demo_scene(root / "scenes" / "bin", 240, 180, seed=0)
-    lib = write_library(root / "footprints")
-    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    app = StudioApp(server, AppConfig((scene,), lib, root / "uploads", max_side_px=240,
-                                      quality="analytic")).start()
-    assert app.wait_ready(120.0, warm=False)
-    yield app
-    app.stop()
-    server.stop()
+    with app_on_bin(tmp_path_factory.mktemp("ws-browser")) as a:
+        yield a
 
 
 @pytest.fixture(scope="module")
 def page(app):
     """One Chromium tab on the app (shaders compile once per tab), on the Workspace tab."""
-    with serving.chromium() as browser:
-        pg = browser.new_page(viewport=VIEWPORT)
-        pg.goto(f"http://127.0.0.1:{app.server.get_port()}")
-        pg.wait_for_function("() => /update #\\d+/.test(document.body.innerText)",
-                             timeout=45_000)
+    with tab_on(app) as pg:
         pg.get_by_role("tab", name="Workspace").click()
         yield pg
-        pg.close()
-
-
-def _update(page) -> int:
-    """The status line's update counter."""
-    return int(UPDATE_RE.search(page.inner_text("body")).group(1))
-
-
-def _wait_update(page, after: int) -> None:
-    """Wait until the page shows an update newer than ``after``."""
-    page.wait_for_function(
-        f"() => {{ const m = /update #(\\d+)/.exec(document.body.innerText);"
-        f" return m && Number(m[1]) > {after}; }}", timeout=60_000)
 
 
 def _reddened(before: bytes, after: bytes) -> int:
@@ -126,10 +89,10 @@ def test_shrinking_the_box_in_the_size_fields_drops_the_grasps_outside(app, page
     assert box.contains(np.array([g.position for g in before])).all()
     length = page.get_by_label("Box length (mm)")
     assert float(length.input_value()) == pytest.approx(1000 * box.size_m[0], abs=0.1)
-    n = _update(page)
+    n = update_number(page)
     length.fill("120")
     length.press("Enter")
-    _wait_update(page, n)
+    wait_update(page, n)
     page.wait_for_function("() => document.body.innerText.includes('120 x')", timeout=30_000)
     for _ in range(200):  # the latest edit is published
         if app.state.good.prepared.workspace.box.size_m[0] == pytest.approx(0.12):
@@ -150,14 +113,14 @@ def test_dragging_the_gizmo_arrow_moves_the_box_and_the_grasps(app, page) -> Non
     before = list(app.state.good.grasps)
     T, gizmo = box.T_camera_box, app.ws_view.gizmo
     x, y = screen_point(app, page, T[:3, 3] + T[:3, 0] * 0.85 * gizmo.scale)  # the x arrow
-    n = _update(page)
+    n = update_number(page)
     page.mouse.move(x, y)
     page.mouse.down()
     for k in range(1, 11):  # drag the box along its x axis, towards the right of the bin
         page.mouse.move(x + 8 * k, y, steps=2)
         time.sleep(0.1)
     page.mouse.up()
-    _wait_update(page, n)
+    wait_update(page, n)
     moved = app.state.workspace_edit.box
     shift = (moved.T_camera_box[:3, 3] - T[:3, 3]) @ T[:3, 0]
     assert shift > 0.02, f"the box moved {1000 * shift:.0f} mm along x"
@@ -187,9 +150,9 @@ def test_save_then_reload_round_trips_the_file(app, page) -> None:
     data = json.loads(path.read_text())
     data["roi_box"]["size_m"][1] = 0.2  # another width, written by someone else
     path.write_text(json.dumps(data))
-    n = _update(page)
+    n = update_number(page)
     page.get_by_role("button", name="Reload").click()
-    _wait_update(page, n)
+    wait_update(page, n)
     width = page.get_by_label("Box width (mm)")
     page.wait_for_function("() => document.body.innerText.includes('120 x 200')",
                            timeout=30_000)
@@ -211,15 +174,15 @@ def _choose(page, label: str, option: str) -> None:
 def test_workspace_mode_dropdown_reprepares_the_scene(app, page) -> None:
     path = app.state.scene.path / "workspace.json"
     assert path.is_file()  # saved by the test before
-    n = _update(page)
+    n = update_number(page)
     _choose(page, "Workspace mode", "off")
-    _wait_update(page, n)
+    wait_update(page, n)
     page.wait_for_function("() => document.body.innerText.includes('(off): off')",
                            timeout=30_000)
     assert app.state.params.workspace == "off" and app.state.workspace_edit is None
     assert app.state.good.prepared.workspace.empty and app.ws_view.gizmo is None
-    n = _update(page)
+    n = update_number(page)
     _choose(page, "Workspace mode", "auto")  # the saved file again
-    _wait_update(page, n)
+    wait_update(page, n)
     page.get_by_text(str(path)).first.wait_for(timeout=30_000)
     assert app.state.good.prepared.workspace.source == str(path)

@@ -1,0 +1,85 @@
+"""Browser-test helpers: the dashboard in this process on a generated bin, a Chromium tab on it,
+the update counter, and where a point of the 3D scene is on the page."""
+
+from __future__ import annotations
+
+import contextlib
+import re
+import time
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+
+from studio.app.demo_scene import write_demo_scene
+from tests import serving
+
+VIEWPORT = {"width": 1100, "height": 720}
+UPDATE_RE = re.compile(r"update #(\d+)")
+
+
+@contextlib.contextmanager
+def app_on_bin(root: Path) -> Iterator[object]:
+    """A started StudioApp on a generated 240x180 bin (analytic Q, 240 px) and a copy of the
+    shipped library, first result published; stopped afterwards."""
+    import viser
+
+    from studio.app.server import StudioApp
+    from studio.app.state import AppConfig
+    from tests.library_fixture import write_library
+
+    scene = write_demo_scene(root / "scenes" / "bin", 240, 180, seed=0)
+    lib = write_library(root / "footprints")
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    app = StudioApp(server, AppConfig((scene,), lib, root / "uploads", max_side_px=240,
+                                      quality="analytic")).start()
+    assert app.wait_ready(120.0, warm=False)
+    try:
+        yield app
+    finally:
+        app.stop()
+        server.stop()
+
+
+@contextlib.contextmanager
+def tab_on(app) -> Iterator[object]:
+    """One Chromium tab on the app, showing the first result (shaders compile once per tab)."""
+    with serving.chromium() as browser:
+        pg = browser.new_page(viewport=VIEWPORT)
+        pg.goto(f"http://127.0.0.1:{app.server.get_port()}")
+        pg.wait_for_function("() => /update #\\d+/.test(document.body.innerText)",
+                             timeout=45_000)
+        try:
+            yield pg
+        finally:
+            pg.close()
+
+
+def update_number(page) -> int:
+    """The status line's update counter."""
+    return int(UPDATE_RE.search(page.inner_text("body")).group(1))
+
+
+def wait_update(page, after: int) -> None:
+    """Wait until the page shows an update newer than ``after``."""
+    page.wait_for_function(
+        f"() => {{ const m = /update #(\\d+)/.exec(document.body.innerText);"
+        f" return m && Number(m[1]) > {after}; }}", timeout=60_000)
+
+
+def screen_point(app, page, p_world: np.ndarray) -> tuple[float, float]:
+    """Where a point of the 3D scene is on the page (pinhole of the tab's viser camera)."""
+    from viser import transforms as vtf
+
+    for _ in range(100):  # the tab has reported its camera
+        if app.server.get_clients():
+            break
+        time.sleep(0.1)
+    cam = next(iter(app.server.get_clients().values())).camera
+    pc = vtf.SO3(cam.wxyz).as_matrix().T @ (np.asarray(p_world) - cam.position)
+    f = 0.5 * cam.image_height / np.tan(0.5 * cam.fov)
+    rect = page.locator("canvas").first.bounding_box()
+    u = 0.5 * cam.image_width + f * pc[0] / pc[2]
+    v = 0.5 * cam.image_height + f * pc[1] / pc[2]
+    return (rect["x"] + u * rect["width"] / cam.image_width,
+            rect["y"] + v * rect["height"] / cam.image_height)
