@@ -64,9 +64,10 @@ def test_low_quality_and_unmeasured_pixels(det: Detection) -> None:
     assert any("not in a graspable area" in r for r in p.reasons), p.reasons
     assert any("below min_score" in r for r in p.reasons) == (p.score < 0.05)
     holes = np.argwhere(~prep.prep.measured)
-    if len(holes):
-        v, u = holes[0]
-        assert probe(det, int(u), int(v)).reasons == ("no depth measured at this pixel",)
+    assert len(holes), "the sample scene has pixels without depth"
+    v, u = holes[len(holes) // 2]
+    p = probe(det, int(u), int(v))
+    assert p.reasons == ("no depth measured at this pixel",) and p.grasp is None
 
 
 def test_a_rejected_candidate_is_reported_colliding(det: Detection) -> None:
@@ -93,3 +94,15 @@ def test_a_ray_through_a_surface_point_finds_its_pixel(det: Detection) -> None:
     assert pixel_from_ray(pts, meas, fx, np.zeros(3), np.array([0.0, 0.0, -1.0])) is None
     with pytest.raises(StudioError, match="no direction"):
         pixel_from_ray(pts, meas, fx, np.zeros(3), np.zeros(3))
+
+
+def test_a_pixel_outside_the_workspace_says_so() -> None:
+    det = detect(REPO / "sample_scenes" / "typical_0000", quality="analytic", max_side_px=320,
+                 workspace="estimate")
+    prep = det.prepared
+    assert prep.workspace_mask is not None, "the sample bin has an estimated workspace"
+    outside = np.argwhere(prep.prep.measured & ~prep.workspace_mask)
+    v, u = outside[len(outside) // 2]
+    p = probe(det, int(u), int(v))
+    assert p.reasons[0] == "outside the workspace (Q is 0 there)"
+    assert p.quality == 0.0
