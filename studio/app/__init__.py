@@ -5,8 +5,11 @@ Modules: :mod:`.state` (shared state + lock), :mod:`.recompute` (what the worker
 :mod:`.editing` (footprint edits), :mod:`.scene_view` (3D nodes), :mod:`.panels` /
 :mod:`.editor` / :mod:`.inspector` (GUI), :mod:`.editor_actions` and :mod:`.server` (wiring),
 :mod:`.uploads` (safe zip extraction), :mod:`.launch` (CLI start-up), :mod:`.bench`
-(edit-to-update benchmark), :mod:`.demo_scene` (fallback scene). The core stages never import
-viser; only this package does.
+(edit-to-update benchmark), :mod:`.demo_scene` (fallback scene); the design loop:
+:mod:`.design_view` / :mod:`.design_panel` (cups as handles in 3D), :mod:`.history` (undo),
+:mod:`.probe_panel` (click-to-probe, :mod:`studio.probe`), :mod:`.coverage_panel` (coverage over
+the scenes, :mod:`studio.coverage`), :mod:`.compare_panel` (A / B, presentation). The core
+stages never import viser; only this package does.
 """
 
 from __future__ import annotations

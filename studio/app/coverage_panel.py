@@ -17,7 +17,7 @@ import logging
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
@@ -220,7 +220,3 @@ class CoveragePanel:
             self.published.append(job.generation)
             for fn in self.listeners:
                 fn()
-
-    def figures(self) -> dict[str, Any]:
-        """{row name: Objects %} of the gripper rows (for the compare view and tests)."""
-        return {r.gripper: r.objects for r in self.rows if r.group == ALL_GROUPS}
