@@ -71,8 +71,16 @@ def test_a_probe_click_shows_the_breakdown(app, page) -> None:
         if app.server.scene._scene_pointer_cb:  # noqa: SLF001
             break
         time.sleep(0.1)
-    x, y = screen_point(app, page, np.asarray(g.position))
-    page.mouse.click(x, y)
+    for _ in range(3):  # the tab must have taken the click mode (and its camera pose) first
+        time.sleep(1.0)
+        x, y = screen_point(app, page, np.asarray(g.position))
+        page.mouse.click(x, y)
+        for _ in range(50):
+            if app.probe_panel.last is not None:
+                break
+            time.sleep(0.2)
+        if app.probe_panel.last is not None:
+            break
     page.get_by_text("Q under cups").wait_for(timeout=20_000)
     p = app.probe_panel.last
     assert p is not None and np.hypot(p.pixel[0] - g.pixel[0], p.pixel[1] - g.pixel[1]) < 12
