@@ -21,6 +21,8 @@ from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
+from ..errors import StudioError
+from ..scene_io import find_scenes
 from ..coverage import (ALL_GROUPS, CoverageRow, GroupStats, SceneObjects, coverage_chart,
                         coverage_rows, gripper_coverage, rows_to_csv, rows_to_markdown,
                         scene_objects)
@@ -104,6 +106,10 @@ class CoveragePanel:
         self.auto = gui.add_checkbox(
             "Recompute after each edit", initial_value=True,
             hint="Refresh the table in the background after every edit (latest edit wins).")
+        self.folder = gui.add_text(
+            "Scene folder", initial_value="",
+            hint="Empty: the loaded scenes. Else a scene folder or a folder of scene folders "
+                 "(on the server) whose coverage is computed instead.")
         self.progress = gui.add_progress_bar(0.0, animated=False)
         self.status = gui.add_markdown("_coverage: waiting for the first result..._")
         self.chart = gui.add_image(np.full((20, 480, 3), 255, np.uint8),
@@ -122,6 +128,8 @@ class CoveragePanel:
         """Called (state lock held) after each new table."""
         self.published: list[int] = []
         """Generations whose tables were shown, oldest first (superseded jobs are missing)."""
+        self.scene_count = 0
+        """Scenes of the table shown now."""
         self.worker: LatestWorker[CoverageJob] = LatestWorker(self._run, name="studio-coverage")
         self.worker.start()
         self.csv.on_click(cb(lambda e: app.send_download(
@@ -129,6 +137,8 @@ class CoveragePanel:
         self.md.on_click(cb(lambda e: app.send_download(
             e.client, "coverage.md", rows_to_markdown(self.rows).encode())))
         self.auto.on_update(cb(lambda e: self.submit()))
+        self.folder.on_update(cb(lambda e: self.set_folder(self.folder.value)))
+        self._folder_scenes: tuple[Path, ...] | None = None
 
     # -- jobs -------------------------------------------------------------------------------
 
@@ -137,12 +147,29 @@ class CoveragePanel:
         if self.auto.value:
             self.submit(out.request.submitted_s)
 
+    def set_folder(self, text: str) -> int:
+        """Compute the coverage of the scenes in folder ``text`` ('' = the loaded scenes)."""
+        text = text.strip()
+        if not text:
+            self._folder_scenes = None
+        else:
+            found = find_scenes([Path(text).expanduser()])
+            if not found:
+                raise StudioError("no scene folders found", file=text, field="Scene folder")
+            self._folder_scenes = tuple(found)
+        return self.submit()
+
+    def _scenes(self) -> tuple[tuple[Path, Workspace | None], ...]:
+        """(scene folder, edited workspace) of the scenes to cover."""
+        st = self.app.state
+        paths = self._folder_scenes or tuple(s.path for s in st.scenes)
+        return tuple((p, st.workspace_edits.get(p)) for p in paths)
+
     def submit(self, submitted_s: float | None = None) -> int:
         """Queue a coverage job for the current library, scenes and parameters."""
         st = self.app.state
         with st.lock:
-            job = CoverageJob(st.generation, tuple((s.path, st.workspace_edits.get(s.path))
-                                                   for s in st.scenes),
+            job = CoverageJob(st.generation, self._scenes(),
                               self._named_grippers(), st.params,
                               time.perf_counter() if submitted_s is None else submitted_s,
                               time.perf_counter())
@@ -218,5 +245,6 @@ class CoveragePanel:
             self.refresh_s = dt
             self.done_generation = max(self.done_generation, job.generation)
             self.published.append(job.generation)
+            self.scene_count = len(job.scenes)
             for fn in self.listeners:
                 fn()

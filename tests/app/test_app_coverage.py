@@ -4,6 +4,7 @@ latest edit wins, the file and the edit are compared, exports."""
 from __future__ import annotations
 
 import csv
+import time
 import dataclasses
 import io
 
@@ -59,3 +60,28 @@ def test_downloads_are_the_table(app) -> None:
     table = list(csv.reader(io.StringIO(rows_to_csv(cov.rows))))
     assert len(table) == len(cov.rows) + 1
     assert rows_to_markdown(cov.rows) == cov.table.content
+
+
+def test_a_scene_folder_replaces_the_loaded_scenes(app, scenes_root) -> None:
+    from studio.errors import StudioError
+
+    cov = app.coverage
+    assert cov.wait(app.state.generation, 60.0) and cov.scene_count == 2
+    total_loaded = cov.rows[0].total
+
+    def wait_scenes(n: int) -> None:
+        for _ in range(600):
+            if cov.scene_count == n:
+                return
+            time.sleep(0.1)
+        raise AssertionError(f"no table of {n} scene(s)")
+
+    cov.set_folder(str(scenes_root / "bin-b"))
+    wait_scenes(1)
+    assert 0 < cov.rows[0].total < total_loaded  # one of the two loaded bins
+    assert "of 1 scene(s)" in cov.status.content
+    with pytest.raises(StudioError, match="not a scene folder"):
+        cov.set_folder(str(scenes_root / "nope"))
+    cov.set_folder("")
+    wait_scenes(2)
+    assert cov.rows[0].total == total_loaded
