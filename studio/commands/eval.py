@@ -119,13 +119,12 @@ def run_by_gripper(args: argparse.Namespace) -> int:
     from ..coverage import coverage, rows_to_csv, rows_to_markdown
     from ..errors import StudioError
     from ..footprints import load_library
-    from ..pipeline import DetectParams, prepare
+    from ..pipeline import prepare
     from ..quality import get_quality_source
     from ..scene_io import find_scenes, load_scene
 
-    params = DetectParams(quality=args.quality, checkpoint=args.checkpoint,
-                          max_side_px=args.max_side, workspace=args.workspace,
-                          ).replace(top_k=args.top, collision_check=args.collision != "off")
+    params = DetectParams().replace(**param_values(args, PARAM_FLAGS)).replace(
+        collision_check=args.collision != "off")
     params.validate()
     dirs = find_scenes(args.scenes)
     if not dirs:
@@ -137,8 +136,8 @@ def run_by_gripper(args: argparse.Namespace) -> int:
         print(f"eval --by-gripper: preparing {i + 1}/{len(dirs)} {d.name}", file=sys.stderr)
         preps.append(prepare(load_scene(d), params, source))
     rows = coverage(preps, grippers, params)
-    report = (f"## Coverage by gripper\n\n{len(preps)} scenes, top {args.top} grasps per "
-              f"scene, {msg}, collision check {'off' if args.collision == 'off' else 'on'}.\n"
+    report = (f"## Coverage by gripper\n\n{len(preps)} scenes, top {params.poses.top_k} grasps "
+              f"per scene, {msg}, collision check {'off' if args.collision == 'off' else 'on'}.\n"
               "Objects: % of the objects (instances with graspable surface, else graspable "
               "areas) reached by a grasp; Score: mean O_Q; Multi: grasps per reached object. "
               "Group rows match that activation group alone.\n\n" + rows_to_markdown(rows))

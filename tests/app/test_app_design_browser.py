@@ -16,7 +16,7 @@ import pytest
 from studio.footprints import load_gripper
 from tests.app.browser_app import app_on_bin, screen_point, tab_on, update_number, wait_update
 
-pytestmark = pytest.mark.browser
+pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 @pytest.fixture(scope="module")
 def app(tmp_path_factory: pytest.TempPathFactory):
