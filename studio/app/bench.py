@@ -88,7 +88,9 @@ def bench_dashboard(scene_paths: Sequence[str | os.PathLike[str]] | None = None,
     print(f"bench dashboard: cup-radius edit to update median {res['median_ms']:.0f} ms, p90 "
           f"{res['p90_ms']:.0f} ms ({res['edits']} edits at {res['width']}x{res['height']}, "
           f"{res['backend']} matching, median {res['matching_median_ms']:.0f} ms); sigma edit "
-          f"(whole library) median {res['param_median_ms']:.0f} ms; {n_threads} threads, load "
+          f"(whole library) median {res['param_median_ms']:.0f} ms; cup-handle drag median "
+          f"{res['drag_median_ms']:.0f} ms; coverage of {len(scenes)} scene(s) refreshed at most "
+          f"{res['coverage_refresh_max_s']:.1f} s after an edit; {n_threads} threads, load "
           f"average {res['loadavg_after'][0]:.1f}", flush=True)
     return res
 
