@@ -37,13 +37,14 @@ def test_the_probe_follows_an_edit(app) -> None:
     before = app.probe_panel.probe_pixel(u + 2, v + 2)
     app.editor.radius.value = float(app.editor.radius.value) + 4.0  # as a browser edit does
     assert app.wait_ready(60.0, warm=False)
-    for _ in range(100):  # the probe is re-run just after the result is published
-        if app.probe_panel.last is not before:
+    scores = [f.score for f in before.footprints]
+    for _ in range(200):  # the probe is re-run just after each result is published
+        after = app.probe_panel.last
+        if [f.score for f in after.footprints] != scores:
             break
         time.sleep(0.05)
-    after = app.probe_panel.last
-    assert after is not before and after.pixel == (u + 2, v + 2)
-    assert [f.score for f in after.footprints] != [f.score for f in before.footprints]
+    assert after.pixel == (u + 2, v + 2)
+    assert [f.score for f in after.footprints] != scores, "the probe did not follow the edit"
 
 
 def test_probe_on_click_registers_and_removes_the_scene_click(app) -> None:
