@@ -64,6 +64,10 @@ class GeometryParams(Params):
                                        "low S_Std", flag="--fixed-geometry-scales")
 
 
+#: Smallest edge_sigma other than 0 (off).
+MIN_EDGE_SIGMA = 1e-4
+
+
 @dataclass(frozen=True)
 class MatchParams(Params):
     """Parameters of footprint matching."""
@@ -82,6 +86,12 @@ class MatchParams(Params):
              "ties (0 = no preference)", lo=0.0, hi=10.0, flag="--preference")
     per_cup: bool = param(False, "score a footprint by its worst cup (the minimum over the active "
                                  "cups of the mean Q under each) instead of the mean")
+
+    def check(self) -> None:
+        """An edge_sigma is 0 (penalty off) or at least 1e-4: smaller ones overflow 1/sigma^2."""
+        if 0 < self.edge_sigma < MIN_EDGE_SIGMA:
+            raise StudioError("too small (0 turns the penalty off)", field="edge_sigma",
+                              expected=f"0 or {MIN_EDGE_SIGMA:g}..100", actual=self.edge_sigma)
 
     @property
     def inv_sigma2(self) -> float:
