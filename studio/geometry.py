@@ -19,6 +19,7 @@ __all__ = [
     "Geometry",
     "px_per_mm_at",
     "depth_to_points",
+    "normal_planes",
     "estimate_normals",
     "normal_spread",
     "normal_std",
@@ -68,56 +69,98 @@ def depth_to_points(depth_m: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
     """Back-project depth (H, W) metres to points K^-1 (z [u, v, 1]) of shape (H, W, 3)."""
     if depth_m.ndim != 2:
         raise StudioError("depth must be (H, W)", actual=f"shape {depth_m.shape}")
+    u, v = _planes(depth_m, intrinsics)
+    z = np.ascontiguousarray(depth_m, dtype=np.float32)
+    return cv2.merge((z * u, z * v, z))
+
+
+def _planes(depth_m: np.ndarray, intrinsics: Intrinsics) -> tuple[np.ndarray, np.ndarray]:
+    """Per-column x / z and per-row y / z factors of the back-projection (1, W) and (H, 1)."""
     h, w = depth_m.shape
     u = (np.arange(w, dtype=np.float32) - np.float32(intrinsics.cx)) / np.float32(intrinsics.fx)
     v = (np.arange(h, dtype=np.float32) - np.float32(intrinsics.cy)) / np.float32(intrinsics.fy)
-    z = depth_m.astype(np.float32)
-    return np.stack([z * u[None, :], z * v[:, None], z], axis=-1)
+    return u[None, :], v[:, None]
 
 
-def _shift_diff(a: np.ndarray, step: int, axis: int) -> np.ndarray:
-    """Central difference a[i + step] - a[i - step] along ``axis`` with edge replication."""
-    pad = [(0, 0)] * a.ndim
-    pad[axis] = (step, step)
-    p = np.pad(a, pad, mode="edge")
-    n = a.shape[axis]
-    hi = np.take(p, np.arange(2 * step, 2 * step + n), axis=axis)
-    lo = np.take(p, np.arange(0, n), axis=axis)
-    return hi - lo
+def _central_diff(a: np.ndarray, step: int, axis: int) -> np.ndarray:
+    """Central difference a[i + step] - a[i - step] of a 2-D plane along ``axis``, edges replicated."""
+    out = np.empty_like(a)
+    b, o = (a, out) if axis == 0 else (a.T, out.T)  # views: difference along their first axis
+    n = b.shape[0]
+    if n > 2 * step:
+        np.subtract(b[2 * step:], b[:n - 2 * step], out=o[step:n - step])
+    i = np.arange(n)
+    edge = np.flatnonzero((i < step) | (i >= n - step))
+    o[edge] = b[np.minimum(edge + step, n - 1)] - b[np.maximum(edge - step, 0)]
+    return out
+
+
+def _cross(a: tuple[np.ndarray, ...], b: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
+    """Cross product a x b of two vector fields given as (x, y, z) planes (as np.cross)."""
+    x = a[1] * b[2]
+    x -= a[2] * b[1]
+    y = a[2] * b[0]
+    y -= a[0] * b[2]
+    z = a[0] * b[1]
+    z -= a[1] * b[0]
+    return x, y, z
+
+
+def normal_planes(
+    depth_m: np.ndarray, intrinsics: Intrinsics, *, smooth_px: float, step_px: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Unit normals as three (H, W) float32 planes (x, y, z), towards the camera."""
+    d = np.ascontiguousarray(depth_m, dtype=np.float32)
+    if smooth_px > 0:
+        d = cv2.GaussianBlur(d, (0, 0), sigmaX=float(smooth_px), borderType=cv2.BORDER_REPLICATE)
+    u, v = _planes(d, intrinsics)
+    p = (d * u, d * v, d)
+    step = max(1, int(step_px))
+    n = _cross(tuple(_central_diff(c, step, 1) for c in p),
+               tuple(_central_diff(c, step, 0) for c in p))
+    norm = n[0] * n[0]
+    norm += n[1] * n[1]
+    norm += n[2] * n[2]
+    np.sqrt(norm, out=norm)
+    degenerate = norm <= 1e-12
+    np.maximum(norm, 1e-12, out=norm)
+    for c in n:
+        c /= norm
+    dot = n[0] * p[0]
+    dot += n[1] * p[1]
+    dot += n[2] * p[2]
+    away = dot > 0
+    for c, fallback in zip(n, (0.0, 0.0, -1.0)):
+        np.negative(c, out=c, where=away)
+        c[degenerate] = fallback  # no tangent plane: face the camera
+    return n
 
 
 def estimate_normals(
     depth_m: np.ndarray, intrinsics: Intrinsics, *, smooth_px: float, step_px: int
 ) -> np.ndarray:
     """Unit normals (H, W, 3) from the cross product of image-space tangents, towards the camera."""
-    d = depth_m.astype(np.float32)
-    if smooth_px > 0:
-        d = cv2.GaussianBlur(d, (0, 0), sigmaX=float(smooth_px), borderType=cv2.BORDER_REPLICATE)
-    pts = depth_to_points(d, intrinsics)
-    step = max(1, int(step_px))
-    du = _shift_diff(pts, step, axis=1)
-    dv = _shift_diff(pts, step, axis=0)
-    n = np.cross(du, dv)
-    norm = np.linalg.norm(n, axis=-1, keepdims=True)
-    ok = norm[..., 0] > 1e-12
-    n = np.where(ok[..., None], n / np.maximum(norm, 1e-12), np.array([0, 0, -1], np.float32))
-    flip = np.sum(n * pts, axis=-1) > 0
-    n[flip] *= -1
-    return n.astype(np.float32)
+    return cv2.merge(normal_planes(depth_m, intrinsics, smooth_px=smooth_px, step_px=step_px))
 
 
 def normal_spread(normals: np.ndarray, window_px: int) -> np.ndarray:
     """Std of unit normals over a square window: sqrt(max(0, 1 - |mean n|^2)), in [0, 1]."""
     k = max(1, int(window_px))
-    mean = cv2.blur(normals.astype(np.float32), (k, k), borderType=cv2.BORDER_REFLECT)
-    return np.sqrt(np.clip(1.0 - np.sum(mean * mean, axis=-1), 0.0, 1.0)).astype(np.float32)
+    mean = cv2.blur(np.ascontiguousarray(normals, dtype=np.float32), (k, k),
+                    borderType=cv2.BORDER_REFLECT)
+    sq = cv2.transform(cv2.multiply(mean, mean), np.ones((1, 3), np.float32))  # |mean|^2
+    np.subtract(1.0, sq, out=sq)
+    np.clip(sq, 0.0, 1.0, out=sq)
+    return np.sqrt(sq, out=sq)
 
 
 def normal_std(normals: np.ndarray, window_px: int, saturation: float) -> np.ndarray:
     """S_Std: the spread of normals normalised to [0, 1] by ``saturation``."""
     if not 0 < saturation <= 1:
         raise StudioError("must be in (0, 1]", field="std_saturation", actual=saturation)
-    return np.minimum(normal_spread(normals, window_px) / np.float32(saturation), 1.0).astype(np.float32)
+    s = normal_spread(normals, window_px)
+    s /= np.float32(saturation)
+    return np.minimum(s, np.float32(1.0), out=s)
 
 
 def compute_geometry(

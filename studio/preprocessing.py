@@ -84,22 +84,25 @@ def fill_holes(depth_m: np.ndarray, valid: np.ndarray) -> np.ndarray:
         raise StudioError("depth and mask shapes differ", expected=depth_m.shape, actual=valid.shape)
     if not valid.any():
         raise StudioError("depth has no valid measurement to fill holes from")
-    w0 = valid.astype(np.float32)
-    d0 = np.where(valid, depth_m, 0).astype(np.float32)
-    sums, weights = [d0], [w0]
-    while min(sums[-1].shape) > 1 and (weights[-1] <= 0).any():
-        h, w = sums[-1].shape
+    d0 = np.where(valid, depth_m, 0).astype(np.float32, copy=False)
+    levels = [(d0, valid.astype(np.float32))]  # (sum, weight) per pixel
+    while min(levels[-1][0].shape) > 1 and (levels[-1][1] <= 0).any():
+        h, w = levels[-1][0].shape
         size = (max(1, (w + 1) // 2), max(1, (h + 1) // 2))
-        # INTER_AREA halves by averaging; multiply by 4 to keep sums (factor cancels in d/w).
-        sums.append(cv2.resize(sums[-1], size, interpolation=cv2.INTER_AREA))
-        weights.append(cv2.resize(weights[-1], size, interpolation=cv2.INTER_AREA))
-    value = np.where(weights[-1] > 0, sums[-1] / np.maximum(weights[-1], 1e-12), 0).astype(np.float32)
-    if not (weights[-1] > 0).all():  # pyramid top still has holes: use the global mean there
-        value[weights[-1] <= 0] = float(d0[valid].mean())
-    for s, w in zip(reversed(sums[:-1]), reversed(weights[:-1])):
-        up = cv2.resize(value, (s.shape[1], s.shape[0]), interpolation=cv2.INTER_LINEAR)
-        value = np.where(w > 0, s / np.maximum(w, 1e-12), up).astype(np.float32)
-    return np.where(valid, depth_m, value).astype(np.float32)
+        # INTER_AREA halves by averaging sums and weights alike: the factor cancels in d / w.
+        levels.append(tuple(cv2.resize(a, size, interpolation=cv2.INTER_AREA)
+                            for a in levels[-1]))
+    top_s, top_w = levels[-1]
+    value = np.where(top_w > 0, top_s / np.maximum(top_w, 1e-12), 0).astype(np.float32)
+    if not (top_w > 0).all():  # pyramid top still has holes: use the global mean there
+        value[top_w <= 0] = float(d0[valid].mean())
+    for s, w in reversed(levels[1:-1]):
+        value = cv2.resize(value, s.shape[::-1], interpolation=cv2.INTER_LINEAR)
+        np.divide(s, np.maximum(w, 1e-12), out=value, where=w > 0)
+    if len(levels) > 1:  # finest level: the weight is 1 exactly where valid, so d / w = d
+        value = cv2.resize(value, valid.shape[::-1], interpolation=cv2.INTER_LINEAR)
+        value[valid] = d0[valid]
+    return value
 
 
 def find_outliers(
@@ -144,13 +147,13 @@ def preprocess_depth(depth_m: np.ndarray, params: PreprocessParams = PreprocessP
         raise StudioError("depth has no valid measurement in range",
                           expected=f"{params.min_depth_m}..{params.max_depth_m} m",
                           actual=_depth_summary(d))
-    d = np.where(in_range, d, 0).astype(np.float32)
+    d = np.where(in_range, d, np.float32(0))
     first = fill_holes(d, in_range)
     outliers = find_outliers(d, first, in_range, params)
     measured = in_range & ~outliers
     if not measured.any():
         raise StudioError("every depth pixel was rejected as an outlier")
-    filled = fill_holes(np.where(measured, d, 0).astype(np.float32), measured)
+    filled = fill_holes(np.where(measured, d, np.float32(0)), measured)
     had_value = np.isfinite(depth_m) & (np.asarray(depth_m) > 0)
     return Preprocessed(
         depth_m=filled,

@@ -83,3 +83,66 @@ def test_box_edges_have_high_s_std():
     assert g.s_std[50, 95] < 0.1        # box top centre (rows 40:60, cols 80:110): planar
     assert g.s_std[40, 95] > 0.9        # top edge of the box: a 10 cm step
     assert g.s_std[50, 80] > 0.9        # left edge
+
+
+# --- the vectorised geometry against the per-pixel reference (tests/reference_geometry.py) ---
+# Same float32 operations in the same order: the results agree to rounding (stated tolerance
+# 1e-6, in metres for points and unitless for normals and S_Std; on x86-64 they are identical).
+
+REFERENCE_ATOL = 1e-6
+
+
+def _reference_cases():
+    """(name, depth, intrinsics): every real scene as captured and resampled to 1280x800."""
+    from studio.preprocessing import preprocess_depth
+    from studio.scene_io import load_scene
+    from tests.conftest import real_scene_dirs
+
+    for path in real_scene_dirs():
+        sc = load_scene(path)
+        for s in (sc, sc.resized(1280, 800)):
+            prep = preprocess_depth(s.depth_m)
+            yield f"{path.name}@{s.shape[1]}x{s.shape[0]}", prep, s.intrinsics
+
+
+def test_vectorised_geometry_equals_reference_on_real_scenes():
+    from tests import reference_geometry as ref
+
+    cases = list(_reference_cases())
+    if not cases:
+        pytest.skip("no real scenes in ../shared/real_scenes")
+    p = GeometryParams()
+    for name, prep, K_ in cases:
+        wd = prep.working_depth_m
+        g = compute_geometry(prep.depth_m, K_, wd, p)
+        scale = px_per_mm_at(K_, wd)
+        n_ref = ref.estimate_normals(prep.depth_m, K_, smooth_px=p.smooth_mm * scale,
+                                     step_px=max(1, round(p.normal_step_mm * scale)))
+        window = max(3, round(p.std_window_mm * scale) | 1)
+        for field, new, old in (
+            ("points", g.points_m, ref.depth_to_points(prep.depth_m, K_)),
+            ("normals", g.normals, n_ref),
+            ("s_std", g.s_std, ref.normal_std(n_ref, window, p.std_saturation)),
+        ):
+            assert new.dtype == old.dtype == np.float32 and new.shape == old.shape, (name, field)
+            np.testing.assert_allclose(new, old, rtol=0, atol=REFERENCE_ATOL, err_msg=f"{name} {field}")
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (1, 7), (7, 1), (3, 4), (17, 23), (60, 80)])
+@pytest.mark.parametrize("step", [1, 3, 9])
+def test_vectorised_normals_equal_reference_on_rough_small_images(shape, step):
+    from tests import reference_geometry as ref
+
+    rng = np.random.default_rng(shape[0] * 100 + shape[1] + step)
+    d = (0.5 + rng.random(shape)).astype(np.float32)
+    d[rng.random(shape) < 0.1] = 0.7  # flat patches and steps
+    for smooth in (0.0, 1.3):
+        n = estimate_normals(d, K, smooth_px=smooth, step_px=step)
+        n_ref = ref.estimate_normals(d, K, smooth_px=smooth, step_px=step)
+        np.testing.assert_allclose(n, n_ref, rtol=0, atol=REFERENCE_ATOL)
+        np.testing.assert_allclose(normal_std(n, 5, 0.5), ref.normal_std(n_ref, 5, 0.5), rtol=0,
+                                   atol=REFERENCE_ATOL)
+    flat = np.ones(shape, np.float32)  # constant depth seen head-on; no flip, no NaN
+    np.testing.assert_allclose(estimate_normals(flat, K, smooth_px=0, step_px=step),
+                               ref.estimate_normals(flat, K, smooth_px=0, step_px=step),
+                               rtol=0, atol=REFERENCE_ATOL)

@@ -101,3 +101,43 @@ def test_real_scenes_preprocess(real_scenes):
         raw_valid = s.depth_m > 0
         assert out.measured.sum() >= 0.9 * raw_valid.sum(), p.name  # outliers are rare
         assert out.depth_m.max() < 3 * out.working_depth_m + 1e-6, p.name  # spikes are gone
+
+
+# --- the hole filling against the per-pixel reference (tests/reference_geometry.py) ---
+# Same float32 operations in the same order: agreement to 1e-6 m (identical on x86-64).
+
+@pytest.mark.parametrize("shape", [(1, 1), (1, 9), (9, 1), (5, 7), (64, 80), (480, 640)])
+@pytest.mark.parametrize("missing", [0.0, 0.3, 0.95])
+def test_fill_holes_equals_reference(shape, missing):
+    from tests import reference_geometry as ref
+
+    rng = np.random.default_rng(int(missing * 100) + shape[0] + shape[1])
+    d = (0.5 + rng.random(shape)).astype(np.float32)
+    valid = rng.random(shape) >= missing
+    valid.flat[0] = True
+    for depth in (np.where(valid, d, 0), np.where(valid, d, 0).astype(np.float64)):
+        out = fill_holes(depth, valid)
+        assert out.dtype == np.float32
+        np.testing.assert_allclose(out, ref.fill_holes(depth, valid), rtol=0, atol=1e-6)
+
+
+def test_preprocess_of_real_scenes_equals_reference_fill():
+    """The whole pre-processing of every real scene at 1280x800 gives the reference's depth."""
+    from studio.scene_io import load_scene
+    from tests import reference_geometry as ref
+    from tests.conftest import real_scene_dirs
+
+    dirs = real_scene_dirs()
+    if not dirs:
+        pytest.skip("no real scenes in ../shared/real_scenes")
+    for path in dirs:
+        sc = load_scene(path).resized(1280, 800)
+        p = PreprocessParams()
+        out = preprocess_depth(sc.depth_m, p)
+        in_range = valid_depth_mask(sc.depth_m, p)
+        d = np.where(in_range, sc.depth_m, 0).astype(np.float32)
+        outliers = find_outliers(d, ref.fill_holes(d, in_range), in_range, p)
+        measured = in_range & ~outliers
+        np.testing.assert_array_equal(out.measured, measured, err_msg=path.name)
+        np.testing.assert_allclose(out.depth_m, ref.fill_holes(np.where(measured, d, 0), measured),
+                                   rtol=0, atol=1e-6, err_msg=path.name)
