@@ -340,3 +340,22 @@ def _match_native(q, n, fps, p):
 
     with backend_override("native"):
         return match_footprints(q, n, fps, p).o_q
+
+
+def test_native_kernel_over_several_column_tiles_is_the_eager_maths_bit_for_bit(monkeypatch):
+    """Images wider than one column tile, with a width that is no multiple of the vector
+    lanes: tiles, vector body and scalar tail all give the eager path's maps exactly."""
+    from studio.matching import backend_override, native
+
+    monkeypatch.setattr(native, "TILE_COLUMNS", 64)
+    q, n = random_inputs(23, 203, seed=11)
+    fps = load_gripper(REPO / "footprints" / "linear-3cup.yaml").footprints()
+    for per_cup in (False, True):
+        p = MatchParams(px_per_mm=0.4, rotation_step_deg=20, per_cup=per_cup)
+        with backend_override("native"):
+            nat = match_footprints(q, n, fps, p)
+        with backend_override("eager"):
+            eag = match_footprints(q, n, fps, p)
+        assert nat.backend == "native"
+        assert np.array_equal(nat.o_q, eag.o_q)
+        assert np.array_equal(nat.o_type, eag.o_type) and np.array_equal(nat.o_rot, eag.o_rot)

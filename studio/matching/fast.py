@@ -11,22 +11,34 @@ import torch
 
 from ..footprints import Footprint
 from .kernels import _GROUP, _run_update, match_backend
-from .native import native_update
+from .native import native_update, plane_pool
 from .plan import Channel, MatchParams, MatchResult, _decode, _plan
 
 __all__ = ["match_footprints"]
 
 
 def _correlate_planes(x: np.ndarray, mask: np.ndarray, pad: int, hw: tuple[int, int]) -> np.ndarray:
-    """Correlate each plane of padded x (4, Hp, Wp) with a centred mask; zero outside support."""
+    """Correlate each plane of padded x (4, Hp, Wp) with a centred mask; zero outside support.
+
+    The planes run in parallel threads (OpenCV releases the GIL; its DFT-based filter2D is
+    single-threaded at these kernel sizes).
+    """
     h, w = hw
     hy, hx = mask.shape[0] // 2, mask.shape[1] // 2
     k = mask.astype(np.float32)
     out = np.zeros_like(x)
     ys, xs = slice(pad - hy, pad + h + hy), slice(pad - hx, pad + w + hx)
-    for c in range(x.shape[0]):
+
+    def plane(c: int) -> None:
         out[c, ys, xs] = cv2.filter2D(x[c, ys, xs], -1, k, borderType=cv2.BORDER_CONSTANT)
+
+    list(plane_pool().map(plane, range(x.shape[0])))
     return out
+
+
+def _persistent(key: tuple) -> bool:
+    """Whether a cup map serves every yaw (circles do not turn): kept for the whole matching."""
+    return key[0] == "circle"
 
 
 def match_footprints(
@@ -50,13 +62,13 @@ def match_footprints(
     arg = np.zeros((h, w), np.int32)
     maps: dict[tuple, np.ndarray] = {}
     t_conv = 0.0
+    deferred: list[Channel] = []  # native: channels of persistent maps only, scored in one call
     # Yaw blocks of _GROUP consecutive yaws: maps of yaw-dependent shapes (rectangles, image
-    # cups) live for one block; each footprint's distinct channels in a block go to one call
-    # (the native kernel takes the whole block at once).
+    # cups) live for one block; each footprint's distinct channels in a block go to one call.
     yaws = sorted({round(c.yaw_deg, 9) for c in channels if c.duplicate_of is None})
     for b in range(0, len(yaws), _GROUP):
         block = set(yaws[b : b + _GROUP])
-        for key in [k for k in maps if k[0] != "circle"]:
+        for key in [k for k in maps if not _persistent(k)]:
             del maps[key]
         groups = [[c for c in channels if c.footprint == fi and c.duplicate_of is None
                    and round(c.yaw_deg, 9) in block] for fi in range(len(footprints))]
@@ -67,10 +79,14 @@ def match_footprints(
                 maps[c.key] = _correlate_planes(x, c.mask, pad, (h, w))
                 t_conv += time.perf_counter() - tc
         if backend == "native":
-            _native_block([ch for chans in groups for ch in chans], maps, pad, params, best, arg)
+            chans = [ch for g in groups for ch in g]
+            deferred += [ch for ch in chans if all(_persistent(c.key) for c in ch.cups)]
+            _native_block([ch for ch in chans if ch not in deferred], maps, pad, params, best,
+                          arg)
             continue
         for chans in groups:
             backend = _torch_group(chans, maps, pad, (h, w), params, best, arg)
+    _native_block(deferred, maps, pad, params, best, arg)  # every yaw at once: maps stay cached
     t_end = time.perf_counter()
     o_q, o_type, o_rot = _decode(best, arg, channels)
     return MatchResult(
@@ -84,6 +100,8 @@ def match_footprints(
 def _native_block(chans: list[Channel], maps: dict[tuple, np.ndarray], pad: int,
                   params: MatchParams, best: np.ndarray, arg: np.ndarray) -> None:
     """Score a block's channels with the C kernel, merging into best/arg in place."""
+    if not chans:
+        return
     cups = [(maps[c.key], pad + c.dy, pad + c.dx) for ch in chans for c in ch.cups]
     starts = np.cumsum([0] + [len(ch.cups) for ch in chans])
     native_update(best, arg, cups, starts, [ch.weight for ch in chans],

@@ -5,8 +5,10 @@ into the kernel cache (``$STUDIO_CACHE_DIR``, else ``$XDG_CACHE_HOME/studio``, e
 ``~/.cache/studio``) and loaded with ctypes in every later process in about a millisecond: no
 torch.compile at start-up. The build takes well under a second, happens on first use and is
 atomic (temp file, rename), so concurrent processes never load a half-written library. Rows of
-the image are split over threads (ctypes releases the GIL). Same maths, same order of float32
-operations and same tie rule as the torch kernels (:mod:`studio.matching.kernels`).
+the image are split over threads (ctypes releases the GIL) and swept in column tiles; each
+vector of 8 (AVX2) or 16 (AVX-512) pixels keeps every channel's sums in registers while all the
+channels of a call are scored against it. Same maths, same order of float32 operations and
+same tie rule as the torch kernels (:mod:`studio.matching.kernels`).
 """
 
 from __future__ import annotations
@@ -26,66 +28,132 @@ from typing import Sequence
 
 import numpy as np
 
-__all__ = ["native_available", "native_update", "kernel_cache_dir"]
+__all__ = ["native_available", "native_update", "kernel_cache_dir", "plane_pool"]
 
 log = logging.getLogger(__name__)
 
 _SOURCE = r"""
-#include <stdlib.h>
+#include <string.h>
 
-/* Score channels c of cups k and merge them into best/arg (H, W) for rows v0..v1-1.
+#ifdef __AVX512F__
+#define L 16
+#else
+#define L 8
+#endif
+typedef float vf __attribute__((vector_size(4 * L)));
+typedef int vi __attribute__((vector_size(4 * L)));
+
+static inline vf ld(const float *p) { vf r; memcpy(&r, p, sizeof r); return r; }
+static inline vi ldi(const int *p) { vi r; memcpy(&r, p, sizeof r); return r; }
+static inline vf sel(vi m, vf a, vf b) { return (vf)(((vi)a & m) | ((vi)b & ~m)); }
+
+/* One pixel, scalar: the same float32 operations in the same order as the vector path. */
+static void one(int n_chan, const int *cup_start, const float *const *cup_ptr,
+                const float *inv_cup, const float *weight, const float *inv_area,
+                const int *chan_id, float inv_s2, int per_cup, long plane_stride, long off,
+                float *best, int *arg)
+{
+    float bb = *best;
+    int ab = *arg;
+    for (int c = 0; c < n_chan; ++c) {
+        int k0 = cup_start[c], k1 = cup_start[c + 1];
+        const float *p = cup_ptr[k0] + off;
+        float s0 = p[0], s1 = p[plane_stride], s2 = p[2 * plane_stride], s3 = p[3 * plane_stride];
+        float a = s0 * inv_cup[k0];
+        for (int k = k0 + 1; k < k1; ++k) {
+            p = cup_ptr[k] + off;
+            s0 = s0 + p[0]; s1 = s1 + p[plane_stride];
+            s2 = s2 + p[2 * plane_stride]; s3 = s3 + p[3 * plane_stride];
+            float q = p[0] * inv_cup[k];
+            a = q < a ? q : a;
+        }
+        float ia = inv_area[c];
+        float av = per_cup ? a : s0 * ia;
+        float mx = s1 * ia, my = s2 * ia, mz = s3 * ia;
+        float var = 1.0f - (mx * mx + my * my + mz * mz);
+        var = var > 0.0f ? var : 0.0f;
+        float sc = weight[c] * av / (1.0f + var * inv_s2);
+        int id = chan_id[c];
+        int take = (sc > bb) | ((sc == bb) & (id < ab));
+        bb = take ? sc : bb;
+        ab = take ? id : ab;
+    }
+    *best = bb;
+    *arg = ab;
+}
+
+/* Score channels c of cups k and merge them into best/arg (H, W, row length w) for rows
+   v0..v1-1 and columns u0..u1-1, L pixels at a time, every channel's sums in registers.
    cup_ptr[k]: plane 0 of cup k's correlation map at the cup's offset for output pixel (0, 0);
    planes (Q, Nx, Ny, Nz) are plane_stride floats apart, rows row_stride floats apart. */
-void studio_match_rows(int n_chan, const int *cup_start, const float *const *cup_ptr,
-                       const float *inv_cup, const float *weight, const float *inv_area,
-                       const int *chan_id, float inv_s2, int per_cup, long plane_stride,
-                       long row_stride, int w, int v0, int v1, float *best, int *arg)
+static inline __attribute__((always_inline)) void
+tile(int n_chan, const int *cup_start, const float *const *cup_ptr, const float *inv_cup,
+     const float *weight, const float *inv_area, const int *chan_id, float inv_s2,
+     const int per_cup, long plane_stride, long row_stride, int w, int u0, int u1, int v0,
+     int v1, float *best, int *arg)
 {
-    float *buf = (float *)malloc(sizeof(float) * 5 * (size_t)w);
-    if (!buf) return;
-    float *s0 = buf, *s1 = buf + w, *s2 = buf + 2 * w, *s3 = buf + 3 * w, *a = buf + 4 * w;
+    const vf zero = {0}, one_v = zero + 1.0f, s2v = zero + inv_s2;
+    const long ps = plane_stride;
     for (int v = v0; v < v1; ++v) {
         float *brow = best + (long)v * w;
         int *arow = arg + (long)v * w;
-        for (int c = 0; c < n_chan; ++c) {
-            int k0 = cup_start[c], k1 = cup_start[c + 1];
-            for (int k = k0; k < k1; ++k) {
-                const float *p0 = cup_ptr[k] + (long)v * row_stride;
-                const float *p1 = p0 + plane_stride, *p2 = p1 + plane_stride;
-                const float *p3 = p2 + plane_stride;
-                float ic = inv_cup[k];
-                if (k == k0) {
-                    for (int u = 0; u < w; ++u) {
-                        s0[u] = p0[u]; s1[u] = p1[u]; s2[u] = p2[u]; s3[u] = p3[u];
-                        a[u] = p0[u] * ic;
-                    }
-                } else {
-                    for (int u = 0; u < w; ++u) {
-                        s0[u] = s0[u] + p0[u]; s1[u] = s1[u] + p1[u];
-                        s2[u] = s2[u] + p2[u]; s3[u] = s3[u] + p3[u];
-                        float q = p0[u] * ic;
-                        a[u] = q < a[u] ? q : a[u];
+        int u = u0;
+        for (; u + L <= u1; u += L) {
+            long off = (long)v * row_stride + u;
+            vf bb = ld(brow + u);
+            vi ab = ldi(arow + u);
+            for (int c = 0; c < n_chan; ++c) {
+                int k0 = cup_start[c], k1 = cup_start[c + 1];
+                const float *p = cup_ptr[k0] + off;
+                vf s0 = ld(p), s1 = ld(p + ps), s2 = ld(p + 2 * ps), s3 = ld(p + 3 * ps);
+                vf a = s0 * inv_cup[k0];
+                for (int k = k0 + 1; k < k1; ++k) {
+                    p = cup_ptr[k] + off;
+                    vf q0 = ld(p);
+                    s0 = s0 + q0; s1 = s1 + ld(p + ps);
+                    s2 = s2 + ld(p + 2 * ps); s3 = s3 + ld(p + 3 * ps);
+                    if (per_cup) {
+                        vf q = q0 * inv_cup[k];
+                        a = sel(q < a, q, a);
                     }
                 }
+                float ia = inv_area[c];
+                vf av = per_cup ? a : s0 * ia;
+                vf mx = s1 * ia, my = s2 * ia, mz = s3 * ia;
+                vf var = one_v - (mx * mx + my * my + mz * mz);
+                var = sel(var > zero, var, zero);
+                vf sc = weight[c] * av / (one_v + var * s2v);
+                vi id = (vi){0} + chan_id[c];
+                vi take = (sc > bb) | ((sc == bb) & (id < ab));
+                bb = sel(take, sc, bb);
+                ab = (id & take) | (ab & ~take);
             }
-            float wt = weight[c], ia = inv_area[c];
-            int id = chan_id[c];
-            for (int u = 0; u < w; ++u) {
-                float av = per_cup ? a[u] : s0[u] * ia;
-                float mx = s1[u] * ia, my = s2[u] * ia, mz = s3[u] * ia;
-                float var = 1.0f - (mx * mx + my * my + mz * mz);
-                var = var > 0.0f ? var : 0.0f;
-                float sc = wt * av / (1.0f + var * inv_s2);
-                int take = (sc > brow[u]) | ((sc == brow[u]) & (id < arow[u]));
-                brow[u] = take ? sc : brow[u];
-                arow[u] = take ? id : arow[u];
-            }
+            memcpy(brow + u, &bb, sizeof bb);
+            memcpy(arow + u, &ab, sizeof ab);
         }
+        for (; u < u1; ++u)
+            one(n_chan, cup_start, cup_ptr, inv_cup, weight, inv_area, chan_id, inv_s2, per_cup,
+                ps, (long)v * row_stride + u, brow + u, arow + u);
     }
-    free(buf);
+}
+
+void studio_match_tile(int n_chan, const int *cup_start, const float *const *cup_ptr,
+                       const float *inv_cup, const float *weight, const float *inv_area,
+                       const int *chan_id, float inv_s2, int per_cup, long plane_stride,
+                       long row_stride, int w, int u0, int u1, int v0, int v1, float *best,
+                       int *arg)
+{
+    if (per_cup)
+        tile(n_chan, cup_start, cup_ptr, inv_cup, weight, inv_area, chan_id, inv_s2, 1,
+             plane_stride, row_stride, w, u0, u1, v0, v1, best, arg);
+    else
+        tile(n_chan, cup_start, cup_ptr, inv_cup, weight, inv_area, chan_id, inv_s2, 0,
+             plane_stride, row_stride, w, u0, u1, v0, v1, best, arg);
 }
 """
 
+#: Output columns per kernel call: the map rows of a tile's cup offsets stay in the L2 cache.
+TILE_COLUMNS = 256
 _lock = threading.Lock()
 _lib: ctypes.CDLL | None = None
 _failed: str | None = None
@@ -114,10 +182,14 @@ def _cpu_flags() -> set[str]:
 
 
 def _compile_flags() -> list[str]:
-    """Optimisation flags: AVX2 + FMA where the CPU has them (x86-64), else the baseline."""
+    """Optimisation flags: AVX2 + FMA, and AVX-512 where the CPU has them (x86-64), else the
+    baseline; no contraction to FMA, so that the float32 rounding is the torch kernels'."""
     flags = ["-O3", "-shared", "-fPIC", "-ffp-contract=off", "-std=c99"]
-    if platform.machine() in ("x86_64", "AMD64") and {"avx2", "fma"} <= _cpu_flags():
+    cpu = _cpu_flags()
+    if platform.machine() in ("x86_64", "AMD64") and {"avx2", "fma"} <= cpu:
         flags += ["-mavx2", "-mfma"]
+        if "avx512f" in cpu:  # 16 pixels per vector (the kernel's lane count follows)
+            flags += ["-mavx512f"]
     return flags
 
 
@@ -146,12 +218,12 @@ def _load() -> ctypes.CDLL:
             raise OSError(f"no C compiler ({cc}) to build the matching kernel")
         _build(cc, target)
     lib = ctypes.CDLL(str(target))
-    fn = lib.studio_match_rows
+    fn = lib.studio_match_tile
     fn.restype = None
     fn.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
                    ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_float,
                    ctypes.c_int, ctypes.c_long, ctypes.c_long, ctypes.c_int, ctypes.c_int,
-                   ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p]
+                   ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p]
     return lib
 
 
@@ -192,6 +264,11 @@ def _executor() -> ThreadPoolExecutor:
         return _pool
 
 
+def plane_pool() -> ThreadPoolExecutor:
+    """The process-wide worker threads (as many as torch's intra-op threads, else the CPUs)."""
+    return _executor()
+
+
 def native_update(best: np.ndarray, arg: np.ndarray, cups: Sequence[tuple[np.ndarray, int, int]],
                   cup_start: Sequence[int], weight: Sequence[float], inv_area: Sequence[float],
                   inv_cup: Sequence[float], chan_id: Sequence[int], inv_s2: float,
@@ -222,12 +299,15 @@ def native_update(best: np.ndarray, arg: np.ndarray, cups: Sequence[tuple[np.nda
               np.asarray(chan_id, np.int32))
     starts, ptrs, ic, wt, ia, ids = arrays
     n_chan = len(wt)
-    fn = _lib.studio_match_rows
+    fn = _lib.studio_match_tile
+
+    tile = max(16, int(TILE_COLUMNS))
 
     def band(v0: int, v1: int) -> None:
-        fn(n_chan, starts.ctypes.data, ptrs.ctypes.data, ic.ctypes.data, wt.ctypes.data,
-           ia.ctypes.data, ids.ctypes.data, float(inv_s2), int(per_cup), plane, row, w, v0, v1,
-           best.ctypes.data, arg.ctypes.data)
+        for u0 in range(0, w, tile):
+            fn(n_chan, starts.ctypes.data, ptrs.ctypes.data, ic.ctypes.data, wt.ctypes.data,
+               ia.ctypes.data, ids.ctypes.data, float(inv_s2), int(per_cup), plane, row, w, u0,
+               min(w, u0 + tile), v0, v1, best.ctypes.data, arg.ctypes.data)
 
     n = min(_threads(), h)
     if n <= 1:

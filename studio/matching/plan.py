@@ -176,11 +176,16 @@ def _check_inputs(quality: np.ndarray, normals: np.ndarray) -> tuple[np.ndarray,
     if n.shape != (*q.shape, 3):
         raise StudioError("normals must be (H, W, 3) like the quality map", field="normals",
                           expected=(*q.shape, 3), actual=n.shape)
-    if not np.isfinite(q).all():
+    if not _all_finite(q):
         raise StudioError("quality map contains NaN or inf", field="quality")
-    if not np.isfinite(n).all():
+    if not _all_finite(n):
         raise StudioError("normals contain NaN or inf", field="normals")
     return np.clip(q, 0.0, 1.0), n
+
+
+def _all_finite(a: np.ndarray) -> bool:
+    """No NaN or inf in ``a``: its min and max are finite (NaN propagates; no temporary)."""
+    return a.size == 0 or bool(np.isfinite(a.min()) and np.isfinite(a.max()))
 
 
 def _decode(best: np.ndarray, arg: np.ndarray, channels: Sequence[Channel]):
