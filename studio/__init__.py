@@ -10,8 +10,15 @@ Public API (imported lazily so that ``import studio`` stays light):
 
 from __future__ import annotations
 
+import os
 from importlib import import_module
 from typing import Any
+
+# OpenMP worker threads that spin while they wait take the CPU their siblings need on a busy or
+# shared machine: there, the network's forward pass took 10x the time (README: Performance).
+# Waiting passively costs microseconds per parallel region. Read when torch loads its OpenMP
+# runtime, so it applies where studio is imported first; a setting of the user's wins.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 __version__ = "0.1.0"
 

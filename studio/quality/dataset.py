@@ -61,19 +61,19 @@ def reference_plane_depth(depth_m: np.ndarray, measured: np.ndarray, tol_m: floa
     With fewer than ``min_fraction`` inliers the median measured depth is returned (flat).
     """
     h, w = depth_m.shape
-    z = depth_m.astype(np.float64)
+    z = np.asarray(depth_m)
     valid = measured & np.isfinite(z) & (z > 0)
     if not valid.any():
-        return np.full((h, w), float(np.median(z)), np.float32)
-    z_med = float(np.median(z[valid]))
+        return np.full((h, w), float(np.median(z.astype(np.float64))), np.float32)
+    z_med = float(np.median(z[valid].astype(np.float64)))
     rng = np.random.default_rng(seed)
     idx = np.flatnonzero(valid)
     pts = idx if idx.size <= n_points else rng.choice(idx, n_points, replace=False)
     v, u = np.divmod(pts, w)
     uu, vv = u / max(w, 1), v / max(h, 1)  # scaled to ~[0, 1]: well-conditioned systems
     A = np.stack([uu, vv, np.ones_like(uu)], 1)
-    inv = 1.0 / z.ravel()[pts]
-    zs = z.ravel()[pts]
+    zs = z.ravel()[pts].astype(np.float64)
+    inv = 1.0 / zs
     if pts.size < 3:
         return np.full((h, w), z_med, np.float32)
     pick = rng.integers(0, pts.size, (iterations, 3))
@@ -91,9 +91,11 @@ def reference_plane_depth(depth_m: np.ndarray, measured: np.ndarray, tol_m: floa
     if best is None or best_count < min_fraction * pts.size:
         return np.full((h, w), z_med, np.float32)
     coef, *_ = np.linalg.lstsq(A[best], inv[best], rcond=None)
-    gu, gv = np.meshgrid(np.arange(w) / max(w, 1), np.arange(h) / max(h, 1))
-    plane_inv = coef[0] * gu + coef[1] * gv + coef[2]
-    return (1.0 / np.clip(plane_inv, 1.0 / (10.0 * z_med), None)).astype(np.float32)
+    gu, gv = np.arange(w) / max(w, 1), np.arange(h) / max(h, 1)
+    plane_inv = (coef[0] * gu)[None, :] + (coef[1] * gv)[:, None]  # as a meshgrid, no grid
+    plane_inv += coef[2]
+    np.clip(plane_inv, 1.0 / (10.0 * z_med), None, out=plane_inv)
+    return np.divide(1.0, plane_inv, out=plane_inv).astype(np.float32)
 
 
 def network_input(gray: np.ndarray | None, depth_m: np.ndarray, measured: np.ndarray,
