@@ -20,6 +20,7 @@ where the depth is an interpolation and not a measurement (as for the analytic Q
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
@@ -29,7 +30,7 @@ import time
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Iterator, Mapping
 
 import cv2
 import numpy as np
@@ -69,10 +70,22 @@ def state_digest(meta: Mapping[str, Any], state: Mapping[str, torch.Tensor]) -> 
     h = hashlib.sha256()
     h.update(json.dumps(meta, sort_keys=True, separators=(",", ":")).encode())
     for name in sorted(state):
-        t = state[name].detach().cpu().contiguous()
+        t = state[name].detach().cpu()
         h.update(f"\0{name}\0{t.dtype}\0{tuple(t.shape)}\0".encode())
-        h.update(t.reshape(-1).view(torch.uint8).numpy().tobytes() if t.numel() else b"")
+        h.update(_row_major_bytes(t) if t.numel() else b"")
     return h.hexdigest()
+
+
+_INT_OF_SIZE = {1: torch.uint8, 2: torch.int16, 4: torch.int32, 8: torch.int64}
+
+
+def _row_major_bytes(t: torch.Tensor) -> np.ndarray:
+    """A tensor's elements in row-major order as bytes: NumPy copies only strided (e.g.
+    channels-last) tensors, and 4x faster than torch's ``contiguous()`` of float16."""
+    as_int = _INT_OF_SIZE.get(t.element_size())
+    if as_int is None:
+        return t.contiguous().reshape(-1).view(torch.uint8).numpy()
+    return np.ascontiguousarray(t.view(as_int).numpy()).reshape(-1).view(np.uint8)
 
 
 def save_checkpoint(path: str | Path, model: QualityUNet, meta: Mapping[str, Any],
@@ -145,6 +158,23 @@ def load_checkpoint(path: str | Path) -> tuple[dict[str, torch.Tensor], dict[str
     return state, meta
 
 
+@contextlib.contextmanager
+def _no_weight_init() -> Iterator[None]:
+    """Within the block, torch.nn.init's fills and layers' reset_parameters do nothing (the
+    random initialisation of a model whose weights are loaded next: a fifth of a cold start)."""
+    names = ("uniform_", "normal_", "kaiming_uniform_", "kaiming_normal_", "ones_", "zeros_",
+             "constant_", "xavier_uniform_", "xavier_normal_", "trunc_normal_")
+    saved = {n: getattr(torch.nn.init, n) for n in names}
+    skip = lambda tensor, *args, **kwargs: tensor  # noqa: E731
+    try:
+        for n in names:
+            setattr(torch.nn.init, n, skip)
+        yield
+    finally:
+        for n, fn in saved.items():
+            setattr(torch.nn.init, n, fn)
+
+
 def model_from_checkpoint(path: str | Path) -> tuple[QualityUNet, dict[str, Any]]:
     """A float32 :class:`QualityUNet` in eval mode and the checkpoint's metadata."""
     p = Path(path)
@@ -157,7 +187,8 @@ def model_from_checkpoint(path: str | Path) -> tuple[QualityUNet, dict[str, Any]
     if version != INPUT_VERSION:
         raise StudioError("checkpoint was trained on another input encoding", file=p,
                           field="meta.input_version", expected=INPUT_VERSION, actual=version)
-    model = QualityUNet(config)
+    with _no_weight_init():  # every weight is overwritten below
+        model = QualityUNet(config)
     own = model.state_dict()
     missing, unexpected = sorted(set(own) - set(state)), sorted(set(state) - set(own))
     if missing or unexpected:
@@ -167,7 +198,7 @@ def model_from_checkpoint(path: str | Path) -> tuple[QualityUNet, dict[str, Any]
         if tuple(v.shape) != tuple(own[k].shape):
             raise StudioError("checkpoint weight has the wrong shape", file=p, field=f"state.{k}",
                               expected=tuple(own[k].shape), actual=tuple(v.shape))
-    model.load_state_dict({k: v.to(own[k].dtype) for k, v in state.items()})
+    model.load_state_dict({k: v.to(own[k].dtype) for k, v in state.items()}, assign=True)
     model.eval()
     return model, meta
 

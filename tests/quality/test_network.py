@@ -59,6 +59,20 @@ class TestRoundTrip:
             torch.testing.assert_close(net.model(x), m2(x))
         assert meta["train_px_per_mm"] == 0.4 and meta["model"]["decoder_channels"] == [32, 16, 16, 8, 8]
 
+    def test_loading_skips_random_init_only_for_itself(self, ckpt):
+        """The load does not initialise weights it overwrites; models built afterwards are
+        initialised as before (the patched torch.nn.init is restored)."""
+        net = NetworkQuality.load(ckpt, device="cpu")
+        state, _ = load_checkpoint(ckpt)
+        own = net.model.state_dict()
+        for k, v in state.items():
+            assert torch.equal(own[k], v.to(own[k].dtype)), k
+        torch.manual_seed(1)
+        a = QualityUNet(TINY).encoder.conv1.weight
+        torch.manual_seed(2)
+        b = QualityUNet(TINY).encoder.conv1.weight
+        assert a.std() > 0.01 and not torch.equal(a, b)
+
     def test_fp16_storage_close_to_fp32_model(self, tmp_path):
         torch.manual_seed(2)
         m = QualityUNet(TINY).eval()
