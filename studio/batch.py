@@ -8,6 +8,7 @@ in one process, so that imports and kernels are paid once. Each scene's grasp li
 
 from __future__ import annotations
 
+import dataclasses
 import glob
 import json
 import os
@@ -125,6 +126,28 @@ class Summary:
     def write(self) -> None:
         """Write ``summary.json`` atomically."""
         atomic_write_text(self.path, json.dumps(self.to_json(), indent=2) + "\n")
+
+    def record(self, outcome: SceneOutcome) -> None:
+        """Add a scene's outcome, replacing an earlier one of the same scene (a retry)."""
+        self.scenes = [s for s in self.scenes if s.scene != outcome.scene] + [outcome]
+
+    @classmethod
+    def resume(cls, path: Path) -> "Summary":
+        """The summary at ``path`` to continue (a restarted watcher), else a new one.
+
+        A file that is not a readable studio summary is replaced (its scenes are not lost:
+        each scene's own JSON stays beside it).
+        """
+        summary = cls(path)
+        try:
+            data = json.loads(path.read_text())
+            if data.get("format") == "studio-detect-summary":
+                names = {f.name for f in dataclasses.fields(SceneOutcome)}
+                summary.scenes = [SceneOutcome(**{k: v for k, v in e.items() if k in names})
+                                  for e in data.get("scenes", [])]
+        except (OSError, ValueError, TypeError, AttributeError):
+            summary.scenes = []
+        return summary
 
 
 def run_scenes(scenes: list[Path], out_dir: Path, detect_one: Callable[[Path, Path], Any],

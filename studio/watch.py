@@ -10,7 +10,8 @@ The rule for "complete" (a cell without ROS writes folders into IN while this ru
 Folders whose names start with ``.`` or ``_`` are skipped (writers' temp folders), so a
 writer can also build ``IN/.tmp-x`` and rename it to ``IN/x`` when done. Each folder is
 detected once; a folder whose ``OUT/<name>.json`` exists at start is taken as done (restarts
-resume). A folder that fails is reported in ``OUT/summary.json`` and tried again only if its
+resume, and continue ``OUT/summary.json``; a scene that failed before is tried again and its
+entry replaced). A folder that fails is reported in ``OUT/summary.json`` and tried again only if its
 files change. Results are written atomically. SIGINT / SIGTERM stop the loop after the scene
 in progress (a second Ctrl-C interrupts at once).
 """
@@ -79,7 +80,7 @@ class Watcher:
             raise StudioError("out of range", field="--settle-s", expected="0..3600 s",
                               actual=self.settle_s)
         self.out_dir.mkdir(parents=True, exist_ok=True)
-        self.summary = Summary(self.out_dir / SUMMARY_NAME)
+        self.summary = Summary.resume(self.out_dir / SUMMARY_NAME)
 
     def ready(self, folder: Path, now: float) -> tuple | None:
         """The folder's signature if it is complete and still to be detected, else None."""
@@ -118,7 +119,7 @@ class Watcher:
                                    self.detect_one, self.say)
             s = self.seen[folder.name]
             s.handled, s.failed = sig, not outcome.ok
-            self.summary.scenes.append(outcome)
+            self.summary.record(outcome)
             self.summary.write()
             if outcome.ok:
                 self.say(f"{folder.name}: {outcome.grasps} grasps in "

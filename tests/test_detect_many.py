@@ -194,3 +194,77 @@ def test_building_the_cli_imports_no_heavy_module():
                        env=dict(os.environ, PYTHONPATH=str(REPO)), timeout=120)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "[]"
+
+
+def _start_watcher(inn: Path, out: Path) -> tuple[subprocess.Popen, list[str]]:
+    """A ``studio detect --watch`` process and the lines of its stderr (read in a thread)."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "studio", "detect", "--watch", str(inn), "--out", str(out),
+         "--settle-s", "0.5", *FAST], cwd=REPO, env=dict(os.environ, PYTHONPATH=str(REPO)),
+        stderr=subprocess.PIPE, text=True)
+    lines: list[str] = []
+    threading.Thread(target=lambda: lines.extend(proc.stderr), daemon=True).start()
+    return proc, lines
+
+
+def _stop(proc: subprocess.Popen) -> int:
+    """SIGTERM, then the exit status (killed if it does not stop in 30 s)."""
+    proc.send_signal(signal.SIGTERM)
+    try:
+        return proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def test_watch_restart_does_not_redo_finished_scenes_and_continues_the_summary(scenes, tmp_path):
+    """A second watcher on the same folders skips what the first finished, retries the scene
+    that failed (one summary entry each), keeps running after it and takes new scenes."""
+    inn, out = tmp_path / "in", tmp_path / "out"
+    inn.mkdir()
+    shutil.copytree(scenes / "a", inn / "a")
+    shutil.copytree(scenes / "bad", inn / "bad")
+    first, lines1 = _start_watcher(inn, out)
+    try:
+        assert _wait(lambda: (out / "summary.json").exists()
+                     and len(_summary(out)["scenes"]) == 2, 180), lines1
+        assert first.poll() is None  # the corrupt scene did not stop the watcher
+    finally:
+        assert _stop(first) == 0
+    done = (out / "a.json").stat()
+    assert [Path(e["scene"]).name for e in _summary(out)["scenes"] if not e["ok"]] == ["bad"]
+
+    second, lines2 = _start_watcher(inn, out)
+    try:
+        assert _wait(lambda: any("watching" in ln for ln in lines2), 180), lines2
+        shutil.copytree(scenes / "c", inn / "c")
+        assert _wait(lambda: (out / "c.json").exists(), 120), lines2
+        assert _wait(lambda: any("bad" in ln and "error" in ln for ln in lines2), 30), lines2
+        time.sleep(1.5)  # more polls: still nothing detected twice
+        assert second.poll() is None
+    finally:
+        assert _stop(second) == 0
+    after = (out / "a.json").stat()
+    assert (after.st_mtime_ns, after.st_ino) == (done.st_mtime_ns, done.st_ino)  # not rewritten
+    assert not any(ln.startswith("a:") for ln in lines2), lines2
+    s = _summary(out)
+    assert sorted(Path(e["scene"]).name for e in s["scenes"]) == ["a", "bad", "c"]
+    assert [Path(e["scene"]).name for e in s["scenes"] if not e["ok"]] == ["bad"]
+    assert s["count"] == 3 and s["failed"] == 1
+
+
+def test_summary_resume_ignores_a_file_that_is_not_a_summary(tmp_path):
+    from studio.batch import SceneOutcome, Summary
+
+    path = tmp_path / "summary.json"
+    path.write_text("{not json")
+    assert Summary.resume(path).scenes == []
+    s = Summary(path)
+    s.record(SceneOutcome("x", None, error="bad depth"))
+    s.record(SceneOutcome("y", "y.json", 3, {"total": 5.0}, "native"))
+    s.record(SceneOutcome("x", "x.json", 2, {"total": 4.0}, "native"))  # the retry replaces it
+    s.write()
+    back = Summary.resume(path)
+    assert [(o.scene, o.ok, o.grasps) for o in back.scenes] == [("y", True, 3), ("x", True, 2)]
+    assert back.failed == 0
