@@ -83,15 +83,16 @@ def _fast_child(conn, width: int, height: int, px_per_mm: float, step: float, re
     t0 = time.perf_counter()
     res = match_footprints(q, n, fps, p)  # warm-up: compiles the fused kernels
     warm = (time.perf_counter() - t0) * 1e3
-    times, parts = [], []
+    times, cpu, parts = [], [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = match_footprints(q, n, fps, p)
         times.append((time.perf_counter() - t0) * 1e3)
+        cpu.append((time.process_time() - c0) * 1e3)
         parts.append(res.timings_ms)
     np.savez(out_path, o_q=res.o_q, o_type=res.o_type, o_rot=res.o_rot)
     conn.send({
-        "times_ms": times, "warmup_ms": warm, "backend": res.backend,
+        "times_ms": times, "cpu_ms": cpu, "warmup_ms": warm, "backend": res.backend,
         "channels": len(res.channels),
         "distinct_channels": sum(c.duplicate_of is None for c in res.channels),
         "parts_ms": {k: statistics.median(p_[k] for p_ in parts) for k in parts[0]},
@@ -148,11 +149,13 @@ def bench_matching(
         "channels": fast["channels"], "distinct_channels": fast["distinct_channels"],
         "backend": fast["backend"],
         "fast_ms": statistics.median(fast["times_ms"]), "fast_min_ms": min(fast["times_ms"]),
+        "fast_cpu_ms": statistics.median(fast["cpu_ms"]),
         "fast_parts_ms": fast["parts_ms"], "warmup_ms": fast["warmup_ms"],
         "peak_rss_mb": fast["peak_rss_mb"], "baseline_rss_mb": fast["baseline_rss_mb"],
         "paper_gpu_ms": 372.0,
     }
-    log(f"fast path: median {result['fast_ms']:.0f} ms (min {result['fast_min_ms']:.0f}), "
+    log(f"fast path: median {result['fast_ms']:.0f} ms (min {result['fast_min_ms']:.0f}; CPU "
+        f"time {result['fast_cpu_ms']:.0f} ms, all threads), "
         f"warm-up {fast['warmup_ms']:.0f} ms, peak RSS {fast['peak_rss_mb']:.0f} MB")
     if reference:
         from .matching import MatchParams, match_reference
@@ -257,8 +260,9 @@ def _bench_scene(scene: str | None) -> Path:
     return repo / "sample_scenes" / "typical_0000"
 
 
-def _cold_run(scene: Path, out: Path, backend: str | None) -> float:
-    """Wall time (s) of one fresh ``studio detect`` process on ``scene``, imports included."""
+def _cold_run(scene: Path, out: Path, backend: str | None) -> tuple[float, float]:
+    """Wall and CPU time (s) of one fresh ``studio detect`` process on ``scene``, imports
+    included (CPU: user + system of the child, every thread)."""
     import subprocess
     import sys
 
@@ -267,14 +271,17 @@ def _cold_run(scene: Path, out: Path, backend: str | None) -> float:
                                                                    os.environ.get("PYTHONPATH")])))
     if backend:
         env["STUDIO_MATCH_BACKEND"] = backend
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     r = subprocess.run([sys.executable, "-m", "studio", "detect", str(scene), "--out", str(out),
                         "--quiet"], env=env, capture_output=True, text=True, timeout=900)
     wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     if r.returncode != 0:
         raise StudioError(f"the cold-start run failed: {r.stderr.strip()[-300:]}",
                           field="exit code", actual=r.returncode)
-    return wall
+    return wall, cpu
 
 
 def _warm(scene, grippers, repeats: int, backend: str | None) -> dict[str, Any]:
@@ -289,11 +296,13 @@ def _warm(scene, grippers, repeats: int, backend: str | None) -> dict[str, Any]:
         det = detect(scene, grippers)  # warm-up: network loaded, kernels built or compiled
         runs = []
         for _ in range(repeats):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             d = detect(scene, grippers)
-            runs.append(dict(d.timings_ms, wall=(time.perf_counter() - t0) * 1e3))
+            runs.append(dict(d.timings_ms, wall=(time.perf_counter() - t0) * 1e3,
+                             cpu=(time.process_time() - c0) * 1e3))
     med = {k: statistics.median(r[k] for r in runs) for k in runs[0]}
-    return {"warm_ms": med["wall"], "stages_ms": {k: med.get(k, 0.0) for k in STAGES},
+    return {"warm_ms": med["wall"], "cpu_ms": med["cpu"],
+            "stages_ms": {k: med.get(k, 0.0) for k in STAGES},
             "backend": det.match.backend, "grasps": len(det.grasps)}
 
 
@@ -319,14 +328,21 @@ def bench_detect(scene: str | None = None, repeats: int = 5, cold_runs: int = 3,
         cold_scene = path if sc.shape == (480, 640) else save_scene(sizes["640x480"],
                                                                     Path(tmp) / "scene")
         cold: dict[Any, list[float]] = {b: [] for b in names}
+        cold_cpu: list[float] = []
         for i in range(cold_runs):  # alternate the backends, so that load changes hit all
             for b in names:
-                cold[b].append(_cold_run(cold_scene, Path(tmp) / "out.json", b))
-                log(f"cold start {i + 1}/{cold_runs} ({b or 'auto'}): {cold[b][-1]:.2f} s")
+                wall, cpu = _cold_run(cold_scene, Path(tmp) / "out.json", b)
+                cold[b].append(wall)
+                if b is None:
+                    cold_cpu.append(cpu)
+                log(f"cold start {i + 1}/{cold_runs} ({b or 'auto'}): {wall:.2f} s "
+                    f"(CPU {cpu:.2f} s)")
     result["cold_s"] = statistics.median(cold[None])
     result["cold_runs_s"] = cold[None]
+    result["cold_cpu_s"] = statistics.median(cold_cpu)
     warm = {size: _warm(s, grippers, repeats, None) for size, s in sizes.items()}
     result["warm_ms"] = {size: w["warm_ms"] for size, w in warm.items()}
+    result["warm_cpu_ms"] = {size: w["cpu_ms"] for size, w in warm.items()}
     result["stages_ms"] = {size: w["stages_ms"] for size, w in warm.items()}
     result["backend"] = warm["640x480"]["backend"]
     result["grasps"] = {size: w["grasps"] for size, w in warm.items()}

@@ -32,6 +32,7 @@ def test_bench_matching_json_last_line():
     assert res["max_abs_diff"] <= 1e-4 and res["argmax_agreement"] > 0.99
     assert res["channels"] == 4 * 36 and res["footprints"] == 4
     assert res["fast_ms"] > 0 and res["peak_rss_mb"] > res["baseline_rss_mb"] > 0
+    assert res["fast_cpu_ms"] > 0
 
 
 def test_bench_collision_json_last_line():
@@ -62,6 +63,8 @@ def test_bench_detect_json_last_line(tmp_path):
                                                "matching", "poses"}
         assert res["ratio_to_paper"][size] == res["warm_ms"][size] / 628.0
     assert res["paper_ms"] == 628.0 and isinstance(res["amx_bf16"], bool)
+    assert res["cold_cpu_s"] > 0 and set(res["warm_cpu_ms"]) == {"640x480", "1280x800"}
+    assert all(v > 0 for v in res["warm_cpu_ms"].values())
     assert res["by_backend"]["eager"]["cold_s"] > 0 and "cpu" in res["machine"]
     bad = subprocess.run([sys.executable, "-m", "studio", "bench", "detect", "--backends", "gpu"],
                          capture_output=True, text=True, cwd=REPO, timeout=300)

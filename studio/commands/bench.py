@@ -22,7 +22,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "fresh process, after a warm-up that compiles its kernels) and the "
                         "float64 FFT reference on the same synthetic Q and normals: the linear "
                         "3-cup gripper's 4 activation groups x (180 / step) yaws. Reports "
-                        "fast_ms, reference_ms, max_abs_diff (of O_Q) and peak_rss_mb (fast path).")
+                        "fast_ms (and fast_cpu_ms, its CPU time), reference_ms, max_abs_diff (of O_Q) and "
+                        "peak_rss_mb (fast path).")
     m.add_argument("--width", type=int, default=1280, help="image width in pixels (default 1280)")
     m.add_argument("--height", type=int, default=800, help="image height in pixels (default 800)")
     m.add_argument("--px-per-mm", type=float, default=2.0,
@@ -73,8 +74,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "time of a fresh `studio detect` process, imports included (median of "
                         "--cold-runs); warm_ms = median time per frame in a running process at "
                         "640x480 and 1280x800 (the scene resampled), with each stage's time; "
-                        "beside the paper's 628 ms per frame. Also the machine, the load average "
-                        "and whether the CPU has AMX / AVX512-BF16.")
+                        "beside the paper's 628 ms per frame; cold_cpu_s and warm_cpu_ms are the "
+                        "same runs' CPU time (every thread), which a busy machine inflates far "
+                        "less than wall time. Also the machine, the load average and whether the "
+                        "CPU has AMX / AVX512-BF16.")
     t.add_argument("scene", nargs="?", default=None, help="scene folder (default: arc_test-image)")
     t.add_argument("--repeats", type=int, default=5, help="timed warm runs per size (default 5)")
     t.add_argument("--cold-runs", type=int, default=3, help="fresh processes timed (default 3)")
