@@ -106,6 +106,10 @@ def _cross(a: tuple[np.ndarray, ...], b: tuple[np.ndarray, ...]) -> tuple[np.nda
     return x, y, z
 
 
+#: Rows per band of the normal computation: a band's dozen temporaries stay in the L2 cache.
+BAND_ROWS = 32
+
+
 def normal_planes(
     depth_m: np.ndarray, intrinsics: Intrinsics, *, smooth_px: float, step_px: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -116,8 +120,23 @@ def normal_planes(
     u, v = _planes(d, intrinsics)
     p = (d * u, d * v, d)
     step = max(1, int(step_px))
-    n = _cross(tuple(_central_diff(c, step, 1) for c in p),
-               tuple(_central_diff(c, step, 0) for c in p))
+    h = d.shape[0]
+    out = (np.empty_like(d), np.empty_like(d), np.empty_like(d))
+    rows = np.arange(h)
+    for r0 in range(0, h, BAND_ROWS):
+        band = slice(r0, min(h, r0 + BAND_ROWS))
+        below = np.minimum(rows[band] + step, h - 1)  # rows i + step and i - step, edges
+        above = np.maximum(rows[band] - step, 0)      # replicated
+        n = _cross(tuple(_central_diff(c[band], step, 1) for c in p),
+                   tuple(c[below] - c[above] for c in p))
+        _unit_towards_camera(n, tuple(c[band] for c in p), tuple(o[band] for o in out))
+    return out
+
+
+def _unit_towards_camera(n: tuple[np.ndarray, ...], p: tuple[np.ndarray, ...],
+                         out: tuple[np.ndarray, ...]) -> None:
+    """Normalise the vectors n (planes, in place) and orient them against the points p (n . p
+    < 0) into ``out``; a zero vector (no tangent plane) becomes (0, 0, -1), facing the camera."""
     norm = n[0] * n[0]
     norm += n[1] * n[1]
     norm += n[2] * n[2]
@@ -130,10 +149,10 @@ def normal_planes(
     dot += n[1] * p[1]
     dot += n[2] * p[2]
     away = dot > 0
-    for c, fallback in zip(n, (0.0, 0.0, -1.0)):
+    for c, o, fallback in zip(n, out, (0.0, 0.0, -1.0)):
         np.negative(c, out=c, where=away)
-        c[degenerate] = fallback  # no tangent plane: face the camera
-    return n
+        c[degenerate] = fallback
+        o[...] = c
 
 
 def estimate_normals(
