@@ -128,8 +128,8 @@ def test_vectorised_geometry_equals_reference_on_real_scenes():
             np.testing.assert_allclose(new, old, rtol=0, atol=REFERENCE_ATOL, err_msg=f"{name} {field}")
 
 
-@pytest.mark.parametrize("shape", [(1, 1), (1, 7), (7, 1), (3, 4), (17, 23), (60, 80)])
-@pytest.mark.parametrize("step", [1, 3, 9])
+@pytest.mark.parametrize("shape", [(1, 1), (1, 7), (7, 1), (3, 4), (17, 23), (60, 80), (101, 41)])
+@pytest.mark.parametrize("step", [1, 3, 9, 40])  # 40: beyond a band of rows
 def test_vectorised_normals_equal_reference_on_rough_small_images(shape, step):
     from tests import reference_geometry as ref
 
