@@ -41,6 +41,11 @@ def _persistent(key: tuple) -> bool:
     return key[0] == "circle"
 
 
+def _yaw_free(ch: Channel) -> bool:
+    """Whether every cup map of a channel is persistent (it can be scored after all blocks)."""
+    return all(_persistent(c.key) for c in ch.cups)
+
+
 def match_footprints(
     quality: np.ndarray,
     normals: np.ndarray,
@@ -80,8 +85,8 @@ def match_footprints(
                 t_conv += time.perf_counter() - tc
         if backend == "native":
             chans = [ch for g in groups for ch in g]
-            deferred += [ch for ch in chans if all(_persistent(c.key) for c in ch.cups)]
-            _native_block([ch for ch in chans if ch not in deferred], maps, pad, params, best,
+            deferred += [ch for ch in chans if _yaw_free(ch)]
+            _native_block([ch for ch in chans if not _yaw_free(ch)], maps, pad, params, best,
                           arg)
             continue
         for chans in groups:

@@ -264,3 +264,24 @@ def test_precision_auto_follows_the_cpu_flags():
     assert resolve_precision("fp32", cpu) == "fp32"
     with pytest.raises(StudioError, match="precision"):
         resolve_precision("fp8", cpu)
+
+
+@pytest.mark.parametrize("given, expected", [(None, "PASSIVE"), ("ACTIVE", "ACTIVE")])
+def test_import_studio_makes_openmp_wait_passively_unless_told(given, expected):
+    """Spinning OpenMP threads cost the network 10x on a busy machine: studio asks for passive
+    waiting before torch loads its OpenMP runtime, unless the user set the variable."""
+    import os
+    import subprocess
+    import sys
+
+    from tests.conftest import REPO
+
+    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+    env["PYTHONPATH"] = str(REPO)
+    if given:
+        env["OMP_WAIT_POLICY"] = given
+    code = "import os, studio; print(os.environ['OMP_WAIT_POLICY'])"
+    r = subprocess.run([sys.executable, "-c", code],
+                       capture_output=True, text=True, env=env, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == expected
