@@ -127,8 +127,11 @@ def test_edge_wrapping_penalty_on_a_crease():
     assert at.score_no_penalty == pytest.approx(1.0)
     res = match_footprints(q, n, [fp], p)
     # at the crease the footprint turns to 90 deg (both cups on the crease line: F_Std 0.707 too
-    # for the discs' halves) or stays; away from it, yaw 0 on one face scores 1
-    assert res.o_q[30, 20] == pytest.approx(1.0, abs=1e-6)
+    # for the discs' halves) or stays; away from it, yaw 0 on one face scores 1 (to 1e-5: the
+    # float32 normals have |n|^2 = 1 - 6e-8, which the penalty multiplies by 1 / sigma^2 = 44)
+    assert res.o_q[30, 20] == pytest.approx(1.0, abs=1e-5)
+    ref = match_reference(q, n, [fp], p)
+    assert abs(float(res.o_q[30, 20]) - float(ref.o_q[30, 20])) <= 1e-5  # as assert_equal
     assert res.o_q[30, 50] < 0.1
     off = match_footprints(q, n, [fp], MatchParams(px_per_mm=0.5, rotation_step_deg=90,
                                                    edge_sigma=0.0, footprint_preference=0))
@@ -359,3 +362,34 @@ def test_native_kernel_over_several_column_tiles_is_the_eager_maths_bit_for_bit(
         assert nat.backend == "native"
         assert np.array_equal(nat.o_q, eag.o_q)
         assert np.array_equal(nat.o_type, eag.o_type) and np.array_equal(nat.o_rot, eag.o_rot)
+
+
+@pytest.mark.parametrize("shape, mask_shape, pad", [((30, 41), (7, 9), 6), ((12, 13), (11, 5), 8),
+                                                     ((1, 1), (3, 3), 1), ((40, 7), (9, 9), 4)])
+def test_native_correlation_equals_a_float64_sum_of_shifted_images(shape, mask_shape, pad):
+    """The C correlation (runs of mask pixels over float64 prefix sums) is the float64 sum of
+    the image shifted by every mask pixel, up to one float32 rounding; zero beyond its reach."""
+    from studio.matching import native
+
+    if not native.native_available():
+        pytest.skip("no C compiler for the native kernel")
+    rng = np.random.default_rng(sum(shape) + sum(mask_shape))
+    h, w = shape
+    mask = rng.random(mask_shape) > 0.4
+    mask[mask_shape[0] // 2, mask_shape[1] // 2] = True
+    x = np.zeros((4, h + 2 * pad, w + 2 * pad), np.float32)
+    x[:, pad:pad + h, pad:pad + w] = rng.random((4, h, w))
+    got = native.native_correlate(x, mask, pad, (h, w))
+    hy, hx = mask_shape[0] // 2, mask_shape[1] // 2
+    big = np.zeros((4, h + 4 * pad, w + 4 * pad))  # room for every shift
+    big[:, 2 * pad:2 * pad + h, 2 * pad:2 * pad + w] = x[:, pad:pad + h, pad:pad + w]
+    want = np.zeros(x.shape)
+    for y, c in zip(*np.nonzero(mask)):
+        dy, dx = y - hy, c - hx
+        want += big[:, pad + dy:pad + dy + x.shape[1], pad + dx:pad + dx + x.shape[2]]
+    reach = np.zeros(x.shape[1:], bool)
+    reach[pad - hy:pad + h + hy, pad - hx:pad + w + hx] = True
+    want[:, ~reach] = 0.0
+    np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-9)  # one float32 rounding
+    dy, a, b = native.mask_runs(mask)
+    assert int((b - a + 1).sum()) == int(mask.sum()) and (a <= b).all()

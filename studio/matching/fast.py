@@ -11,7 +11,7 @@ import torch
 
 from ..footprints import Footprint
 from .kernels import _GROUP, _run_update, match_backend
-from .native import native_update, plane_pool
+from .native import native_available, native_correlate, native_update, plane_pool
 from .plan import Channel, MatchParams, MatchResult, _decode, _plan
 
 __all__ = ["match_footprints"]
@@ -20,9 +20,11 @@ __all__ = ["match_footprints"]
 def _correlate_planes(x: np.ndarray, mask: np.ndarray, pad: int, hw: tuple[int, int]) -> np.ndarray:
     """Correlate each plane of padded x (4, Hp, Wp) with a centred mask; zero outside support.
 
-    The planes run in parallel threads (OpenCV releases the GIL; its DFT-based filter2D is
-    single-threaded at these kernel sizes).
+    With the native kernel: sums of mask runs over float64 prefix sums (exact to float32
+    rounding, rows in parallel threads); else ``cv2.filter2D`` (its DFT), a thread per plane.
     """
+    if native_available():
+        return native_correlate(x, mask, pad, hw)
     h, w = hw
     hy, hx = mask.shape[0] // 2, mask.shape[1] // 2
     k = mask.astype(np.float32)

@@ -8,7 +8,9 @@ atomic (temp file, rename), so concurrent processes never load a half-written li
 the image are split over threads (ctypes releases the GIL) and swept in column tiles; each
 vector of 8 (AVX2) or 16 (AVX-512) pixels keeps every channel's sums in registers while all the
 channels of a call are scored against it. Same maths, same order of float32 operations and
-same tie rule as the torch kernels (:mod:`studio.matching.kernels`).
+same tie rule as the torch kernels (:mod:`studio.matching.kernels`). The same library computes
+the cup correlations (:func:`native_correlate`): runs of mask pixels summed over float64
+prefix sums of the image rows.
 """
 
 from __future__ import annotations
@@ -28,11 +30,13 @@ from typing import Sequence
 
 import numpy as np
 
-__all__ = ["native_available", "native_update", "kernel_cache_dir", "plane_pool"]
+__all__ = ["native_available", "native_update", "native_correlate", "mask_runs",
+           "kernel_cache_dir", "plane_pool"]
 
 log = logging.getLogger(__name__)
 
 _SOURCE = r"""
+#include <stdlib.h>
 #include <string.h>
 
 #ifdef __AVX512F__
@@ -150,6 +154,54 @@ void studio_match_tile(int n_chan, const int *cup_start, const float *const *cup
         tile(n_chan, cup_start, cup_ptr, inv_cup, weight, inv_area, chan_id, inv_s2, 0,
              plane_stride, row_stride, w, u0, u1, v0, v1, best, arg);
 }
+/* Correlation of one image plane with a binary mask given as runs of pixels: for run k, mask
+   row offset dy[k] and columns a[k]..b[k] (inclusive) from the mask centre. x: the plane's
+   pixel (0, 0), h x w pixels, rows sx floats apart, zero outside. out: the output element of
+   image pixel (-oy, -ox), rows so floats apart, w + 2 ox wide; rows t0..t1-1 of it. Sums run
+   over float64 prefix sums of the rows, extended by `left` zeros and `right` copies of the
+   row total, so that runs clipped by the image border need no test. */
+void studio_correlate_runs(const float *x, int h, int w, long sx, int n_runs, const int *dy,
+                           const int *a, const int *b, int left, int right, float *out,
+                           long so, int oy, int ox, int t0, int t1)
+{
+    long pw = (long)left + w + 1 + right;
+    int ow = w + 2 * ox, dmin = 0, dmax = 0;
+    for (int k = 0; k < n_runs; ++k) {
+        dmin = dy[k] < dmin ? dy[k] : dmin;
+        dmax = dy[k] > dmax ? dy[k] : dmax;
+    }
+    int r_lo = t0 - oy + dmin, r_hi = t1 - oy + dmax;  /* image rows these output rows reach */
+    r_lo = r_lo < 0 ? 0 : r_lo;
+    r_hi = r_hi > h ? h : r_hi;
+    if (r_hi < r_lo) r_hi = r_lo;
+    double *p = (double *)malloc(sizeof(double) * (size_t)(pw * (r_hi - r_lo + 1)));
+    double *acc = (double *)malloc(sizeof(double) * (size_t)(ow > 0 ? ow : 1));
+    if (!p || !acc) { free(p); free(acc); return; }
+    for (int r = r_lo; r < r_hi; ++r) {
+        double *q = p + (long)(r - r_lo) * pw;
+        const float *xr = x + (long)r * sx;
+        double s = 0.0;
+        for (int k = 0; k <= left; ++k) q[k] = 0.0;
+        for (int k = 0; k < w; ++k) { s += xr[k]; q[left + 1 + k] = s; }
+        for (int k = 0; k < right; ++k) q[left + w + 1 + k] = s;
+    }
+    for (int t = t0; t < t1; ++t) {
+        int i = t - oy;
+        for (int u = 0; u < ow; ++u) acc[u] = 0.0;
+        for (int k = 0; k < n_runs; ++k) {
+            int r = i + dy[k];
+            if (r < r_lo || r >= r_hi) continue;
+            const double *q = p + (long)(r - r_lo) * pw + left;  /* q[m]: sum of m pixels */
+            const double *hi = q + b[k] + 1 - ox, *lo = q + a[k] - ox;
+            for (int u = 0; u < ow; ++u) acc[u] += hi[u] - lo[u];
+        }
+        float *o = out + (long)t * so;
+        for (int u = 0; u < ow; ++u) o[u] = (float)acc[u];
+    }
+    free(p);
+    free(acc);
+}
+
 """
 
 #: Output columns per kernel call: the map rows of a tile's cup offsets stay in the L2 cache.
@@ -224,6 +276,12 @@ def _load() -> ctypes.CDLL:
                    ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_float,
                    ctypes.c_int, ctypes.c_long, ctypes.c_long, ctypes.c_int, ctypes.c_int,
                    ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p]
+    cr = lib.studio_correlate_runs
+    cr.restype = None
+    cr.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_int, ctypes.c_long, ctypes.c_int,
+                   ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_int,
+                   ctypes.c_void_p, ctypes.c_long, ctypes.c_int, ctypes.c_int, ctypes.c_int,
+                   ctypes.c_int]
     return lib
 
 
@@ -317,3 +375,48 @@ def native_update(best: np.ndarray, arg: np.ndarray, cups: Sequence[tuple[np.nda
     futures = [_executor().submit(band, a, b) for a, b in zip(edges[:-1], edges[1:])]
     for f in futures:
         f.result()
+
+
+def mask_runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The True pixels of a centred mask as runs: (row offset, first, last column) from the
+    centre, int32 arrays."""
+    m = np.asarray(mask, bool)
+    hy, hx = m.shape[0] // 2, m.shape[1] // 2
+    edges = np.diff(np.pad(m, ((0, 0), (1, 1))).astype(np.int8), axis=1)
+    rows, starts = np.nonzero(edges == 1)
+    _, ends = np.nonzero(edges == -1)  # row-major order: the same runs, in the same order
+    return ((rows - hy).astype(np.int32), (starts - hx).astype(np.int32),
+            (ends - 1 - hx).astype(np.int32))
+
+
+def native_correlate(x: np.ndarray, mask: np.ndarray, pad: int, hw: tuple[int, int]) -> np.ndarray:
+    """Each plane of padded x (planes, Hp, Wp; the h x w image at (pad, pad)) correlated with a
+    centred mask by the C kernel, in float64 prefix sums: maps like x, float32, zero beyond
+    the mask's reach (as ``cv2.filter2D`` with a zero border, rounded once to float32)."""
+    if not native_available():
+        raise RuntimeError("native matching kernel unavailable")
+    h, w = hw
+    hy, hx = mask.shape[0] // 2, mask.shape[1] // 2
+    if not (x.dtype == np.float32 and x.flags.c_contiguous and x.ndim == 3
+            and pad >= max(hy, hx) and x.shape[1] >= h + 2 * pad and x.shape[2] >= w + 2 * pad):
+        raise ValueError("x must be C-contiguous float32 (planes, Hp, Wp) padded planes that "
+                         "hold the image and the mask's reach")
+    dy, a, b = mask_runs(mask)
+    left, right = hx - int(a.min(initial=0)), hx + int(b.max(initial=0)) + 1
+    out = np.zeros_like(x)
+    wp = x.shape[2]
+    fn = _lib.studio_correlate_runs
+    rows_out = h + 2 * hy
+
+    def part(c: int, t0: int, t1: int) -> None:
+        fn(x[c].ctypes.data + 4 * (pad * wp + pad), h, w, wp, len(dy), dy.ctypes.data,
+           a.ctypes.data, b.ctypes.data, left, right,
+           out[c].ctypes.data + 4 * ((pad - hy) * wp + pad - hx), wp, hy, hx, t0, t1)
+
+    n = max(1, _threads())
+    cuts = [rows_out * i // n for i in range(n + 1)]
+    jobs = [(c, t0, t1) for c in range(x.shape[0]) for t0, t1 in zip(cuts[:-1], cuts[1:])
+            if t1 > t0]
+    for f in [_executor().submit(part, *j) for j in jobs]:
+        f.result()
+    return out
