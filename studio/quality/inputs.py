@@ -78,9 +78,11 @@ def reference_plane_depth(depth_m: np.ndarray, measured: np.ndarray, tol_m: floa
     if best is None or best_count < min_fraction * pts.size:
         return np.full((h, w), z_med, np.float32)
     coef, *_ = np.linalg.lstsq(A[best], inv[best], rcond=None)
-    gu, gv = np.meshgrid(np.arange(w) / max(w, 1), np.arange(h) / max(h, 1))
-    plane_inv = coef[0] * gu + coef[1] * gv + coef[2]
-    return (1.0 / np.clip(plane_inv, 1.0 / (10.0 * z_med), None)).astype(np.float32)
+    gu, gv = np.arange(w) / max(w, 1), np.arange(h) / max(h, 1)
+    plane_inv = (coef[0] * gu)[None, :] + (coef[1] * gv)[:, None]  # as a meshgrid, no grid
+    plane_inv += coef[2]
+    np.clip(plane_inv, 1.0 / (10.0 * z_med), None, out=plane_inv)
+    return np.divide(1.0, plane_inv, out=plane_inv).astype(np.float32)
 
 
 def network_input(gray: np.ndarray | None, depth_m: np.ndarray, measured: np.ndarray,

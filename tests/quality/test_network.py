@@ -60,6 +60,20 @@ class TestRoundTrip:
             torch.testing.assert_close(net.model(x), m2(x))
         assert meta["train_px_per_mm"] == 0.4 and meta["model"]["decoder_channels"] == [32, 16, 16, 8, 8]
 
+    def test_loading_skips_random_init_only_for_itself(self, ckpt):
+        """The load does not initialise weights it overwrites; models built afterwards are
+        initialised as before (the patched torch.nn.init is restored)."""
+        net = NetworkQuality.load(ckpt, device="cpu")
+        state, _ = load_checkpoint(ckpt)
+        own = net.model.state_dict()
+        for k, v in state.items():
+            assert torch.equal(own[k], v.to(own[k].dtype)), k
+        torch.manual_seed(1)
+        a = QualityUNet(TINY).encoder.conv1.weight
+        torch.manual_seed(2)
+        b = QualityUNet(TINY).encoder.conv1.weight
+        assert a.std() > 0.01 and not torch.equal(a, b)
+
     @pytest.mark.slow
     def test_fp16_storage_close_to_fp32_model(self, tmp_path):
         torch.manual_seed(2)
@@ -274,3 +288,24 @@ def test_inference_imports_no_training_code():
                        timeout=120)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "[]"
+
+
+@pytest.mark.parametrize("given, expected", [(None, "PASSIVE"), ("ACTIVE", "ACTIVE")])
+def test_import_studio_makes_openmp_wait_passively_unless_told(given, expected):
+    """Spinning OpenMP threads cost the network 10x on a busy machine: studio asks for passive
+    waiting before torch loads its OpenMP runtime, unless the user set the variable."""
+    import os
+    import subprocess
+    import sys
+
+    from tests.conftest import REPO
+
+    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+    env["PYTHONPATH"] = str(REPO)
+    if given:
+        env["OMP_WAIT_POLICY"] = given
+    code = "import os, studio; print(os.environ['OMP_WAIT_POLICY'])"
+    r = subprocess.run([sys.executable, "-c", code],
+                       capture_output=True, text=True, env=env, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == expected
