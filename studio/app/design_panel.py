@@ -52,7 +52,8 @@ class DesignPanel:
             self.redo_button = gui.add_button("Redo", hint="Redo the last undone edit.")
         self.view = DesignView(app.server, on_drag=self._on_drag,
                                on_cup_click=lambda cid: self._locked(self.cup_clicked, cid),
-                               on_plane_click=lambda p: self._locked(self.plane_clicked, p))
+                               on_plane_click=lambda p: self._locked(self.plane_clicked, p),
+                               on_radius=self._on_radius)
         self._gesture = itertools.count(1)
         self._current: tuple[Any, str | None] | None = None
         self._blocked: str | None = None
@@ -73,7 +74,8 @@ class DesignPanel:
         g = self.app.state.edited
         group = self.app.editor.preview_group.value
         active = set(g.groups.get(group, ()))
-        self.view.show(g, active, editing.editable_cups(g), float(self.grid.value))
+        self.view.show(g, active, editing.editable_cups(g), float(self.grid.value),
+                       selected=self.app.editor.cup.value)
         self.undo_button.disabled = not self.app.history.can_undo
         self.redo_button.disabled = not self.app.history.can_redo
 
@@ -121,6 +123,34 @@ class DesignPanel:
             self.sync()  # a refused position: the handle goes back to the cup
             if blocked:
                 raise StudioError(f"cup {cup_id} not moved there: {blocked}")
+
+    def _on_radius(self, phase: str, cup_id: str, radius_mm: float) -> None:
+        """The radius handle moved (viser thread): apply it under the app's lock."""
+        self.app.gui_callback(lambda e: self.resize(phase, cup_id, radius_mm))(None)
+
+    def resize(self, phase: str, cup_id: str, radius_mm: float) -> None:
+        """Set a round cup's radius (snapped to half the grid, at least 0.5 mm); one gesture
+        per drag of the radius handle. A refused radius (overlap) is reported at release."""
+        if phase == "start" or self._current is None:
+            self._current = (next(self._gesture) if phase == "start" else None, None)
+            self._blocked = None
+        gesture = self._current[0]
+        grid = float(self.grid.value)
+        r = max(0.5, editing.snap_mm(radius_mm, 0.5 * grid) if grid > 0 else radius_mm)
+        cup = self.app.state.edited.cup(cup_id)
+        try:
+            if abs(cup.radius_mm - r) > 1e-9:
+                self.app.edit_gripper(lambda g: editing.set_cup(
+                    g, cup_id, x_mm=cup.x_mm, y_mm=cup.y_mm, radius_mm=r), gesture=gesture)
+            self._blocked = None
+        except StudioError as exc:
+            self._blocked = str(exc)
+        if phase == "end":
+            self._current = None
+            blocked, self._blocked = self._blocked, None
+            self.sync()
+            if blocked:
+                raise StudioError(f"cup {cup_id} radius not set: {blocked}")
 
     def cup_clicked(self, cup_id: str) -> None:
         """A click on a cup disc: select it or remove it (by the click mode)."""

@@ -5,8 +5,9 @@ tool frame's x and y (mm) map to its x and y (metres) and the footprint looks as
 preview (tool x to the right, y down); it sits between the initial viewpoint and the bin,
 facing the camera. Each cup is a transform control limited to the plane (x and y arrows and the
 xy slider, no rotation) carrying a disc of the cup's size; a translucent plane behind them
-takes clicks (add a cup), the discs too (select or remove one). No app logic here: drags and
-clicks go to the callbacks given.
+takes clicks (add a cup), the discs too (select or remove one). The selected round cup also
+gets a radius handle on its rim (one arrow, along x): dragging it sets the radius. No app
+logic here: drags and clicks go to the callbacks given.
 """
 
 from __future__ import annotations
@@ -64,8 +65,14 @@ class DesignView:
     def __init__(self, server: viser.ViserServer, *,
                  on_drag: Callable[[str, str, tuple[float, float]], None],
                  on_cup_click: Callable[[str], None],
-                 on_plane_click: Callable[[tuple[float, float]], None]) -> None:
+                 on_plane_click: Callable[[tuple[float, float]], None],
+                 on_radius: Callable[[str, str, float], None] | None = None) -> None:
         self.server = server
+        self.on_radius = on_radius
+        """Called with (phase, cup id, radius_mm) while the radius handle is dragged."""
+        self.radius_control: viser.TransformControlsHandle | None = None
+        self.radius_cup: str | None = None
+        self.radius_dragging = False
         self.on_drag = on_drag
         """Called with (phase, cup id, (x_mm, y_mm)) while a cup handle is dragged."""
         self.on_cup_click = on_cup_click
@@ -96,9 +103,13 @@ class DesignView:
         self.visible = bool(visible)
         self._frame.visible = self.visible
 
-    def show(self, g: Gripper, active: set[str], editable: bool, grid_mm: float) -> None:
-        """Draw gripper ``g``: handles for its cups (active ones highlighted)."""
+    def show(self, g: Gripper, active: set[str], editable: bool, grid_mm: float,
+             selected: str | None = None) -> None:
+        """Draw gripper ``g``: handles for its cups (active ones highlighted), and the radius
+        handle of the ``selected`` cup if it is round."""
         ids = [c.id for c in g.cups] if editable else []
+        self._show_radius(next((c for c in g.cups if c.id == selected and c.shape == "circle"),
+                               None) if editable else None)
         for cid in [c for c in self.controls if c not in ids]:
             self.controls.pop(cid).remove()
             self._discs.pop(cid, None)
@@ -130,6 +141,43 @@ class DesignView:
             self._discs[cup.id] = disc
             self.server.scene.add_label(f"{name}/label", cup.id, position=(0.0, 0.0, -0.004))
             self._shown[cup.id] = shape
+
+    def _show_radius(self, cup: Cup | None) -> None:
+        """The radius handle on the rim of ``cup`` (+x side); None removes it."""
+        if cup is None:
+            if self.radius_control is not None:
+                self.radius_control.remove()
+                self.radius_control, self.radius_cup = None, None
+            return
+        pos = ((cup.x_mm + cup.radius_mm) / 1000, cup.y_mm / 1000, 0.0)
+        if self.radius_control is None:
+            self.radius_control = self.server.scene.add_transform_controls(
+                "/design/radius", scale=0.02, active_axes=(True, False, False),
+                disable_rotations=True, disable_sliders=True, depth_test=False, position=pos)
+            self.radius_control.on_update(self._radius_dragged)
+        elif not self.radius_dragging and tuple(self.radius_control.position) != pos:
+            self.radius_control.position = pos
+        self.radius_cup = cup.id
+        self._radius_centre = (cup.x_mm, cup.y_mm)
+
+    def _radius_dragged(self, event: viser.TransformControlsEvent) -> None:
+        """The radius handle moved: report the new radius (mm, distance to the cup centre)."""
+        phase = getattr(event, "phase", "update")
+        self.radius_dragging = phase != "end"
+        if self.radius_cup is None or self.on_radius is None:
+            return
+        x, y = (1000.0 * float(v) for v in event.target.position[:2])
+        cx, cy = self._radius_centre
+        self.on_radius(phase, self.radius_cup, math.hypot(x - cx, y - cy))
+
+    def radius_to(self, radius_mm: float, phase: str = "update") -> None:
+        """Move the radius handle from Python as a browser drag does (benchmarks and tests)."""
+        ctl = self.radius_control
+        if ctl is None:
+            raise ValueError("no radius handle: select a round cup first")
+        cx, cy = self._radius_centre
+        ctl.position = ((cx + radius_mm) / 1000, cy / 1000, 0.0)
+        self._radius_dragged(_Event(ctl, phase))
 
     def _show_plane(self, g: Gripper, grid_mm: float) -> None:
         """The translucent plane (takes add-cup clicks) and the snapping grid."""

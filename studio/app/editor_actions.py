@@ -98,6 +98,8 @@ class EditorActions:
         """Refresh the cup fields after another cup was chosen."""
         with self.state.lock, self.syncing():
             self.editor.show_cup(self.state.edited)
+            if self.design is not None:
+                self.design.sync()  # the radius handle follows the chosen cup
 
     def show_preview(self) -> None:
         """Refresh the footprint preview after another group was chosen."""

@@ -74,3 +74,27 @@ def test_other_library_grippers_are_untouched(app) -> None:
     for g in app.state.library:
         if g.name != "linear-3cup":
             assert g.same_as(lib[g.name])
+
+
+def test_the_radius_handle_resizes_the_selected_cup_and_undo_restores_it(app) -> None:
+    app.editor.cup.value = "b"
+    app.show_cup()
+    view = app.design.view
+    assert view.radius_cup == "b" and view.radius_control is not None
+    r0 = app.state.edited.cup("b").radius_mm
+    np.testing.assert_allclose(view.radius_control.position[:2], (r0 / 1000, 0.0))
+    view.radius_to(r0 + 1.2, "start")
+    view.radius_to(r0 + 3.3, "update")
+    view.radius_to(r0 + 4.1, "end")
+    assert app.state.edited.cup("b").radius_mm == r0 + 4.0  # snapped to half the 1 mm grid
+    assert app.wait_ready(60.0, warm=False)
+    assert f"radius: {r0 + 4:g}" in app.gripper_yaml()[1].decode()
+    assert app.design.undo()  # one drag of the handle = one undo step
+    assert app.state.edited.cup("b").radius_mm == r0
+    view.radius_to(80.0, "start")  # far too big: overlaps cups a and c, refused at release
+    try:
+        view.radius_to(80.0, "end")
+    except Exception:  # noqa: BLE001 - the GUI callback reports it as a notice
+        pass
+    assert app.state.edited.cup("b").radius_mm == r0
+    assert any("radius not set" in body for _, body in app.notices)
