@@ -140,8 +140,10 @@ def test_evaluate_reports_collide_with_and_without_the_check(synth_scene, tmp_pa
     from studio.scene_io import save_scene
 
     d = save_scene(synth_scene, tmp_path / "tt_0003")
-    res = evaluate([d], ["ours", "top-k-pixels"], params=DetectParams(quality="analytic").replace(
-                                                                      rotation_step_deg=30),
+    # workspace off: at 120x76 (10 mm per pixel) the estimated workspace's pixel-sized
+    # erosion leaves no object big enough to grasp; the plane fits keep grasps to check
+    res = evaluate([d], ["ours", "top-k-pixels"], params=DetectParams(
+                       quality="analytic", workspace="off").replace(rotation_step_deg=30),
                    collision_modes=(True, False), background=False)
     t = aggregate(res)
     assert list(t) == ["tabletop:typical"]

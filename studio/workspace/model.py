@@ -126,9 +126,10 @@ def drop_rims(mask: np.ndarray, max_width_px: float, min_length_px: float) -> np
     """A mask (H, W bool) without its long thin parts: the parts that an opening with a disc
     of ``max_width_px`` removes, where they form a connected piece at least ``min_length_px``
     long (the longer side of its minimum-area rectangle). A rim touching objects goes, the
-    objects stay."""
+    objects stay. Below 4 px of rim width the image is too coarse to tell a rim from the
+    border of an object: nothing changes."""
     d = int(round(max_width_px))
-    if d < 2:
+    if d < 4:
         return mask
     thin = mask & ~drop_narrow(mask, d)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(thin.astype(np.uint8), connectivity=8)
