@@ -39,8 +39,9 @@ class WorkspacePanel:
         self.mode = gui.add_dropdown(
             "Workspace mode", options=list(PANEL_MODES), initial_value=app.state.params.workspace
             if app.state.params.workspace in PANEL_MODES else "auto",
-            hint="auto: the scene's (or its folder's) workspace.json, else none; estimate: "
-                 "that file, else the automatic estimate; off: no workspace. Choosing a mode "
+            hint="auto: the scene's (or its folder's) workspace.json, else none with an "
+                 "empty-bin image, else the automatic estimate; estimate: that file, else the "
+                 "estimate; off: no workspace. Choosing a mode "
                  "drops unsaved box edits.")
         self.edit = gui.add_checkbox(
             "Edit box", initial_value=False,
