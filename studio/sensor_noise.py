@@ -35,11 +35,14 @@ NOISE_SCALES = (1.0, 2.0, 3.0)
 STEP_NOISE_SCALE = 4.5
 
 
-def depth_noise_m(depth_m: np.ndarray, measured: np.ndarray, stride: int = 4) -> float:
+def depth_noise_m(depth_m: np.ndarray, measured: np.ndarray, stride: int | None = None) -> float:
     """Robust axial noise (m) of the measured pixels of a depth image (H, W); 0 if too few.
 
-    Rows and columns are subsampled by ``stride`` (the estimate needs no more)."""
+    Every ``stride``-th row and column is used (default: about 100 of each, at least every
+    second; the estimate needs no more)."""
     z = np.asarray(depth_m, np.float32)
+    if stride is None:
+        stride = max(2, min(z.shape[:2]) // 100)
     m = np.asarray(measured, bool) & np.isfinite(z) & (z > 0)
     best = 0.0
     for step in (1, 2, 4):
