@@ -54,7 +54,7 @@ class DesignPanel:
                                on_cup_click=lambda cid: self._locked(self.cup_clicked, cid),
                                on_plane_click=lambda p: self._locked(self.plane_clicked, p),
                                on_radius=self._on_radius)
-        self._gesture = itertools.count(1)
+        self._gestures = itertools.count(1)
         self._current: tuple[Any, str | None] | None = None
         self._blocked: str | None = None
         self._placed: object = None
@@ -100,20 +100,22 @@ class DesignPanel:
         """A handle moved (viser thread): apply the move under the app's lock."""
         self.app.gui_callback(lambda e: self.drag(phase, cup_id, xy))(None)
 
-    def drag(self, phase: str, cup_id: str, xy_mm: tuple[float, float]) -> None:
-        """Move a cup (and its mirror partner) to the snapped point; one gesture per drag."""
+    def _gesture(self, phase: str, partner: Callable[[], str | None] = lambda: None) -> Any:
+        """The undo gesture of a handle drag (a new one at its start; None without a start
+        event) and, at the start, the drag's mirror partner (``partner()``)."""
         if phase == "start" or self._current is None or self._current[0] is None:
-            g = self.app.state.edited
-            partner = editing.mirror_partner(g, cup_id) if self.mirror.value else None
-            self._current = (next(self._gesture) if phase == "start" else None, partner)
+            self._current = (next(self._gestures) if phase == "start" else None, partner())
             self._blocked = None
-        gesture, partner = self._current
-        x, y = self._snap(xy_mm)
-        centres = {cup_id: (x, y)}
-        if partner is not None:
-            centres[partner] = (-x, y)
+        return self._current[0]
+
+    def _gesture_edit(self, phase: str, gesture: Any, edit: Callable[[Gripper], Gripper] | None,
+                      refused: str) -> None:
+        """Apply one step of a handle drag (``edit``; None: nothing changes). A layout the
+        format refuses is not applied and is reported once, at the release, as ``refused``;
+        then the handles are redrawn where the cups are."""
         try:
-            self.app.edit_gripper(lambda g: _moved(g, centres), gesture=gesture)
+            if edit is not None:
+                self.app.edit_gripper(edit, gesture=gesture)
             self._blocked = None
         except StudioError as exc:  # reported once, at the release
             self._blocked = str(exc)
@@ -122,7 +124,19 @@ class DesignPanel:
             blocked, self._blocked = self._blocked, None
             self.sync()  # a refused position: the handle goes back to the cup
             if blocked:
-                raise StudioError(f"cup {cup_id} not moved there: {blocked}")
+                raise StudioError(f"{refused}: {blocked}")
+
+    def drag(self, phase: str, cup_id: str, xy_mm: tuple[float, float]) -> None:
+        """Move a cup (and its mirror partner) to the snapped point; one gesture per drag."""
+        gesture = self._gesture(phase, lambda: editing.mirror_partner(
+            self.app.state.edited, cup_id) if self.mirror.value else None)
+        partner = self._current[1]
+        x, y = self._snap(xy_mm)
+        centres = {cup_id: (x, y)}
+        if partner is not None:
+            centres[partner] = (-x, y)
+        self._gesture_edit(phase, gesture, lambda g: _moved(g, centres),
+                           f"cup {cup_id} not moved there")
 
     def _on_radius(self, phase: str, cup_id: str, radius_mm: float) -> None:
         """The radius handle moved (viser thread): apply it under the app's lock."""
@@ -131,26 +145,12 @@ class DesignPanel:
     def resize(self, phase: str, cup_id: str, radius_mm: float) -> None:
         """Set a round cup's radius (snapped to half the grid, at least 0.5 mm); one gesture
         per drag of the radius handle. A refused radius (overlap) is reported at release."""
-        if phase == "start" or self._current is None:
-            self._current = (next(self._gesture) if phase == "start" else None, None)
-            self._blocked = None
-        gesture = self._current[0]
-        grid = float(self.grid.value)
-        r = max(0.5, editing.snap_mm(radius_mm, 0.5 * grid) if grid > 0 else radius_mm)
+        gesture = self._gesture(phase)
+        r = max(0.5, editing.snap_mm(radius_mm, 0.5 * float(self.grid.value)))
         cup = self.app.state.edited.cup(cup_id)
-        try:
-            if abs(cup.radius_mm - r) > 1e-9:
-                self.app.edit_gripper(lambda g: editing.set_cup(
-                    g, cup_id, x_mm=cup.x_mm, y_mm=cup.y_mm, radius_mm=r), gesture=gesture)
-            self._blocked = None
-        except StudioError as exc:
-            self._blocked = str(exc)
-        if phase == "end":
-            self._current = None
-            blocked, self._blocked = self._blocked, None
-            self.sync()
-            if blocked:
-                raise StudioError(f"cup {cup_id} radius not set: {blocked}")
+        edit = None if abs(cup.radius_mm - r) <= 1e-9 else (lambda g: editing.set_cup(
+            g, cup_id, x_mm=cup.x_mm, y_mm=cup.y_mm, radius_mm=r))
+        self._gesture_edit(phase, gesture, edit, f"cup {cup_id} radius not set")
 
     def cup_clicked(self, cup_id: str) -> None:
         """A click on a cup disc: select it or remove it (by the click mode)."""
