@@ -122,28 +122,38 @@ def drop_narrow(mask: np.ndarray, width_px: float) -> np.ndarray:
     return cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN, disc).astype(bool)
 
 
+def _pieces(mask: np.ndarray, min_length_px: float):
+    """The 8-connected parts of a mask whose bounding box could hold ``min_length_px``: per
+    part its box slices, its pixels in that box (bool) and its area (px)."""
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    for k in range(1, n):
+        x, y, w, h, area = (int(v) for v in stats[k])
+        if math.hypot(w, h) >= min_length_px:
+            box = (slice(y, y + h), slice(x, x + w))
+            yield box, labels[box] == k, area
+
+
+def _long_side(piece: np.ndarray) -> float:
+    """The longer side (px) of the minimum-area rectangle of a part's pixels (bool)."""
+    ys, xs = np.nonzero(piece)
+    (_, _), (a, b), _ = cv2.minAreaRect(np.stack([xs, ys], 1).astype(np.float32))
+    return max(a, b)
+
+
 def drop_rims(mask: np.ndarray, max_width_px: float, min_length_px: float) -> np.ndarray:
     """A mask (H, W bool) without its long thin parts: the parts that an opening with a disc
     of ``max_width_px`` removes, where they form a connected piece at least ``min_length_px``
-    long (the longer side of its minimum-area rectangle). A rim touching objects goes, the
+    long (the longer side of its minimum-area rectangle), then without its frames
+    (:func:`drop_frames`, up to 3 x ``max_width_px`` wide). A rim touching objects goes, the
     objects stay. Below 4 px of rim width the image is too coarse to tell a rim from the
     border of an object: nothing changes."""
     d = int(round(max_width_px))
     if d < 4:
         return mask
-    thin = mask & ~drop_narrow(mask, d)
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(thin.astype(np.uint8), connectivity=8)
     out = mask.copy()
-    for k in range(1, n):
-        x, y, w, h = (int(stats[k, i]) for i in (cv2.CC_STAT_LEFT, cv2.CC_STAT_TOP,
-                                                 cv2.CC_STAT_WIDTH, cv2.CC_STAT_HEIGHT))
-        if math.hypot(w, h) < min_length_px:
-            continue  # even its bounding box's diagonal is too short
-        piece = labels[y:y + h, x:x + w] == k
-        ys, xs = np.nonzero(piece)
-        (_, _), (a, b), _ = cv2.minAreaRect(np.stack([xs, ys], 1).astype(np.float32))
-        if max(a, b) >= min_length_px:
-            out[y:y + h, x:x + w][piece] = False
+    for box, piece, _ in _pieces(mask & ~drop_narrow(mask, d), min_length_px):
+        if _long_side(piece) >= min_length_px:
+            out[box][piece] = False
     return drop_frames(out, 3 * max_width_px, min_length_px)
 
 
@@ -153,25 +163,17 @@ def drop_frames(mask: np.ndarray, max_width_px: float, min_length_px: float,
     pixels nearer than ``max_width_px / 2`` to their border), long (minimum-area rectangle at
     least ``min_length_px``) and hollow (area at most ``max_solidity`` of their convex hull):
     the rim of a bin seen whole, or three sides of it, also with a small object touching it."""
-    m = mask.astype(np.uint8)
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
-    if n <= 1:
+    if not mask.any():
         return mask
-    dist = cv2.distanceTransform(m, cv2.DIST_L2, 3)
+    dist = cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, 3)
     out = mask.copy()
-    for k in range(1, n):
-        x, y, w, h = (int(stats[k, i]) for i in (cv2.CC_STAT_LEFT, cv2.CC_STAT_TOP,
-                                                 cv2.CC_STAT_WIDTH, cv2.CC_STAT_HEIGHT))
-        if math.hypot(w, h) < min_length_px or stats[k, cv2.CC_STAT_AREA] < 10:
-            continue
-        piece = labels[y:y + h, x:x + w] == k
-        if 2 * float(np.percentile(dist[y:y + h, x:x + w][piece], 90)) > max_width_px:
+    for box, piece, area in _pieces(mask, min_length_px):
+        if area < 10 or 2 * float(np.percentile(dist[box][piece], 90)) > max_width_px:
             continue
         pts = np.stack(np.nonzero(piece)[::-1], 1).astype(np.float32)
-        (_, _), (a, b), _ = cv2.minAreaRect(pts)
-        hull = cv2.contourArea(cv2.convexHull(pts))
-        if max(a, b) >= min_length_px and stats[k, cv2.CC_STAT_AREA] <= max_solidity * hull:
-            out[y:y + h, x:x + w][piece] = False
+        if _long_side(piece) >= min_length_px and area <= max_solidity * cv2.contourArea(
+                cv2.convexHull(pts)):
+            out[box][piece] = False
     return out
 
 
