@@ -191,13 +191,13 @@ def smooth_normals(normals: np.ndarray, valid: np.ndarray, window_frac: float = 
     axial noise of short-baseline and time-of-flight cameras. Invalid pixels keep zeros."""
     h, w = valid.shape
     k = max(5, int(round(window_frac * min(h, w))) | 1)
-    m = valid.astype(np.float32)
-    acc = cv2.blur(np.ascontiguousarray(normals * m[..., None], np.float32), (k, k),
-                   borderType=cv2.BORDER_REPLICATE)
-    norm = np.linalg.norm(acc, axis=-1, keepdims=True)
-    out = np.where(norm > 1e-6, acc / np.maximum(norm, 1e-6), 0.0).astype(np.float32)
-    out[~valid] = 0.0
-    return out
+    src = normals if valid.all() else np.where(valid[..., None], normals, np.float32(0))
+    acc = cv2.blur(np.ascontiguousarray(src, np.float32), (k, k), borderType=cv2.BORDER_REPLICATE)
+    norm = np.sqrt(acc[..., 0] ** 2 + acc[..., 1] ** 2 + acc[..., 2] ** 2)
+    small = norm <= 1e-6
+    acc /= np.maximum(norm, np.float32(1e-6))[..., None]
+    acc[small | ~valid] = 0.0
+    return acc
 
 
 def support_height(plane: Plane, points_m: np.ndarray, normals: np.ndarray, valid: np.ndarray,
