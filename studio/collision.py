@@ -57,7 +57,7 @@ class GripperShape:
     coarse: np.ndarray | None = None
     """(S', 3): sparser surface points (for the check against the depth map); None: surface."""
 
-    @property
+    @functools.cached_property
     def bound(self) -> np.ndarray:
         """(8, 3) corners of the tool-frame bounding box of all primitives."""
         lo = np.full(3, np.inf)
@@ -164,18 +164,37 @@ _EMPTY_CYL = np.array([0, 0, -1e3, 0, 0])
 
 def _sdf(p: np.ndarray, boxes: np.ndarray, cyls: np.ndarray) -> np.ndarray:
     """Signed distance (m) of points p (C, N, 3) to the union of per-candidate primitives."""
-    d = np.full(p.shape[:2], np.inf, np.float32)
+    return _sdf_xyz(*(np.ascontiguousarray(p[..., i], np.float32) for i in range(3)), boxes, cyls)
+
+
+def _sdf_xyz(px: np.ndarray, py: np.ndarray, pz: np.ndarray, boxes: np.ndarray,
+             cyls: np.ndarray) -> np.ndarray:
+    """:func:`_sdf` of points given as coordinate arrays (C, N) each (tool frame, m): one
+    element-wise pass per primitive, no reductions over a length-3 axis (which NumPy runs slowly)."""
+    d = np.full(px.shape, np.inf, np.float32)
+    boxes, cyls = boxes.astype(np.float32, copy=False), cyls.astype(np.float32, copy=False)
     for j in range(boxes.shape[1]):
-        b = boxes[:, None, j]
-        q = np.abs(p - b[..., :3]) - b[..., 3:]
-        out = np.sqrt((np.maximum(q, 0) ** 2).sum(-1)) + np.minimum(q.max(-1), 0)
+        b = boxes[:, j, :, None]  # (C, 6, 1)
+        qx = np.abs(px - b[:, 0]) - b[:, 3]
+        qy = np.abs(py - b[:, 1]) - b[:, 4]
+        qz = np.abs(pz - b[:, 2]) - b[:, 5]
+        inside = np.minimum(np.maximum(np.maximum(qx, qy), qz), 0)
+        np.maximum(qx, 0, out=qx)
+        np.maximum(qy, 0, out=qy)
+        np.maximum(qz, 0, out=qz)
+        out = np.sqrt(qx * qx + qy * qy + qz * qz)
+        out += inside
         np.minimum(d, out, out=d)
     for j in range(cyls.shape[1]):
-        c = cyls[:, None, j]
-        dr = np.sqrt((p[..., 0] - c[:, :, 0]) ** 2 + (p[..., 1] - c[:, :, 1]) ** 2) - c[:, :, 2]
-        dz = np.abs(p[..., 2] - 0.5 * (c[:, :, 3] + c[:, :, 4])) - 0.5 * (c[:, :, 4] - c[:, :, 3])
-        out = np.sqrt(np.maximum(dr, 0) ** 2 + np.maximum(dz, 0) ** 2) + np.minimum(
-            np.maximum(dr, dz), 0)
+        c = cyls[:, j, :, None]  # (C, 5, 1)
+        dx, dy = px - c[:, 0], py - c[:, 1]
+        dr = np.sqrt(dx * dx + dy * dy) - c[:, 2]
+        dz = np.abs(pz - 0.5 * (c[:, 3] + c[:, 4])) - 0.5 * (c[:, 4] - c[:, 3])
+        inside = np.minimum(np.maximum(dr, dz), 0)
+        np.maximum(dr, 0, out=dr)
+        np.maximum(dz, 0, out=dz)
+        out = np.sqrt(dr * dr + dz * dz)
+        out += inside
         np.minimum(d, out, out=d)
     return d
 
@@ -206,7 +225,9 @@ class NearestPyramid:
             h, w = (d.shape[0] + 1) // 2, (d.shape[1] + 1) // 2
             pad = np.full((2 * h, 2 * w), np.inf, np.float32)
             pad[: d.shape[0], : d.shape[1]] = d
-            self.levels.append(pad.reshape(h, 2, w, 2).min((1, 3)))
+            # the min of each 2x2 block, as four strided views (a reshape-and-reduce is 10x slower)
+            self.levels.append(np.minimum(np.minimum(pad[0::2, 0::2], pad[0::2, 1::2]),
+                                          np.minimum(pad[1::2, 0::2], pad[1::2, 1::2])))
 
     def sample(self, win: np.ndarray, k: int,
                K: Intrinsics) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -250,18 +271,20 @@ def _cloud_clearance(pyramid: NearestPyramid, K: Intrinsics, R: np.ndarray, t: n
     corners_cam = np.einsum("cij,cnj->cni", R, corners) + t[:, None, :]
     pts, ok, _ = pyramid.sample(_windows(corners_cam, K, shape), params.samples, K)
     Rf, tf = R.astype(np.float32), t.astype(np.float32)
-    p_tool = np.einsum("cji,cnj->cni", Rf, pts - tf[:, None, :])
+    rel = [pts[..., j] - tf[:, j, None] for j in range(3)]  # (C, N) each, camera axes
+    # tool-frame coordinates x_i = sum_j R_ji (p - t)_j, one coordinate array at a time
+    tx, ty, tz = (rel[0] * Rf[:, 0, i, None] + rel[1] * Rf[:, 1, i, None]
+                  + rel[2] * Rf[:, 2, i, None] for i in range(3))
     boxes = _pad([s.boxes for s in shapes], 6, _EMPTY_BOX)
     cyls = _pad([s.cylinders for s in shapes], 5, _EMPTY_CYL)
-    d = _sdf(p_tool, boxes, cyls)
+    d = _sdf_xyz(tx, ty, tz, boxes, cyls)
     # the grasped surface: under an active cup and near the contact plane
     contact = _pad([s.contact for s in shapes], 3, np.array([np.nan, np.nan, np.nan]))
     under = np.zeros(ok.shape, bool)
     for j in range(contact.shape[1]):
-        r2 = ((p_tool[..., 0] - contact[:, None, j, 0]) ** 2
-              + (p_tool[..., 1] - contact[:, None, j, 1]) ** 2)
-        under |= r2 <= contact[:, None, j, 2] ** 2
-    under &= p_tool[..., 2] > -params.contact_mm * 1e-3
+        dx, dy = tx - contact[:, None, j, 0], ty - contact[:, None, j, 1]
+        under |= dx * dx + dy * dy <= contact[:, None, j, 2] ** 2
+    under &= tz > -params.contact_mm * 1e-3
     return np.where(ok & ~under, d, np.inf).min(1)
 
 
@@ -292,16 +315,19 @@ def _hidden_gap(pyramid: NearestPyramid, K: Intrinsics, R: np.ndarray, t: np.nda
     C = len(shapes)
     surf = _pad([s.surface if s.coarse is None else s.coarse for s in shapes], 3,
                 np.array([np.nan, np.nan, np.nan]))
-    p = np.einsum("cij,cnj->cni", R.astype(np.float32), surf) + t[:, None, :].astype(np.float32)
+    Rf, tf = R.astype(np.float32), t.astype(np.float32)
+    sx, sy, sz = (np.ascontiguousarray(surf[..., j]) for j in range(3))
+    # camera frame p_i = sum_j R_ij s_j + t_i, one coordinate array at a time (padding stays NaN)
+    x, y, z = (sx * Rf[:, i, 0, None] + sy * Rf[:, i, 1, None] + sz * Rf[:, i, 2, None]
+               + tf[:, i, None] for i in range(3))
     d = pyramid.levels[1]  # 2x2 blocks: the nearest surface of each, a little conservative
-    z = np.nan_to_num(p[..., 2], nan=-1.0)
-    ok = z > 0.02
+    ok = z > 0.02  # False for the NaN padding
     zs = np.where(ok, z, np.float32(1.0))
-    u = ((K.fx * np.nan_to_num(p[..., 0]) / zs + (K.cx + 0.5)) * 0.5).astype(np.int64)
-    v = ((K.fy * np.nan_to_num(p[..., 1]) / zs + (K.cy + 0.5)) * 0.5).astype(np.int64)
+    u = np.floor((K.fx * np.where(ok, x, 0) / zs + (K.cx + 0.5)) * 0.5)
+    v = np.floor((K.fy * np.where(ok, y, 0) / zs + (K.cy + 0.5)) * 0.5)
     ok &= (u >= 0) & (u < d.shape[1]) & (v >= 0) & (v < d.shape[0])
     meas = np.full(zs.shape, np.inf, np.float32)
-    meas[ok] = d[v[ok], u[ok]]
+    meas[ok] = d[v[ok].astype(np.int64), u[ok].astype(np.int64)]
     tol = np.float32(params.margin_mm * 1e-3 + 3.0 * noise_m)
     gap = meas - zs * np.float32(0.996) + tol  # inf where unmeasured or outside the image
     return gap.min(1) if C else np.zeros(0)
