@@ -19,7 +19,7 @@ from studio.params.spec import field_types
 from studio.quality.analytic import AnalyticQuality, ForegroundParams
 from studio.quality.labels import LabelParams
 from studio.quality.network import InferenceParams
-from studio.workspace.estimate import EstimateParams
+from studio.params.stages import EstimateParams
 from tests.conftest import box_scene
 
 #: Every parameter dataclass of the product (DetectParams holds the stages' ones).

@@ -23,43 +23,11 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from ..params.spec import Params, param
+from ..params.stages import EstimateParams
 from ..scene_io import Intrinsics
 from .model import Box, Plane, Workspace, smooth_normals
 
 __all__ = ["EstimateParams", "fit_planes", "estimate_workspace"]
-
-
-@dataclass(frozen=True)
-class EstimateParams(Params):
-    """Parameters of the automatic estimate (metres, degrees, fractions of measured points)."""
-
-    plane_distance_m: float = param(0.008, "RANSAC inlier distance at 1 m (metres); it grows with "
-                                           "the square of the median depth (>= this)",
-                                    above=0.0, hi=1.0, unit="m")
-    min_plane_fraction: float = param(0.03, "planes with fewer inliers than this fraction of the "
-                                            "points are ignored", lo=0.0, hi=1.0)
-    max_planes: int = param(6, "largest number of planes fitted", lo=1, hi=50)
-    max_object_height_m: float = param(0.6, "points higher than this above a plane do not count "
-                                            "as resting on it (metres)",
-                                       above=0.0, hi=10.0, unit="m")
-    min_supported_fraction: float = param(0.01, "a support plane holds at least this fraction of "
-                                                "the points", lo=0.0, hi=1.0)
-    max_facing_angle_deg: float = param(72.0, "a support plane's normal is within this angle of "
-                                              "the direction to the camera (degrees)",
-                                        lo=0.0, hi=90.0, unit="deg")
-    wall_angle_deg: float = param(60.0, "a plane tilted more than this from the support plane is "
-                                        "a wall (degrees)", lo=0.0, hi=90.0, unit="deg")
-    default_wall_thickness_m: float = param(0.01, "wall thickness of an estimated bin (metres)",
-                                            lo=0.0, hi=0.5, unit="m")
-    min_layer_gaps: float = param(
-        0.01, "a plane with nothing resting on it is the tops of a packed layer (or heap) of "
-              "objects, not the support, when at least this share of the pixels inside its "
-              "outline lie below it", lo=0.0, hi=1.0)
-    max_seen_through: float = param(
-        0.1, "a nearer parallel plane is not the support if more than this share of the pixels "
-             "inside its outline (convex hull) are the farther plane's: that plane is seen "
-             "through it", lo=0.0, hi=1.0)
 
 
 def _inlier_distance(points: np.ndarray, params: EstimateParams) -> float:
