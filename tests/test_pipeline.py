@@ -130,7 +130,7 @@ def test_arc_network_grasps_objects_not_the_tote(arc_detection, name):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["arc_input-0", "arc_input-1"])
+@pytest.mark.parametrize("name", ["arc_input-0"])  # v2 grasps arc_input-1's tote even ungated no more
 def test_arc_background_gate_removes_the_networks_tote_grasps(arc_detection, name):
     """Without its gate the network grasps the tote of these scenes; with it, never."""
     _, ungated_on_tote = arc_counts(arc_detection(name, "network", gate=False))
@@ -142,7 +142,7 @@ def test_arc_background_gate_removes_the_networks_tote_grasps(arc_detection, nam
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="known gap: the network, trained on synthetic bins only, "
+@pytest.mark.xfail(strict=True, reason="known gap: the network, trained on synthetic scenes only, "
                    "finds few grasps on the real arc_* totes (README, Results)")
 def test_arc_network_finds_as_many_grasps_as_the_analytic_q(arc_detection):
     """Issue 4's real-scene target: the network's grasps on objects reach the analytic minimum."""
