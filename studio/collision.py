@@ -199,6 +199,13 @@ def _sdf_xyz(px: np.ndarray, py: np.ndarray, pz: np.ndarray, boxes: np.ndarray,
     return d
 
 
+def _linear_xyz(cols: Sequence[np.ndarray], M: np.ndarray) -> tuple[np.ndarray, ...]:
+    """out_i = sum_j M[c, i, j] cols_j[c] for coordinate arrays cols (3 x (C, N)) and per-candidate
+    3x3 matrices M (C, 3, 3): a rotation of points without NumPy's slow length-3 reductions."""
+    return tuple(cols[0] * M[:, i, 0, None] + cols[1] * M[:, i, 1, None]
+                 + cols[2] * M[:, i, 2, None] for i in range(3))
+
+
 def _windows(corners_cam: np.ndarray, K: Intrinsics, shape: tuple[int, int]) -> np.ndarray:
     """Image windows (C, 4: u0, v0, u1, v1) covered by each candidate's corners (C, 8, 3)."""
     h, w = shape
@@ -272,9 +279,7 @@ def _cloud_clearance(pyramid: NearestPyramid, K: Intrinsics, R: np.ndarray, t: n
     pts, ok, _ = pyramid.sample(_windows(corners_cam, K, shape), params.samples, K)
     Rf, tf = R.astype(np.float32), t.astype(np.float32)
     rel = [pts[..., j] - tf[:, j, None] for j in range(3)]  # (C, N) each, camera axes
-    # tool-frame coordinates x_i = sum_j R_ji (p - t)_j, one coordinate array at a time
-    tx, ty, tz = (rel[0] * Rf[:, 0, i, None] + rel[1] * Rf[:, 1, i, None]
-                  + rel[2] * Rf[:, 2, i, None] for i in range(3))
+    tx, ty, tz = _linear_xyz(rel, Rf.transpose(0, 2, 1))  # tool frame: R^T (p - t)
     boxes = _pad([s.boxes for s in shapes], 6, _EMPTY_BOX)
     cyls = _pad([s.cylinders for s in shapes], 5, _EMPTY_CYL)
     d = _sdf_xyz(tx, ty, tz, boxes, cyls)
@@ -316,10 +321,9 @@ def _hidden_gap(pyramid: NearestPyramid, K: Intrinsics, R: np.ndarray, t: np.nda
     surf = _pad([s.surface if s.coarse is None else s.coarse for s in shapes], 3,
                 np.array([np.nan, np.nan, np.nan]))
     Rf, tf = R.astype(np.float32), t.astype(np.float32)
-    sx, sy, sz = (np.ascontiguousarray(surf[..., j]) for j in range(3))
-    # camera frame p_i = sum_j R_ij s_j + t_i, one coordinate array at a time (padding stays NaN)
-    x, y, z = (sx * Rf[:, i, 0, None] + sy * Rf[:, i, 1, None] + sz * Rf[:, i, 2, None]
-               + tf[:, i, None] for i in range(3))
+    # camera frame R s + t (the NaN padding stays NaN)
+    x, y, z = (c + tf[:, i, None] for i, c in
+               enumerate(_linear_xyz([np.ascontiguousarray(surf[..., j]) for j in range(3)], Rf)))
     d = pyramid.levels[1]  # 2x2 blocks: the nearest surface of each, a little conservative
     ok = z > 0.02  # False for the NaN padding
     zs = np.where(ok, z, np.float32(1.0))

@@ -130,9 +130,9 @@ def test_arc_network_grasps_objects_not_the_tote(arc_detection, name):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["arc_input-0"])  # v2 grasps arc_input-1's tote even ungated no more
+@pytest.mark.parametrize("name", ["arc_input-0"])  # ungated, v2 no longer grasps arc_input-1's tote
 def test_arc_background_gate_removes_the_networks_tote_grasps(arc_detection, name):
-    """Without its gate the network grasps the tote of these scenes; with it, never."""
+    """Without its gate the network grasps the tote of this scene; with it, never."""
     _, ungated_on_tote = arc_counts(arc_detection(name, "network", gate=False))
     assert ungated_on_tote >= 1, "the ungated network no longer grasps the tote: pick a scene "\
                                  "where it does, or this test guards nothing"
