@@ -16,9 +16,12 @@ from typing import Any
 
 # OpenMP worker threads that spin while they wait take the CPU their siblings need on a busy or
 # shared machine: there, the network's forward pass took 10x the time (README: Performance).
-# Waiting passively costs microseconds per parallel region. Read when torch loads its OpenMP
-# runtime, so it applies where studio is imported first; a setting of the user's wins.
+# So they wait passively, after a short spin (GOMP_SPINCOUNT, about 0.1 ms): with no spin at
+# all, each of the network's layers paid a wake-up and a 640x480 detection took 150-155 ms on
+# the quiet 2-core machine instead of 135-139 ms, at the same CPU time. Read when torch loads
+# its OpenMP runtime, so they apply where studio is imported first; the user's settings win.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+os.environ.setdefault("GOMP_SPINCOUNT", "10000")
 
 __version__ = "0.1.0"
 

@@ -82,15 +82,27 @@ def _central_diff(a: np.ndarray, step: int, axis: int) -> np.ndarray:
     return out
 
 
-def _cross(a: tuple[np.ndarray, ...], b: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
-    """Cross product a x b of two vector fields given as (x, y, z) planes (as np.cross)."""
-    x = a[1] * b[2]
+def _cross_into(a: tuple[np.ndarray, ...], b: tuple[np.ndarray, ...],
+                out: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
+    """Cross product a x b of two vector fields given as (x, y, z) planes (as np.cross), written
+    into the planes ``out``."""
+    x, y, z = out
+    np.multiply(a[1], b[2], out=x)
     x -= a[2] * b[1]
-    y = a[2] * b[0]
+    np.multiply(a[2], b[0], out=y)
     y -= a[0] * b[2]
-    z = a[0] * b[1]
+    np.multiply(a[0], b[1], out=z)
     z -= a[1] * b[0]
-    return x, y, z
+    return out
+
+
+def _row_diff(c: np.ndarray, r0: int, r1: int, step: int) -> np.ndarray:
+    """c[i + step] - c[i - step] for the rows i in [r0, r1) of a plane, edge rows replicated."""
+    h = c.shape[0]
+    if r0 - step >= 0 and r1 + step <= h:  # inside: two slices, no gathered copies
+        return c[r0 + step:r1 + step] - c[r0 - step:r1 - step]
+    rows = np.arange(r0, r1)
+    return c[np.minimum(rows + step, h - 1)] - c[np.maximum(rows - step, 0)]
 
 
 #: Rows per band of the normal computation: a band's dozen temporaries stay in the L2 cache.
@@ -109,21 +121,18 @@ def normal_planes(
     step = max(1, int(step_px))
     h = d.shape[0]
     out = (np.empty_like(d), np.empty_like(d), np.empty_like(d))
-    rows = np.arange(h)
     for r0 in range(0, h, BAND_ROWS):
-        band = slice(r0, min(h, r0 + BAND_ROWS))
-        below = np.minimum(rows[band] + step, h - 1)  # rows i + step and i - step, edges
-        above = np.maximum(rows[band] - step, 0)      # replicated
-        n = _cross(tuple(_central_diff(c[band], step, 1) for c in p),
-                   tuple(c[below] - c[above] for c in p))
-        _unit_towards_camera(n, tuple(c[band] for c in p), tuple(o[band] for o in out))
+        r1 = min(h, r0 + BAND_ROWS)
+        n = _cross_into(tuple(_central_diff(c[r0:r1], step, 1) for c in p),
+                        tuple(_row_diff(c, r0, r1, step) for c in p),
+                        tuple(o[r0:r1] for o in out))
+        _unit_towards_camera(n, tuple(c[r0:r1] for c in p))
     return out
 
 
-def _unit_towards_camera(n: tuple[np.ndarray, ...], p: tuple[np.ndarray, ...],
-                         out: tuple[np.ndarray, ...]) -> None:
+def _unit_towards_camera(n: tuple[np.ndarray, ...], p: tuple[np.ndarray, ...]) -> None:
     """Normalise the vectors n (planes, in place) and orient them against the points p (n . p
-    < 0) into ``out``; a zero vector (no tangent plane) becomes (0, 0, -1), facing the camera."""
+    < 0); a zero vector (no tangent plane) becomes (0, 0, -1), facing the camera."""
     norm = n[0] * n[0]
     norm += n[1] * n[1]
     norm += n[2] * n[2]
@@ -136,10 +145,10 @@ def _unit_towards_camera(n: tuple[np.ndarray, ...], p: tuple[np.ndarray, ...],
     dot += n[1] * p[1]
     dot += n[2] * p[2]
     away = dot > 0
-    for c, o, fallback in zip(n, out, (0.0, 0.0, -1.0)):
+    for c, fallback in zip(n, (0.0, 0.0, -1.0)):
         np.negative(c, out=c, where=away)
-        c[degenerate] = fallback
-        o[...] = c
+        if degenerate.any():
+            c[degenerate] = fallback
 
 
 def estimate_normals(

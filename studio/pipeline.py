@@ -28,6 +28,7 @@ from .preprocessing import Preprocessed, preprocess_depth
 from .quality import QualityInputs, get_quality_source
 from .scene_io import Scene, load_scene, validate_scene
 from .sensor_noise import depth_noise_m, noise_adapted, noise_adapted_poses
+from .threads import blas_single_threaded
 from .params import DetectParams
 from .workspace import Workspace, resolve_workspace
 
@@ -98,6 +99,7 @@ def _fit_size(scene: Scene, max_side_px: int | None) -> Scene:
     return scene.resized(max(1, round(w * f)), max(1, round(h * f)))
 
 
+@blas_single_threaded
 def prepare(scene: Scene, params: DetectParams = DetectParams(), quality_source=None,
             workspace: Workspace | None = None) -> Prepared:
     """Pre-process depth, compute geometry and Q for a scene (footprint independent).
@@ -173,6 +175,7 @@ def match_params(prepared: Prepared, params: DetectParams) -> MatchParams:
     return dataclasses.replace(mp, px_per_mm=float(scale))
 
 
+@blas_single_threaded
 def match_and_pose(
     prepared: Prepared, grippers: Sequence[Gripper | Footprint], params: DetectParams = DetectParams()
 ) -> Detection:

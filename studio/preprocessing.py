@@ -64,14 +64,17 @@ def fill_holes(depth_m: np.ndarray, valid: np.ndarray) -> np.ndarray:
         raise StudioError("depth and mask shapes differ", expected=depth_m.shape, actual=valid.shape)
     if not valid.any():
         raise StudioError("depth has no valid measurement to fill holes from")
-    d0 = np.where(valid, depth_m, 0).astype(np.float32, copy=False)
+    d0 = np.zeros(depth_m.shape, np.float32)
+    np.copyto(d0, depth_m, where=valid, casting="unsafe")
     levels = [(d0, valid.astype(np.float32))]  # (sum, weight) per pixel
-    while min(levels[-1][0].shape) > 1 and (levels[-1][1] <= 0).any():
+    holes = not valid.all()
+    while min(levels[-1][0].shape) > 1 and holes:
         h, w = levels[-1][0].shape
         size = (max(1, (w + 1) // 2), max(1, (h + 1) // 2))
         # INTER_AREA halves by averaging sums and weights alike: the factor cancels in d / w.
         levels.append(tuple(cv2.resize(a, size, interpolation=cv2.INTER_AREA)
                             for a in levels[-1]))
+        holes = bool((levels[-1][1] <= 0).any())
     top_s, top_w = levels[-1]
     value = np.where(top_w > 0, top_s / np.maximum(top_w, 1e-12), 0).astype(np.float32)
     if not (top_w > 0).all():  # pyramid top still has holes: use the global mean there
@@ -81,7 +84,7 @@ def fill_holes(depth_m: np.ndarray, valid: np.ndarray) -> np.ndarray:
         np.divide(s, np.maximum(w, 1e-12), out=value, where=w > 0)
     if len(levels) > 1:  # finest level: the weight is 1 exactly where valid, so d / w = d
         value = cv2.resize(value, valid.shape[::-1], interpolation=cv2.INTER_LINEAR)
-        value[valid] = d0[valid]
+        np.copyto(value, d0, where=valid)
     return value
 
 
@@ -94,8 +97,11 @@ def find_outliers(
         raise StudioError("median window must be 3 or 5 pixels", field="outlier_window_px",
                           expected="3 or 5", actual=k)
     med = cv2.medianBlur(filled_m.astype(np.float32), k)
-    tol = np.maximum(params.outlier_abs_m, params.outlier_rel * med)
-    return valid & (np.abs(depth_m - med) > tol)
+    dev = np.subtract(depth_m, med, dtype=np.float32)
+    np.abs(dev, out=dev)
+    tol = np.multiply(med, np.float32(params.outlier_rel), out=med)  # med is not needed again
+    np.maximum(tol, np.float32(params.outlier_abs_m), out=tol)
+    return valid & (dev > tol)
 
 
 def large_hole_mask(measured: np.ndarray, radius_px: int) -> np.ndarray:
@@ -134,7 +140,9 @@ def preprocess_depth(depth_m: np.ndarray, params: PreprocessParams = PreprocessP
     measured = in_range & ~outliers
     if not measured.any():
         raise StudioError("every depth pixel was rejected as an outlier")
-    filled = fill_holes(np.where(measured, d, np.float32(0)), measured)
+    # without outliers the second fill would repeat the first on the same pixels
+    filled = fill_holes(np.where(measured, d, np.float32(0)), measured) if outliers.any() \
+        else first
     had_value = np.isfinite(depth_m) & (np.asarray(depth_m) > 0)
     return Preprocessed(
         depth_m=filled,

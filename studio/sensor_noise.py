@@ -43,11 +43,15 @@ def depth_noise_m(depth_m: np.ndarray, measured: np.ndarray, stride: int | None 
     z = np.asarray(depth_m, np.float32)
     if stride is None:
         stride = max(2, min(z.shape[:2]) // 100)
-    m = np.asarray(measured, bool) & np.isfinite(z) & (z > 0)
+    m = np.asarray(measured, bool)
+    # only these rows and columns are used (columns transposed into contiguous rows)
+    rows, cols = z[::stride], np.ascontiguousarray(z[:, ::stride].T)
+    m_rows = m[::stride] & np.isfinite(rows) & (rows > 0)
+    m_cols = np.ascontiguousarray(m[:, ::stride].T) & np.isfinite(cols) & (cols > 0)
     best = 0.0
     for step in (1, 2, 4):
         parts = []
-        for a, ok in ((z[::stride], m[::stride]), (z[:, ::stride].T, m[:, ::stride].T)):
+        for a, ok in ((rows, m_rows), (cols, m_cols)):
             if a.shape[1] <= 2 * step:
                 continue
             d2 = a[:, 2 * step:] - 2 * a[:, step:-step] + a[:, :-2 * step]

@@ -59,14 +59,43 @@ def foreground_from_background(
     shift between the two recordings (handles, rims) then never looks like an object. Where the
     empty bin has a large hole there is nothing to compare with: no foreground.
     """
-    bg_valid = valid_depth_mask(background_m)
-    if not bg_valid.any():
+    prepared = _prepared_background(background_m, margin_px)
+    if prepared is None:
         return np.zeros(depth_m.shape, bool)
-    bg = fill_holes(np.where(bg_valid, background_m, 0).astype(np.float32), bg_valid)
-    if margin_px > 0:
-        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin_px + 1, 2 * margin_px + 1))
-        bg = cv2.erode(bg, k, borderType=cv2.BORDER_REPLICATE)
-    return ((bg - depth_m) > threshold_m) & ~large_hole_mask(bg_valid, 3)
+    bg, comparable = prepared
+    return ((bg - depth_m) > threshold_m) & comparable
+
+
+_last_background: list = []  # [(margin, background copy, result)]: the last one prepared
+
+
+def _prepared_background(background_m: np.ndarray, margin_px: int
+                         ) -> tuple[np.ndarray, np.ndarray] | None:
+    """The empty-bin depth hole-filled and min-filtered over ``margin_px`` (m), and the pixels
+    outside its large holes; None if it holds no valid depth.
+
+    A cell compares every frame with one empty-bin image: the last one prepared is kept and
+    reused while the same values come again (a 640x480 comparison costs 0.1 ms, the
+    preparation 4 ms).
+    """
+    bg_in = np.asarray(background_m)
+    last = _last_background[0] if _last_background else None
+    if last is not None and last[0] == margin_px and last[1].shape == bg_in.shape \
+            and np.array_equal(last[1], bg_in, equal_nan=True):
+        return last[2]
+    bg_valid = valid_depth_mask(bg_in)
+    result = None
+    if bg_valid.any():
+        bg = fill_holes(np.where(bg_valid, bg_in, 0).astype(np.float32), bg_valid)
+        if margin_px > 0:
+            k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE,
+                                          (2 * margin_px + 1, 2 * margin_px + 1))
+            bg = cv2.erode(bg, k, borderType=cv2.BORDER_REPLICATE)
+        result = (bg, ~large_hole_mask(bg_valid, 3))
+        for a in result:
+            a.flags.writeable = False  # shared by every later call
+    _last_background[:] = [(margin_px, bg_in.copy(), result)]
+    return result
 
 
 def _fit_planes(points: np.ndarray, params: ForegroundParams, rng_seed: int = 0):

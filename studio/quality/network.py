@@ -43,7 +43,7 @@ from .analytic import ForegroundParams, foreground_from_background
 from .base import QualityInputs
 from .inputs import INPUT_VERSION, network_input
 from .precision import PRECISIONS, autocast, resolve_precision
-from .unet import QualityUNet, UNetConfig
+from .unet import QualityUNet, UNetConfig, fuse_batch_norms, store_as
 
 __all__ = [
     "CHECKPOINT_FORMAT",
@@ -233,6 +233,11 @@ class InferenceParams(Params):
                               expected=f"<= {self.max_side_px}", actual=self.min_side_px)
 
 
+def _device(device: str | torch.device | None) -> torch.device:
+    """The device asked for, else CUDA where available, else the CPU."""
+    return torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
+
+
 def _pad32(x: torch.Tensor) -> tuple[torch.Tensor, tuple[int, int]]:
     """Pad (B, C, H, W) on the bottom/right by replication to multiples of 32; return (x, (H, W))."""
     h, w = x.shape[-2:]
@@ -251,7 +256,7 @@ class NetworkQuality:
                  path: Path | None = None, params: InferenceParams = InferenceParams(),
                  device: str | torch.device | None = None) -> None:
         params.validate()
-        self.device = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
+        self.device = _device(device)
         self.model = model.to(self.device, memory_format=torch.channels_last).eval()
         self.meta = dict(meta or {})
         self.path = path
@@ -261,9 +266,16 @@ class NetworkQuality:
     @classmethod
     def load(cls, path: str | Path, params: InferenceParams = InferenceParams(),
              device: str | torch.device | None = None) -> "NetworkQuality":
-        """Load a checkpoint written by :func:`save_checkpoint` (validated)."""
+        """Load a checkpoint written by :func:`save_checkpoint` (validated) for inference: its
+        batch norms folded into the convolutions (:func:`fuse_batch_norms`: same Q, a tenth
+        faster) and, at bf16 precision, its weights stored as bf16 (:func:`store_as`)."""
+        params.validate()
         model, meta = model_from_checkpoint(path)
-        return cls(model, meta, Path(path), params, device)
+        fuse_batch_norms(model)
+        dev = _device(device)
+        if resolve_precision(params.precision, dev) == "bf16":
+            store_as(model, torch.bfloat16)
+        return cls(model, meta, Path(path), params, dev)
 
     @property
     def train_px_per_mm(self) -> float | None:
@@ -290,7 +302,8 @@ class NetworkQuality:
                               expected=f"({self.model.config.in_channels}, H, W)", actual=image.shape)
         x = torch.from_numpy(np.ascontiguousarray(image, np.float32))[None].to(self.device)
         x, (h, w) = _pad32(x)
-        with autocast(self.precision, self.device):
+        stored_low = self.model.encoder.conv1.weight.dtype != torch.float32
+        with contextlib.nullcontext() if stored_low else autocast(self.precision, self.device):
             q = self.model(x.contiguous(memory_format=torch.channels_last))[0, 0, :h, :w]
         return q.float().cpu().numpy()
 

@@ -136,6 +136,22 @@ class TestObjectMask:
         assert src == "background"
         np.testing.assert_array_equal(m_bg, m_inst)
 
+    def test_the_prepared_empty_bin_is_reused_only_for_the_same_values(self, one_box):
+        """The empty-bin image prepared for one frame serves the next frames of the cell; a new
+        or changed (even in place) image, or another margin, is prepared again."""
+        from studio.quality.analytic import foreground_from_background
+
+        prep, _ = _inputs(one_box)
+        bg = one_box.background_depth_m.copy()
+        first = foreground_from_background(prep.depth_m, bg, 0.01, 2)
+        assert first.any() and np.array_equal(
+            foreground_from_background(prep.depth_m, bg.copy(), 0.01, 2), first)
+        bg[:, :] = prep.depth_m  # the "empty bin" now holds the objects: nothing stands out
+        assert not foreground_from_background(prep.depth_m, bg, 0.01, 2).any()
+        far = one_box.background_depth_m + 0.5
+        assert foreground_from_background(prep.depth_m, far, 0.01, 2).all()
+        assert foreground_from_background(prep.depth_m, far, 0.01, 0).all()
+
     def test_low_objects_below_threshold_are_background(self):
         sc = boxes_scene(boxes=((30, 40, 90, 80, 0.99),), instances=False)  # 1 cm < 1.5 cm
         prep, _ = _inputs(sc)

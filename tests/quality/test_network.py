@@ -16,8 +16,8 @@ from studio.preprocessing import preprocess_depth
 from studio.quality import QualityInputs, get_quality_source
 from studio.quality.network import (CHECKPOINT_FORMAT, InferenceParams, NetworkQuality,
                                     bench_inference, default_checkpoint, load_checkpoint,
-                                    save_checkpoint)
-from studio.quality.unet import QualityUNet, UNetConfig
+                                    model_from_checkpoint, save_checkpoint)
+from studio.quality.unet import QualityUNet, UNetConfig, fuse_batch_norms
 
 from .conftest import boxes_scene
 
@@ -49,7 +49,7 @@ class TestRoundTrip:
         raw = torch.load(ckpt, weights_only=True)
         assert raw["format"] == CHECKPOINT_FORMAT and raw["version"] == 1
         assert raw["state"]["encoder.conv1.weight"].dtype == torch.float16
-        net = NetworkQuality.load(ckpt, device="cpu")
+        net, _ = model_from_checkpoint(ckpt)
         # The same fp16 weights in a fresh float32 model give identical outputs.
         state, meta = load_checkpoint(ckpt)
         m2 = QualityUNet(UNetConfig.from_dict(meta["model"]))
@@ -57,15 +57,15 @@ class TestRoundTrip:
         m2.eval()
         x = torch.randn(1, 3, 64, 96)
         with torch.no_grad():
-            torch.testing.assert_close(net.model(x), m2(x))
+            torch.testing.assert_close(net(x), m2(x))
         assert meta["train_px_per_mm"] == 0.4 and meta["model"]["decoder_channels"] == [32, 16, 16, 8, 8]
 
     def test_loading_skips_random_init_only_for_itself(self, ckpt):
         """The load does not initialise weights it overwrites; models built afterwards are
         initialised as before (the patched torch.nn.init is restored)."""
-        net = NetworkQuality.load(ckpt, device="cpu")
+        model, _ = model_from_checkpoint(ckpt)
         state, _ = load_checkpoint(ckpt)
-        own = net.model.state_dict()
+        own = model.state_dict()
         for k, v in state.items():
             assert torch.equal(own[k], v.to(own[k].dtype)), k
         torch.manual_seed(1)
@@ -74,18 +74,36 @@ class TestRoundTrip:
         b = QualityUNet(TINY).encoder.conv1.weight
         assert a.std() > 0.01 and not torch.equal(a, b)
 
+    def test_loaded_network_has_its_batch_norms_folded_with_the_same_outputs(self, ckpt):
+        """Loading for inference folds all 46 batch norms into their convolutions; the outputs
+        match the unfused model's (non-trivial running statistics) to float32 rounding."""
+        model, _ = model_from_checkpoint(ckpt)
+        n_bn = sum(isinstance(m, torch.nn.BatchNorm2d) for m in model.modules())
+        net = NetworkQuality.load(ckpt, device="cpu", params=InferenceParams(precision="fp32"))
+        assert n_bn == 46
+        assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in net.model.modules())
+        x = torch.randn(2, 3, 64, 96)
+        with torch.no_grad():
+            torch.testing.assert_close(net.model(x), model(x), rtol=1e-5, atol=1e-6)
+
+    def test_folding_refuses_a_model_in_training_mode(self):
+        with pytest.raises(StudioError, match="eval mode"):
+            fuse_batch_norms(QualityUNet(TINY).train())
+
     @pytest.mark.slow
     def test_fp16_storage_close_to_fp32_model(self, tmp_path):
         torch.manual_seed(2)
         m = QualityUNet(TINY).eval()
         p = save_checkpoint(tmp_path / "a.pt", m, {})
-        net = NetworkQuality.load(p, device="cpu")
+        fp32 = InferenceParams(precision="fp32")
+        net = NetworkQuality.load(p, device="cpu", params=fp32)
         x = torch.randn(1, 3, 64, 64)
         with torch.no_grad():
             assert float((net.model(x) - m(x)).abs().max()) < 5e-3
         p32 = save_checkpoint(tmp_path / "b.pt", m, {}, dtype=torch.float32)
-        with torch.no_grad():
-            torch.testing.assert_close(NetworkQuality.load(p32, device="cpu").model(x), m(x))
+        with torch.no_grad():  # the same outputs, to the rounding of the folded batch norms
+            torch.testing.assert_close(NetworkQuality.load(p32, device="cpu", params=fp32).model(x),
+                                       m(x), rtol=1e-4, atol=1e-4)
 
     @pytest.mark.slow
     def test_predict_on_scene_shape_range_and_holes(self, ckpt):
@@ -248,7 +266,7 @@ def test_bench_inference_reports_each_size(ckpt):
 
 @pytest.mark.slow
 def test_bf16_inference_stays_within_0_01_of_fp32_on_the_sample_scenes():
-    """--precision: bf16 autocast (where the CPU has it) changes Q by at most 0.01."""
+    """--precision bf16 (weights stored as bf16, the head in fp32) changes Q by at most 0.01."""
     from studio.pipeline import DetectParams, prepare
     from studio.quality import QualityInputs
     from studio.quality.network import InferenceParams, default_checkpoint
@@ -257,6 +275,9 @@ def test_bf16_inference_stays_within_0_01_of_fp32_on_the_sample_scenes():
     fp32 = NetworkQuality.load(default_checkpoint(), InferenceParams(precision="fp32"))
     bf16 = NetworkQuality.load(default_checkpoint(), InferenceParams(precision="bf16"))
     assert (fp32.precision, bf16.precision) == ("fp32", "bf16")
+    assert bf16.model.encoder.conv1.weight.dtype == torch.bfloat16
+    assert bf16.model.decoder[0].conv1[0].weight.dtype == torch.bfloat16
+    assert bf16.model.head.weight.dtype == fp32.model.encoder.conv1.weight.dtype == torch.float32
     for path in find_scenes([str(Path(__file__).resolve().parents[2] / "sample_scenes")]):
         pr = prepare(load_scene(path), DetectParams(quality="analytic"))
         inp = QualityInputs(pr.scene, pr.prep, pr.geometry)
@@ -293,19 +314,20 @@ def test_inference_imports_no_training_code():
 @pytest.mark.parametrize("given, expected", [(None, "PASSIVE"), ("ACTIVE", "ACTIVE")])
 def test_import_studio_makes_openmp_wait_passively_unless_told(given, expected):
     """Spinning OpenMP threads cost the network 10x on a busy machine: studio asks for passive
-    waiting before torch loads its OpenMP runtime, unless the user set the variable."""
+    waiting after a short spin before torch loads its OpenMP runtime, unless the user set the
+    variables."""
     import os
     import subprocess
     import sys
 
     from tests.conftest import REPO
 
-    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+    env = {k: v for k, v in os.environ.items() if k not in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT")}
     env["PYTHONPATH"] = str(REPO)
     if given:
-        env["OMP_WAIT_POLICY"] = given
-    code = "import os, studio; print(os.environ['OMP_WAIT_POLICY'])"
+        env["OMP_WAIT_POLICY"], env["GOMP_SPINCOUNT"] = given, "123"
+    code = "import os, studio; print(os.environ['OMP_WAIT_POLICY'], os.environ['GOMP_SPINCOUNT'])"
     r = subprocess.run([sys.executable, "-c", code],
                        capture_output=True, text=True, env=env, timeout=120)
     assert r.returncode == 0, r.stderr
-    assert r.stdout.strip() == expected
+    assert r.stdout.split() == [expected, "123" if given else "10000"]  # a short spin first

@@ -11,7 +11,7 @@ import pytest
 
 from studio.cli import build_parser, main
 from studio.commands.train import build_config
-from studio.quality.network import NetworkQuality
+from studio.quality.network import NetworkQuality, model_from_checkpoint
 from studio.quality.training import PRESETS
 from studio.scene_io import save_scene
 
@@ -82,13 +82,13 @@ def test_fine_tuning_starts_from_a_checkpoint_and_real_scenes_are_logged(scenes,
     save_scene(boxes_scene(w=128, h=96, boxes=((20, 20, 90, 70, 0.9),), seed=9), real / "r0")
     assert main(base + ["--out", str(tmp_path / "r2"), "--export", str(second), "--init",
                         str(first), "--real", str(real), "--export-by", "real"]) == 0
-    a, b = NetworkQuality.load(first), NetworkQuality.load(second)
-    wa = dict(a.model.named_parameters())
-    for name, p in b.model.named_parameters():
+    (a, _), (b, meta_b) = model_from_checkpoint(first), model_from_checkpoint(second)
+    wa = dict(a.named_parameters())
+    for name, p in b.named_parameters():
         assert (p - wa[name]).abs().max() < 1e-3, name
     import json
 
     rec = json.loads((tmp_path / "r2" / "log.jsonl").read_text().splitlines()[-1])
     assert set(rec["real"]) == {"r0"} and rec["real"]["r0"]["truth"] in ("instances", "background")
     assert rec["real"]["r0"]["grasps"] >= 0 and 0 <= rec["real_score"] <= 1
-    assert b.meta["real"]["r0"] == rec["real"]["r0"]
+    assert meta_b["real"]["r0"] == rec["real"]["r0"]
