@@ -33,8 +33,8 @@ from .scene_io import Intrinsics
 from .workspace import Workspace
 
 __all__ = ["CUP_HEIGHT_MM", "INACTIVE_CUP_HEIGHT_MM", "CollisionParams", "GripperShape",
-           "NearestPyramid",
-           "gripper_shape", "check_collisions", "CLEARANCE_CAP_MM"]
+           "NearestPyramid", "gripper_shape", "check_collisions", "CLEARANCE_CAP_MM",
+           "nearest_depth", "depth_gap", "confirm_collision"]
 
 #: Length of a retracted (inactive) cup below the flange (mm).
 INACTIVE_CUP_HEIGHT_MM = 12.0
@@ -370,3 +370,115 @@ def check_collisions(positions_m: np.ndarray, rotations: np.ndarray,
     # a part hidden behind the measured surface collides: its clearance reads negative
     clear_mm = np.where(hidden, np.minimum(clear_mm, -params.margin_mm), clear_mm)
     return (clear_mm >= params.margin_mm) & ~hidden, clear_mm
+
+
+def _ray_spans(o: np.ndarray, d: tuple[np.ndarray, np.ndarray, np.ndarray],
+               shape: GripperShape) -> np.ndarray:
+    """Far end (camera depth, m) of the swept gripper on each ray o + s d (tool frame; d (N,)
+    per axis with camera depth s), -inf where a ray misses every primitive."""
+    far = np.full(d[0].shape, -np.inf)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = [1.0 / di for di in d]  # +-inf along axes the ray is parallel to
+        for b in shape.boxes:  # axis-aligned in the tool frame: the slab test
+            s_in, s_out = np.full_like(far, -np.inf), np.full_like(far, np.inf)
+            for a in range(3):
+                s1 = (b[a] - b[3 + a] - o[a]) * inv[a]
+                s2 = (b[a] + b[3 + a] - o[a]) * inv[a]
+                parallel = ~np.isfinite(inv[a])  # inside the slab for every s, or never
+                inside = abs(o[a] - b[a]) <= b[3 + a]
+                lo = np.where(parallel, -np.inf if inside else np.inf, np.minimum(s1, s2))
+                hi = np.where(parallel, np.inf if inside else -np.inf, np.maximum(s1, s2))
+                np.maximum(s_in, lo, out=s_in)
+                np.minimum(s_out, hi, out=s_out)
+            far = np.where(s_in <= s_out, np.maximum(far, s_out), far)
+        for cx, cy, r, z0, z1 in shape.cylinders:  # axis along the tool z
+            ox, oy = o[0] - cx, o[1] - cy
+            a2 = d[0] * d[0] + d[1] * d[1]
+            b2 = ox * d[0] + oy * d[1]
+            c2 = ox * ox + oy * oy - r * r
+            disc = b2 * b2 - a2 * c2
+            root = np.sqrt(np.maximum(disc, 0.0))
+            along = a2 <= 1e-18  # parallel to the axis: inside the circle or never
+            s_in = np.where(along, -np.inf if c2 <= 0 else np.inf, (-b2 - root) / a2)
+            s_out = np.where(along, np.inf if c2 <= 0 else -np.inf, (-b2 + root) / a2)
+            s_out = np.where(disc < 0, -np.inf, s_out)
+            z1s, z2s = (z0 - o[2]) * inv[2], (z1 - o[2]) * inv[2]
+            zpar = ~np.isfinite(inv[2])
+            zin = z0 <= o[2] <= z1
+            lo = np.where(zpar, -np.inf if zin else np.inf, np.minimum(z1s, z2s))
+            hi = np.where(zpar, np.inf if zin else -np.inf, np.maximum(z1s, z2s))
+            s_in, s_out = np.maximum(s_in, lo), np.minimum(s_out, hi)
+            far = np.where(s_in <= s_out, np.maximum(far, s_out), far)
+    return far
+
+
+def depth_gap(position_m: np.ndarray, rotation: np.ndarray, shape: GripperShape,
+              depth_m: np.ndarray, K: Intrinsics, contact_m: float,
+              max_gap_m: float = CLEARANCE_CAP_MM * 1e-3) -> float:
+    """How far (m) in front of the depth image the swept gripper stays, pixel by pixel.
+
+    For every pixel of the gripper's image window the camera ray meets the surface at the
+    image's depth; the gap is that depth less the farthest depth at which the ray is still
+    inside the gripper's primitives. Free space ends at the measured surface, so a negative gap
+    is a part that reaches the surface or lies behind it (in solid or unseen space). Pixels
+    whose surface point is the grasped surface (under an active cup, within ``contact_m`` of
+    the contact plane) and rays that miss the gripper are skipped. Every pixel is tested, so
+    no obstacle narrower than the cloud check's samples slips through. Returns the smallest
+    gap, at most ``max_gap_m`` (pixels whose surface is farther than that behind the gripper's
+    farthest point are not traced).
+    """
+    R = np.asarray(rotation, np.float64).reshape(3, 3)
+    t = np.asarray(position_m, np.float64).reshape(3)
+    h, w = depth_m.shape
+    corners = shape.bound @ R.T + t
+    u0, v0, u1, v1 = _windows(corners[None], K, (h, w))[0]
+    u0, v0 = int(math.floor(u0)), int(math.floor(v0))
+    u1, v1 = int(math.ceil(u1)), int(math.ceil(v1))
+    zm = depth_m[v0:v1 + 1, u0:u1 + 1]
+    near = np.isfinite(zm) & (zm > 0) & (zm < corners[:, 2].max() + max_gap_m)
+    vv, uu = np.nonzero(near)
+    if len(vv) == 0:
+        return max_gap_m
+    z = zm[vv, uu].astype(np.float64)
+    rays = ((uu + (u0 - K.cx)) / K.fx, (vv + (v0 - K.cy)) / K.fy)  # camera ray per unit depth
+    # tool frame: p_tool = R^T (s d - t) = s R^T d - R^T t
+    d = tuple(R[0, i] * rays[0] + R[1, i] * rays[1] + R[2, i] for i in range(3))
+    o = -(R.T @ t)
+    far = _ray_spans(o, d, shape)
+    hit = np.isfinite(far)
+    # the grasped surface: its point under an active cup, near the contact plane
+    px, py, pz = (o[i] + z * d[i] for i in range(3))
+    grasped = np.zeros(len(z), bool)
+    for cx, cy, r in shape.contact:
+        grasped |= (px - cx) ** 2 + (py - cy) ** 2 <= r * r
+    grasped &= pz > -contact_m
+    gap = np.where(hit & ~grasped, z - far, max_gap_m)
+    return float(min(max_gap_m, gap.min()))
+
+
+def nearest_depth(depth_m: np.ndarray) -> np.ndarray:
+    """The depth image (m) with each pixel the nearest of its 3x3 neighbourhood: a surface seen
+    in a neighbouring pixel (a thin rim seen edge-on, a silhouette a sub-pixel away) also stands
+    in front of the rays of the pixels beside it."""
+    import cv2
+
+    return cv2.erode(np.ascontiguousarray(depth_m, np.float32), np.ones((3, 3), np.uint8),
+                     borderType=cv2.BORDER_REPLICATE)
+
+
+def confirm_collision(position_m: np.ndarray, rotation: np.ndarray, footprint: Footprint,
+                      depth_m: np.ndarray, K: Intrinsics,
+                      params: CollisionParams = CollisionParams(),
+                      noise_m: float = 0.0,
+                      known_mm: float = CLEARANCE_CAP_MM) -> tuple[bool, float]:
+    """(collision_free, gap_mm) of one grasp by :func:`depth_gap` on ``depth_m`` (hole-filled,
+    best :func:`nearest_depth`): free when every part of the swept gripper stays at least
+    ``margin_mm`` in front of the surface, less 4 x the depth noise ``noise_m`` (the deepest
+    that noise alone reaches over a few thousand pixels). The grasped-surface band under the
+    active cups widens with the noise as in :func:`check_collisions`. Gaps above ``known_mm``
+    (the clearance already known from the cloud check) are not traced and read as that."""
+    contact_mm = max(params.contact_mm, min(CUP_HEIGHT_MM, 3e3 * noise_m))
+    shape = gripper_shape(footprint, dataclasses.replace(params, contact_mm=contact_mm))
+    cap_m = min(CLEARANCE_CAP_MM, max(float(known_mm), 0.0)) * 1e-3
+    gap = depth_gap(position_m, rotation, shape, depth_m, K, contact_mm * 1e-3, cap_m)
+    return gap >= params.margin_mm * 1e-3 - 4.0 * noise_m, gap * 1e3

@@ -21,9 +21,10 @@ from .fileio import atomic_write_text
 from .footprints import Footprint, Gripper, load_library
 from .geometry import Geometry, compute_geometry
 from .matching import MatchParams, MatchResult, match_footprints
-from .collision import CollisionParams, check_collisions
+from .collision import (CLEARANCE_CAP_MM, CollisionParams, check_collisions, confirm_collision,
+                        nearest_depth)
 from .frames import add_frames, scene_pose
-from .poses import CollisionCheck, Grasp, grasps_from_matches
+from .poses import CollisionCheck, CollisionConfirm, Grasp, grasps_from_matches
 from .preprocessing import Preprocessed, preprocess_depth
 from .quality import QualityInputs, get_quality_source
 from .scene_io import Scene, load_scene, validate_scene
@@ -200,9 +201,10 @@ def pose_grasps(prepared: Prepared, match: MatchResult,
     poses = params.poses
     if params.geometry.adapt_to_noise:
         poses = noise_adapted_poses(poses, prepared.depth_noise_m)
+    confirm = collision_confirmer(prepared, cp) if cp.collision_check and cp.ray_check else None
     grasps = grasps_from_matches(match, prepared.quality, prepared.geometry.points_m,
                                  prepared.geometry.normals, prepared.prep.measured, poses,
-                                 check, cp.candidates_per_area, rejected)
+                                 check, cp.candidates_per_area, rejected, confirm)
     add_frames(grasps + rejected, base_pose(prepared.scene, params), cp.approach_mm)
     return grasps, rejected
 
@@ -230,6 +232,22 @@ def collision_checker(prepared: Prepared, params: CollisionParams) -> CollisionC
                                 noise_m=prepared.depth_noise_m)
 
     return check
+
+
+def collision_confirmer(prepared: Prepared, params: CollisionParams) -> CollisionConfirm:
+    """The exact per-pixel test of a prepared scene: grasp -> (collision_free, gap_mm)."""
+    depth: list[np.ndarray] = []  # made on first use: most frames ask only a few grasps
+
+    def confirm(g: Grasp) -> tuple[bool, float]:
+        if g.footprint is None:
+            raise StudioError("grasp without a footprint cannot be checked", field="grasps")
+        if not depth:
+            depth.append(nearest_depth(prepared.geometry.points_m[..., 2]))
+        known = CLEARANCE_CAP_MM if g.clearance_mm is None else g.clearance_mm
+        return confirm_collision(np.asarray(g.position), g.rotation, g.footprint, depth[0],
+                                 prepared.scene.intrinsics, params, prepared.depth_noise_m, known)
+
+    return confirm
 
 
 def detect(

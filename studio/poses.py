@@ -270,6 +270,8 @@ def quaternion_to_rotation(q: np.ndarray) -> np.ndarray:
 
 #: A collision checker: grasps -> (collision_free (n,) bool, clearance_mm (n,) float).
 CollisionCheck = Callable[[list["Grasp"]], tuple[np.ndarray, np.ndarray]]
+#: An exact collision test of one grasp: grasp -> (collision_free, clearance_mm).
+CollisionConfirm = Callable[["Grasp"], tuple[bool, float]]
 
 
 def grasps_from_matches(
@@ -282,11 +284,13 @@ def grasps_from_matches(
     check: CollisionCheck | None = None,
     per_area: int = 1,
     rejected: list["Grasp"] | None = None,
+    confirm: CollisionConfirm | None = None,
 ) -> list[Grasp]:
     """Clustered, posed grasps sorted by score (best first), at most ``top_k``.
 
     With a collision ``check``, up to ``per_area`` candidates per graspable area are checked
-    and the best collision-free one is kept (the colliding ones are appended to ``rejected``).
+    and the best collision-free one is kept (the colliding ones are appended to ``rejected``);
+    ``confirm``, a slower exact test, is asked only about the candidate about to be kept.
     """
     params.validate()
     px_per_mm = match.params.px_per_mm
@@ -302,13 +306,24 @@ def grasps_from_matches(
             g.collision_free, g.clearance_mm = bool(f), float(c)
     grasps = []
     for area in cands:  # in order: the centre pick, then its replacements
-        n_tried = next((i for i, g in enumerate(area) if g.collision_free is not False), None)
+        n_tried = next((i for i, g in enumerate(area) if g.collision_free is not False
+                        and _confirmed(g, confirm)), None)
         if n_tried is not None:
             grasps.append(area[n_tried])
         if rejected is not None:
             rejected.extend(area[: len(area) if n_tried is None else n_tried])
     grasps.sort(key=lambda g: -g.score)
     return grasps[: int(params.top_k)]
+
+
+def _confirmed(g: Grasp, confirm: CollisionConfirm | None) -> bool:
+    """Whether the exact test (if any) lets a checked grasp through; records its verdict."""
+    if confirm is None:
+        return True
+    ok, clear = confirm(g)
+    g.collision_free = bool(ok)
+    g.clearance_mm = float(clear) if g.clearance_mm is None else min(g.clearance_mm, float(clear))
+    return g.collision_free
 
 
 def grasp_at(match: MatchResult, quality: np.ndarray, points_m: np.ndarray, normals: np.ndarray,

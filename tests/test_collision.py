@@ -161,8 +161,130 @@ def test_detect_reports_clearance_on_a_sample_scene():
     det = studio.detect(REPO / "sample_scenes" / "typical_0000", quality="analytic")
     assert det.grasps
     assert all(g.collision_free for g in det.grasps)
-    assert all(g.clearance_mm >= 3.0 for g in det.grasps)
+    # the cloud check's margin; the per-pixel test allows 4 sigma of depth noise below it
+    floor = 3.0 - 4e3 * det.prepared.depth_noise_m
+    assert all(g.clearance_mm >= floor for g in det.grasps)
     assert all(g.collision_free is False for g in det.rejected)
     off = studio.detect(REPO / "sample_scenes" / "typical_0000", quality="analytic",
                         collision_check=False)
     assert all(g.collision_free is None for g in off.grasps) and not off.rejected
+
+
+# --- the exact per-pixel test (ray_check) -------------------------------------------------
+
+from studio.collision import _ray_spans, _sdf, confirm_collision, depth_gap, nearest_depth  # noqa: E402
+
+
+def _far_by_marching(o, d, shape, s_max=3.0, n=30001):
+    """Farthest camera depth s at which o + s d lies inside the gripper (dense sampling)."""
+    s = np.linspace(0.0, s_max, n)
+    p = o[None, :] + s[:, None] * d[None, :]
+    inside = _sdf(p[None].astype(np.float32), shape.boxes[None].astype(np.float32),
+                  shape.cylinders[None].astype(np.float32))[0] < 0
+    return s[inside].max() if inside.any() else -np.inf
+
+
+def test_ray_spans_match_dense_sampling_of_the_gripper():
+    """The slab and cylinder intersections give the far end of every ray that meets the swept
+    gripper (boxes and cylinders, tilted tool), to the marching step (0.1 mm)."""
+    fp = load_gripper(REPO / "footprints" / "linear-3cup.yaml").footprints()[0]
+    shape = gripper_shape(fp)
+    rng = np.random.default_rng(3)
+    a = math.radians(25)
+    R = np.array([[1, 0, 0], [0, math.cos(a), -math.sin(a)], [0, math.sin(a), math.cos(a)]])
+    t = np.array([0.01, -0.02, 0.9])
+    o = -(R.T @ t)
+    hits = 0
+    for _ in range(60):
+        u, v = rng.uniform(-0.15, 0.15, 2)  # camera ray through (u, v, 1)
+        d = R.T @ np.array([u, v, 1.0])
+        far = _ray_spans(o, (np.array([d[0]]), np.array([d[1]]), np.array([d[2]])), shape)[0]
+        ref = _far_by_marching(o, d, shape)
+        if np.isfinite(ref):
+            hits += 1
+            assert far == pytest.approx(ref, abs=2e-4)
+        else:
+            assert far == -np.inf
+    assert hits >= 10
+
+
+def _depth(z: np.ndarray) -> np.ndarray:
+    return z.astype(np.float32)
+
+
+def test_depth_gap_of_a_flat_floor_is_the_flange_height():
+    """Straight down onto a floor at 1 m: the rays under the cup end on the grasped surface
+    (skipped); every other ray meets the body, whose bottom (the flange) is 20 mm up."""
+    z = np.ones((480, 640))
+    gap = depth_gap(np.array([0, 0, 1.0]), np.eye(3), gripper_shape(SINGLE), _depth(z), K, 8e-3)
+    assert gap == pytest.approx(20e-3, abs=5e-4)
+
+
+def test_a_one_pixel_wire_under_the_body_is_found_where_sampling_misses_it():
+    """A 1-pixel-wide wire 50 mm tall crosses under the body: every ray is traced, so the body
+    that would sweep through it collides, with and without the 3x3 nearest-depth filter."""
+    z = np.ones((480, 640))
+    z[:, 327] = 0.95  # 12 mm beside the axis: outside the cup (10 mm), inside the body (15 mm)
+    ok, gap_mm = confirm_collision(np.array([0, 0, 1.0]), np.eye(3), SINGLE,
+                                   nearest_depth(_depth(z)), K)
+    assert not ok and gap_mm < -20
+    assert not confirm_collision(np.array([0, 0, 1.0]), np.eye(3), SINGLE, _depth(z), K)[0]
+    z[:, 327] = 1.0
+    z[:, 360] = 0.95  # 40 px = 64 mm away: clear of the body
+    ok, gap_mm = confirm_collision(np.array([0, 0, 1.0]), np.eye(3), SINGLE,
+                                   nearest_depth(_depth(z)), K)
+    assert ok and gap_mm == pytest.approx(20.0, abs=0.6)
+
+
+def test_a_thin_rim_a_pixel_beside_the_ray_still_blocks_it():
+    """The 3x3 nearest-depth filter: a rim seen only in the pixel next to the body's edge
+    stands in front of the body's own rays too."""
+    z = np.ones((480, 640))
+    # a 100 mm tall rim in column 330: at its depth (0.9 m) 15.75 mm from the axis, outside
+    # the 30 mm body; the ray of column 329 is inside the body down to 0.947 m
+    z[:, 330] = 0.9
+    pos = np.array([0, 0, 1.0])
+    free_raw, _ = confirm_collision(pos, np.eye(3), SINGLE, _depth(z), K)
+    free_near, gap = confirm_collision(pos, np.eye(3), SINGLE, nearest_depth(_depth(z)), K)
+    assert free_raw and not free_near and gap < 0
+
+
+def test_the_noise_allowance_and_the_grasped_surface_band():
+    """Depth noise lowers the required gap (margin - 4 sigma) and widens the grasped band under
+    the cups; a bump 9 mm up under the cup is the grasped surface only for a noisy camera."""
+    r = SINGLE.cups[0].radius_mm * 1e-3
+    v, u = np.mgrid[0:480, 0:640]
+    x, y = (u - K.cx) / K.fx, (v - K.cy) / K.fy
+    z = np.where(x * x + y * y < (0.5 * r) ** 2, 1.0 - 0.009, 1.0)
+    pos = np.array([0, 0, 1.0])
+    assert not confirm_collision(pos, np.eye(3), SINGLE, _depth(z), K, noise_m=0.0)[0]
+    assert confirm_collision(pos, np.eye(3), SINGLE, _depth(z), K, noise_m=0.004)[0]
+
+
+def test_the_pipeline_takes_the_next_candidate_when_the_exact_test_fails():
+    """grasps_from_matches asks the exact test about the candidate it is about to keep only,
+    and falls back to the next one of the area when it fails."""
+    from studio.geometry import compute_geometry
+
+    z = np.ones((480, 640), np.float32)
+    geo = compute_geometry(z, K, 1.0)
+    q = np.zeros((480, 640), np.float32)
+    q[200:280, 280:360] = 1.0
+    fp = SINGLE
+    match = match_footprints(q, geo.normals, [fp], MatchParams(px_per_mm=0.6))
+    asked = []
+
+    def check(gs):
+        return np.ones(len(gs), bool), np.full(len(gs), 10.0)
+
+    def confirm(g):
+        asked.append(tuple(g.pixel))
+        return len(asked) > 1, 5.0 if len(asked) > 1 else -4.0
+
+    rejected = []
+    out = grasps_from_matches(match, q, geo.points_m, geo.normals, np.ones_like(q, bool),
+                              PoseParams(), check, 3, rejected, confirm)
+    assert len(out) == 1 and len(asked) == 2
+    assert tuple(out[0].pixel) == asked[1] and out[0].clearance_mm == 5.0
+    assert len(rejected) == 1 and rejected[0].collision_free is False
+    assert rejected[0].clearance_mm == -4.0

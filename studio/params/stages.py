@@ -213,5 +213,8 @@ class CollisionParams(Params):
         12.0, "spacing of the gripper surface samples checked against the depth map (parts "
               "behind the measured surface; mm); thin visible obstacles are the cloud check's",
         lo=1.0, hi=100.0, unit="mm")
+    ray_check: bool = param(True, "trace every pixel under the candidate about to be kept: a "
+                                  "part that reaches the (1-pixel min-filtered) depth image or "
+                                  "lies behind it collides", flag="--no-ray-check")
     candidates_per_area: int = param(6, "candidates tried per graspable area: the next best "
                                         "replaces a colliding one", lo=1, hi=50)
