@@ -184,7 +184,7 @@ def bench_collision(scene: str | None = None, candidates: int = 200, repeats: in
     baseline in the same run (every pixel of each candidate's window, one candidate at a time)."""
     import dataclasses
 
-    from .collision import CollisionParams, check_collisions
+    from .collision import CollisionParams, check_collisions, confirm_collision, nearest_depth
     from .pipeline import DetectParams, match_and_pose, prepare
     from .poses import grasps_top_pixels
     from .scene_io import load_scene
@@ -224,6 +224,13 @@ def bench_collision(scene: str | None = None, candidates: int = 200, repeats: in
     ref_ms = (time.perf_counter() - t0) * 1e3
     ok_ref = np.array([d[0][0] for d in dense])
     clear_ref = np.array([d[1][0] for d in dense])
+    # the per-pixel test of the candidates that a detection keeps (only those are traced)
+    depth = nearest_depth(geo.points_m[..., 2])
+    kept = [i for i in np.flatnonzero(ok)[:20]]
+    t0 = time.perf_counter()
+    ray = [confirm_collision(pos[i], rot[i], fps[i], depth, sc.intrinsics, cp, prep.depth_noise_m,
+                             float(clear[i])) for i in kept]
+    ray_ms = (time.perf_counter() - t0) * 1e3
     result = {
         "scene": path.name, "width": 640, "height": 480, "candidates": len(fps),
         "samples_per_side": cp.samples, "fast_ms": statistics.median(times),
@@ -232,12 +239,17 @@ def bench_collision(scene: str | None = None, candidates: int = 200, repeats: in
         "colliding": int((~ok).sum()), "colliding_dense": int((~ok_ref).sum()),
         "decision_agreement": float((ok == ok_ref).mean()),
         "max_clearance_excess_mm": float(np.max(clear - clear_ref)),
-        "budget_ms": 50.0, "machine": machine_info(),
+        "budget_ms": 50.0,
+        "ray_check_grasps": len(kept),
+        "ray_check_ms_per_grasp": ray_ms / max(len(kept), 1),
+        "ray_check_rejected": int(sum(not r[0] for r in ray)),
+        "machine": machine_info(),
     }
     log(f"collision check: {result['candidates']} candidates at 640x480 in "
         f"{result['fast_ms']:.1f} ms (median of {repeats}); dense 256x256 samples one by one: "
         f"{ref_ms:.0f} ms; same decision for {100 * result['decision_agreement']:.1f} %; "
-        f"{result['colliding']} colliding")
+        f"{result['colliding']} colliding; per-pixel test of {len(kept)} kept candidates: "
+        f"{result['ray_check_ms_per_grasp']:.2f} ms each, {result['ray_check_rejected']} rejected")
     return result
 
 

@@ -51,6 +51,8 @@ def test_bench_collision_json_last_line():
     assert res["fast_ms"] > 0 and res["dense_reference_ms"] > res["fast_ms"]
     assert 0.8 <= res["decision_agreement"] <= 1.0
     assert 0 <= res["colliding"] <= 30
+    assert 1 <= res["ray_check_grasps"] <= 20 and res["ray_check_ms_per_grasp"] > 0
+    assert 0 <= res["ray_check_rejected"] <= res["ray_check_grasps"]
     assert "collision check: 30 candidates at 640x480 in" in r.stdout
 
 
