@@ -372,6 +372,31 @@ def check_collisions(positions_m: np.ndarray, rotations: np.ndarray,
     return (clear_mm >= params.margin_mm) & ~hidden, clear_mm
 
 
+def _slab(o: float, inv_d: np.ndarray, lo: float, hi: float) -> tuple[np.ndarray, np.ndarray]:
+    """Ray parameters (s_in, s_out) where o + s d lies in lo <= x <= hi along one axis, for
+    rays given by 1 / d (+-inf for rays parallel to the axis: inside for every s, or never)."""
+    s1, s2 = (lo - o) * inv_d, (hi - o) * inv_d
+    parallel = ~np.isfinite(inv_d)
+    inside = lo <= o <= hi
+    return (np.where(parallel, -np.inf if inside else np.inf, np.minimum(s1, s2)),
+            np.where(parallel, np.inf if inside else -np.inf, np.maximum(s1, s2)))
+
+
+def _disc_span(ox: float, oy: float, dx: np.ndarray, dy: np.ndarray,
+               r: float) -> tuple[np.ndarray, np.ndarray]:
+    """Ray parameters (s_in, s_out) where (ox, oy) + s (dx, dy) lies within ``r`` of the
+    origin (an empty span, in > out, for rays that miss)."""
+    a = dx * dx + dy * dy
+    b = ox * dx + oy * dy
+    c = ox * ox + oy * oy - r * r
+    disc = b * b - a * c
+    root = np.sqrt(np.maximum(disc, 0.0))
+    along = a <= 1e-18  # parallel to the axis: inside the circle for every s, or never
+    s_in = np.where(along, -np.inf if c <= 0 else np.inf, (-b - root) / a)
+    s_out = np.where(along, np.inf if c <= 0 else -np.inf, (-b + root) / a)
+    return s_in, np.where(disc < 0, -np.inf, s_out)
+
+
 def _ray_spans(o: np.ndarray, d: tuple[np.ndarray, np.ndarray, np.ndarray],
                shape: GripperShape) -> np.ndarray:
     """Far end (camera depth, m) of the swept gripper on each ray o + s d (tool frame; d (N,)
@@ -379,35 +404,15 @@ def _ray_spans(o: np.ndarray, d: tuple[np.ndarray, np.ndarray, np.ndarray],
     far = np.full(d[0].shape, -np.inf)
     with np.errstate(divide="ignore", invalid="ignore"):
         inv = [1.0 / di for di in d]  # +-inf along axes the ray is parallel to
-        for b in shape.boxes:  # axis-aligned in the tool frame: the slab test
-            s_in, s_out = np.full_like(far, -np.inf), np.full_like(far, np.inf)
-            for a in range(3):
-                s1 = (b[a] - b[3 + a] - o[a]) * inv[a]
-                s2 = (b[a] + b[3 + a] - o[a]) * inv[a]
-                parallel = ~np.isfinite(inv[a])  # inside the slab for every s, or never
-                inside = abs(o[a] - b[a]) <= b[3 + a]
-                lo = np.where(parallel, -np.inf if inside else np.inf, np.minimum(s1, s2))
-                hi = np.where(parallel, np.inf if inside else -np.inf, np.maximum(s1, s2))
-                np.maximum(s_in, lo, out=s_in)
-                np.minimum(s_out, hi, out=s_out)
+        for b in shape.boxes:  # axis-aligned in the tool frame: three slabs
+            spans = [_slab(o[a], inv[a], b[a] - b[3 + a], b[a] + b[3 + a]) for a in range(3)]
+            s_in = np.maximum.reduce([sp[0] for sp in spans])
+            s_out = np.minimum.reduce([sp[1] for sp in spans])
             far = np.where(s_in <= s_out, np.maximum(far, s_out), far)
-        for cx, cy, r, z0, z1 in shape.cylinders:  # axis along the tool z
-            ox, oy = o[0] - cx, o[1] - cy
-            a2 = d[0] * d[0] + d[1] * d[1]
-            b2 = ox * d[0] + oy * d[1]
-            c2 = ox * ox + oy * oy - r * r
-            disc = b2 * b2 - a2 * c2
-            root = np.sqrt(np.maximum(disc, 0.0))
-            along = a2 <= 1e-18  # parallel to the axis: inside the circle or never
-            s_in = np.where(along, -np.inf if c2 <= 0 else np.inf, (-b2 - root) / a2)
-            s_out = np.where(along, np.inf if c2 <= 0 else -np.inf, (-b2 + root) / a2)
-            s_out = np.where(disc < 0, -np.inf, s_out)
-            z1s, z2s = (z0 - o[2]) * inv[2], (z1 - o[2]) * inv[2]
-            zpar = ~np.isfinite(inv[2])
-            zin = z0 <= o[2] <= z1
-            lo = np.where(zpar, -np.inf if zin else np.inf, np.minimum(z1s, z2s))
-            hi = np.where(zpar, np.inf if zin else -np.inf, np.maximum(z1s, z2s))
-            s_in, s_out = np.maximum(s_in, lo), np.minimum(s_out, hi)
+        for cx, cy, r, z0, z1 in shape.cylinders:  # axis along the tool z: disc and slab
+            d_in, d_out = _disc_span(o[0] - cx, o[1] - cy, d[0], d[1], r)
+            z_in, z_out = _slab(o[2], inv[2], z0, z1)
+            s_in, s_out = np.maximum(d_in, z_in), np.minimum(d_out, z_out)
             far = np.where(s_in <= s_out, np.maximum(far, s_out), far)
     return far
 
