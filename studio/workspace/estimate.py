@@ -253,10 +253,15 @@ def _choose_support(cands: list[_Candidate], pts: np.ndarray, towards_camera: np
     # it (a table over the room's floor, a bin's floor over the ground around the bin); one
     # through which the farther plane is seen only joins the tops of objects standing on it
     n_b = np.asarray(best.plane.normal)
+    # ... and when nothing rests on the farther one either, the nearer is the support all the
+    # same (an empty table over the room's floor, an empty tote's floor over the ground):
+    # otherwise the whole empty table would stand above the support, as an object
+    best_holds = len(best.supported) >= params.min_supported_fraction * len(pts)
     nearer = [c for c in cands if c is not best
               and float(np.asarray(c.plane.normal) @ n_b) > math.cos(math.radians(10))
               and c.plane.d < best.plane.d - 0.03
-              and len(c.supported) >= params.min_supported_fraction * len(pts)
+              and (len(c.supported) >= params.min_supported_fraction * len(pts)
+                   or not best_holds)
               and inliers(c) >= 0.25 * inliers(best)
               and seen_through(c, best) <= params.max_seen_through]
     if nearer:

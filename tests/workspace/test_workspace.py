@@ -137,6 +137,16 @@ def test_an_empty_plane_filling_the_view_stays_the_support():
     assert mask[trusted].mean() < 0.01
 
 
+def test_an_empty_table_over_the_floor_is_the_support_not_an_object():
+    """Nothing stands on the table or on the room's floor around it: the table is the support
+    all the same (before, the floor was, and the whole empty table stood above it as an
+    object for the analytic Q to grasp)."""
+    off, mask, trusted, h, ws = _support_offset((), table_half=(0.3, 0.2))
+    assert abs(off) < 0.005, ws.notes
+    assert not mask[trusted & (np.abs(h) < 0.003)].any()
+    assert not mask[trusted].any()
+
+
 def test_a_packed_layer_filling_the_view_moves_the_support_below_it():
     # boxes 8 cm high packed with 12 mm gaps over the whole view: the table shows only in
     # the gaps, so the plane of the tops is no support; the support goes below the layer
