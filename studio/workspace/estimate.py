@@ -6,7 +6,8 @@
    back of a shelf bin seen from the front; a nearer parallel plane that holds things wins over
    it (a table over the room's floor, a bin's floor over the ground), unless the farther
    plane is seen through it (inside the outline of its pixels: then it only joins the tops of
-   objects standing on the farther plane). If the support covers most of the view with almost
+   objects standing on the farther plane); when nothing rests on the farther plane either,
+   the nearer one wins all the same (an empty table). If the support covers most of the view with almost
    nothing above it and nothing standing inside its outline (a packed layer of boxes hides the
    floor), the support is moved parallel to it below the lowest points.
 3. **Bin walls**: planes standing on the support plane (tilted by more than 60 degrees from it)
