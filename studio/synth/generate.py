@@ -215,6 +215,31 @@ def _synth_meta(stage: Stage, res: Resolved, cam: Camera, state: dict[str, Any],
     return out
 
 
+#: A camera pose whose view holds less than this share of pixels within the preset's working
+#: range is moved along its optical axis until the median depth lies mid-range: a close PhoXi
+#: S (384-520 mm) aimed at a tote can otherwise see the whole tote beyond its 520 mm, an image
+#: without one valid depth.
+MIN_IN_RANGE_FRACTION = 0.05
+
+
+def in_range_fraction(depth_m: np.ndarray, range_m: tuple[float, float]) -> float:
+    """Share of pixels whose exact depth (m) lies in the working range [near, far]."""
+    near, far = range_m
+    return float(((depth_m >= near) & (depth_m <= far)).mean()) if depth_m.size else 0.0
+
+
+def into_range(cam: Camera, depth_m: np.ndarray, range_m: tuple[float, float]) -> Camera:
+    """``cam`` moved along its optical axis so that the median of the exact depth (m) that it
+    renders lies in the middle of the working range (unchanged if it renders nothing)."""
+    seen = depth_m[np.isfinite(depth_m) & (depth_m > 0)]
+    if not seen.size:
+        return cam
+    shift = float(np.median(seen)) - 0.5 * (range_m[0] + range_m[1])  # > 0: move forward
+    T = cam.T_bin_camera.copy()
+    T[:3, 3] += shift * T[:3, 2]  # the camera's z axis in the bin frame
+    return dataclasses.replace(cam, T_bin_camera=T)
+
+
 def _maker(meshes: str) -> Callable[[str, np.random.Generator, bool], ObjectSpec]:
     """Object factory over the original, extra and (optional) mesh kinds."""
     def make(kind: str, rng: np.random.Generator, dark: bool) -> ObjectSpec:
@@ -272,6 +297,9 @@ def synthesize(category: str, seed: int, size: tuple[int, int] = ZIVID_TWO_SIZE,
     state = sample_sensor_state(preset, rng["sensor_state"])
     geometry = scene_geometry(placed, stage.environment)
     rend = render(geometry, cam)
+    if in_range_fraction(rend.first.depth_m, preset.range_m) < MIN_IN_RANGE_FRACTION:
+        cam = into_range(cam, rend.first.depth_m, preset.range_m)
+        rend = render(geometry, cam)
     depth_m, alb, spec = _measure(geometry, rend, rng["sensor"], preset, state, light, res.original)
     color = shade(geometry, rend, rng["shading"], light, albedo_opaque=alb, specular_opaque=spec)
     bg_geometry = scene_geometry([], stage.environment, include_objects=False)

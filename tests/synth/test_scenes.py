@@ -198,3 +198,44 @@ def test_measured_depth_stays_in_the_working_range():
     outside = (z > 0) & ((z < near) | (z > far))  # only spikes: at least 1.5 x the true depth
     assert (z[outside] >= 1.49 * res.render.opaque.depth_m[outside]).all()
     assert (res.render.opaque.depth_m > far + 0.03).any()  # in view, just not measured
+
+
+def test_a_pose_that_sees_nothing_in_range_is_moved_into_the_working_range():
+    """A random PhoXi S pose (384-520 mm) aimed at a tote saw the whole tote beyond 520 mm:
+    an image without one valid depth (seed 20562 of a training set). The camera now moves
+    along its axis until the median depth lies mid-range; other scenes are untouched."""
+    import studio.synth.generate as G
+
+    opts = SynthOptions(camera="random", scene="random", pose=PoseSpec("random"))
+    seen = []
+    orig = G.in_range_fraction
+    G.in_range_fraction = lambda d, r: seen.append(orig(d, r)) or seen[-1]
+    try:
+        res = synthesize("complex", 20562, SMALL, options=opts)
+        fine = synthesize("complex", 20561, SMALL, options=opts)
+    finally:
+        G.in_range_fraction = orig
+    assert res.scene.meta["synth"]["camera_preset"] == "phoxi-s"
+    assert seen[0] < G.MIN_IN_RANGE_FRACTION  # the drawn pose: (almost) nothing in range
+    near, far = get_preset("phoxi-s").range_m
+    exact = res.render.first.depth_m
+    seen_px = exact[np.isfinite(exact) & (exact > 0)]
+    assert near <= float(np.median(seen_px)) <= far
+    assert (res.scene.depth_m > 0).mean() > 0.1
+    # a scene whose drawn pose sees enough in range keeps it (one check, no second render)
+    assert len(seen) == 2 and seen[1] >= G.MIN_IN_RANGE_FRACTION
+    assert (fine.scene.depth_m > 0).mean() > 0.5
+
+
+def test_into_range_moves_the_camera_along_its_axis():
+    from studio.synth.generate import into_range
+
+    res = synthesize("typical", 2, SMALL, options=SynthOptions(camera="realsense-d435",
+                                                               scene="tote"))
+    cam = res.camera
+    depth = np.full((4, 4), 2.0)
+    moved = into_range(cam, depth, (0.4, 1.0))  # median 2.0 -> 0.7: 1.3 m forward
+    step = moved.T_bin_camera[:3, 3] - cam.T_bin_camera[:3, 3]
+    assert np.allclose(step, 1.3 * cam.T_bin_camera[:3, 2])
+    assert np.array_equal(moved.T_bin_camera[:3, :3], cam.T_bin_camera[:3, :3])
+    assert into_range(cam, np.zeros((4, 4)), (0.4, 1.0)) is cam
