@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from studio.collision import CollisionParams, check_collisions, gripper_shape
+from studio.collision import (CollisionParams, _ray_spans, _sdf, check_collisions,
+                              confirm_collision, depth_gap, gripper_shape, nearest_depth)
 from studio.errors import StudioError
 from studio.footprints import load_gripper
 from studio.matching import MatchParams, match_footprints
@@ -171,8 +172,6 @@ def test_detect_reports_clearance_on_a_sample_scene():
 
 
 # --- the exact per-pixel test (ray_check) -------------------------------------------------
-
-from studio.collision import _ray_spans, _sdf, confirm_collision, depth_gap, nearest_depth  # noqa: E402
 
 
 def _far_by_marching(o, d, shape, s_max=3.0, n=30001):
