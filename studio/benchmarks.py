@@ -226,7 +226,7 @@ def bench_collision(scene: str | None = None, candidates: int = 200, repeats: in
     clear_ref = np.array([d[1][0] for d in dense])
     # the per-pixel test of the candidates that a detection keeps (only those are traced)
     depth = nearest_depth(geo.points_m[..., 2])
-    kept = [i for i in np.flatnonzero(ok)[:20]]
+    kept = list(np.flatnonzero(ok)[:20])
     t0 = time.perf_counter()
     ray = [confirm_collision(pos[i], rot[i], fps[i], depth, sc.intrinsics, cp, prep.depth_noise_m,
                              float(clear[i])) for i in kept]

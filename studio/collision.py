@@ -34,7 +34,8 @@ from .workspace import Workspace
 
 __all__ = ["CUP_HEIGHT_MM", "INACTIVE_CUP_HEIGHT_MM", "CollisionParams", "GripperShape",
            "NearestPyramid", "gripper_shape", "check_collisions", "CLEARANCE_CAP_MM",
-           "nearest_depth", "depth_gap", "confirm_collision"]
+           "nearest_depth", "depth_gap", "confirm_collision", "grasped_surface",
+           "noise_widened"]
 
 #: Length of a retracted (inactive) cup below the flange (mm).
 INACTIVE_CUP_HEIGHT_MM = 12.0
@@ -354,8 +355,7 @@ def check_collisions(positions_m: np.ndarray, rotations: np.ndarray,
     ``pyramid`` the cloud's :class:`NearestPyramid` when the caller keeps one per scene.
     """
     params.validate()
-    if noise_m > 0 and 3e3 * noise_m > params.contact_mm:
-        params = dataclasses.replace(params, contact_mm=min(CUP_HEIGHT_MM, 3e3 * noise_m))
+    params = noise_widened(params, noise_m)
     C = len(footprints)
     if C == 0:
         return np.zeros(0, bool), np.zeros(0)
@@ -451,14 +451,27 @@ def depth_gap(position_m: np.ndarray, rotation: np.ndarray, shape: GripperShape,
     o = -(R.T @ t)
     far = _ray_spans(o, d, shape)
     hit = np.isfinite(far)
-    # the grasped surface: its point under an active cup, near the contact plane
-    px, py, pz = (o[i] + z * d[i] for i in range(3))
-    grasped = np.zeros(len(z), bool)
-    for cx, cy, r in shape.contact:
-        grasped |= (px - cx) ** 2 + (py - cy) ** 2 <= r * r
-    grasped &= pz > -contact_m
+    grasped = grasped_surface(*(o[i] + z * d[i] for i in range(3)), shape, contact_m)
     gap = np.where(hit & ~grasped, z - far, max_gap_m)
     return float(min(max_gap_m, gap.min()))
+
+
+def grasped_surface(px: np.ndarray, py: np.ndarray, pz: np.ndarray, shape: GripperShape,
+                    contact_m: float) -> np.ndarray:
+    """Which tool-frame points (coordinate arrays, m) are the grasped surface: under an active
+    cup of ``shape`` and less than ``contact_m`` above the contact plane."""
+    under = np.zeros(np.shape(px), bool)
+    for cx, cy, r in shape.contact:
+        under |= (px - cx) ** 2 + (py - cy) ** 2 <= r * r
+    return under & (pz > -contact_m)
+
+
+def noise_widened(params: CollisionParams, noise_m: float) -> CollisionParams:
+    """``params`` with the grasped-surface band under the cups at least 3 x the depth noise
+    (m), at most the cup height: a noisy camera's own surface is not an obstacle."""
+    if noise_m > 0 and 3e3 * noise_m > params.contact_mm:
+        return dataclasses.replace(params, contact_mm=min(CUP_HEIGHT_MM, 3e3 * noise_m))
+    return params
 
 
 def nearest_depth(depth_m: np.ndarray) -> np.ndarray:
@@ -482,8 +495,8 @@ def confirm_collision(position_m: np.ndarray, rotation: np.ndarray, footprint: F
     that noise alone reaches over a few thousand pixels). The grasped-surface band under the
     active cups widens with the noise as in :func:`check_collisions`. Gaps above ``known_mm``
     (the clearance already known from the cloud check) are not traced and read as that."""
-    contact_mm = max(params.contact_mm, min(CUP_HEIGHT_MM, 3e3 * noise_m))
-    shape = gripper_shape(footprint, dataclasses.replace(params, contact_mm=contact_mm))
+    widened = noise_widened(params, noise_m)
+    shape = gripper_shape(footprint, widened)
     cap_m = min(CLEARANCE_CAP_MM, max(float(known_mm), 0.0)) * 1e-3
-    gap = depth_gap(position_m, rotation, shape, depth_m, K, contact_mm * 1e-3, cap_m)
+    gap = depth_gap(position_m, rotation, shape, depth_m, K, widened.contact_mm * 1e-3, cap_m)
     return gap >= params.margin_mm * 1e-3 - 4.0 * noise_m, gap * 1e3

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from .collision import CollisionParams, GripperShape, _sdf, gripper_shape
+from .collision import CollisionParams, GripperShape, _sdf, grasped_surface, gripper_shape
 from .errors import StudioError
 from .footprints import Footprint
 from .scene_io import Scene
@@ -194,10 +194,7 @@ def grasp_intersects(position_m: np.ndarray, rotation: np.ndarray, footprint: Fo
             continue
         d = _sdf(p[None].astype(np.float32), shape.boxes[None].astype(np.float32),
                  shape.cylinders[None].astype(np.float32))[0]
-        under = np.zeros(len(p), bool)
-        for cx, cy, r in shape.contact:
-            under |= (p[:, 0] - cx) ** 2 + (p[:, 1] - cy) ** 2 <= r * r
-        under &= p[:, 2] > -params.contact_mm * 1e-3
+        under = grasped_surface(p[:, 0], p[:, 1], p[:, 2], shape, params.contact_mm * 1e-3)
         if ((d < 0) & ~under).any():
             hits.add(int(iid))
     return bool(hits), hits
