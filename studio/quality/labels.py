@@ -4,8 +4,8 @@
     M      = object pixels: instances.png > 0 where present, else depth background subtraction
              against background_depth.png (the paper's M_bg > 0); never inside large depth holes.
              With instances, two rules beyond the paper leave out objects that cannot be picked
-             freely: objects lying partly under a neighbour (a nearer instance across the mask
-             border) and objects whose depth is mostly unmeasured (transparent, black); their
+             freely: objects lying partly under a neighbour (a synthetic scene's own record of
+             its stack, else a nearer instance across the mask border) and objects whose depth is mostly unmeasured (transparent, black); their
              pixels get L = 0 and count as background in the loss
     C_k    = clusters of graspable surface: connected parts of {M and L_Std >= graspable_l_std},
              split at instance borders (instances) or at depth steps (background subtraction)
@@ -22,6 +22,7 @@ label range), which keeps L in [0, 1] with the paper's equal weights.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any, Mapping
 
 import cv2
 import numpy as np
@@ -33,8 +34,8 @@ from ..preprocessing import Preprocessed
 from ..scene_io import Scene
 from .analytic import foreground_from_background
 
-__all__ = ["LabelParams", "Labels", "object_mask", "occluded_instances", "graspable_clusters",
-           "distance_score", "make_labels"]
+__all__ = ["LabelParams", "Labels", "object_mask", "occluded_instances", "buried_instances",
+           "graspable_clusters", "distance_score", "make_labels"]
 
 
 @dataclass(frozen=True)
@@ -84,6 +85,25 @@ def occluded_instances(ids: np.ndarray, depth_m: np.ndarray, step_mm: float,
     return out
 
 
+def buried_instances(meta: Mapping[str, Any], n: int) -> np.ndarray | None:
+    """Bool per instance id (index = id, ``n`` ids) from scene.json ``objects[].buried``.
+
+    None unless every id 1..n-1 has a boolean flag: a synthetic scene records which objects lie
+    partly under others (its generator knows the physical stack), which no depth image shows
+    reliably; real or converted scenes have no such record and use the border rule instead.
+    """
+    flags: dict[int, bool] = {}
+    for obj in meta.get("objects") or ():
+        if isinstance(obj, Mapping) and isinstance(obj.get("id"), int) \
+                and isinstance(obj.get("buried"), bool):
+            flags[obj["id"]] = obj["buried"]
+    if n <= 1 or any(i not in flags for i in range(1, n)):
+        return None
+    out = np.zeros(n, bool)
+    out[1:] = [flags[i] for i in range(1, n)]
+    return out
+
+
 def object_mask(scene: Scene, prep: Preprocessed, params: LabelParams = LabelParams()) -> tuple[np.ndarray, str]:
     """M (H, W) bool: object pixels from instances.png (> 0), else background subtraction.
 
@@ -99,8 +119,9 @@ def object_mask(scene: Scene, prep: Preprocessed, params: LabelParams = LabelPar
             unmeasured = np.bincount(ids[~prep.measured], minlength=n)
             bad |= unmeasured > params.max_unmeasured_fraction * np.maximum(total, 1)
         if params.exclude_occluded:
-            bad |= occluded_instances(ids, prep.depth_m, params.occlusion_step_mm,
-                                      params.occluded_border_fraction)
+            recorded = buried_instances(scene.meta, n) if params.occlusion_truth == "scene" else None
+            bad |= recorded if recorded is not None else occluded_instances(
+                ids, prep.depth_m, params.occlusion_step_mm, params.occluded_border_fraction)
         bad[0] = True
         m = ~bad[ids]
         source = "instances"

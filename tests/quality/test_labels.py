@@ -188,6 +188,22 @@ class TestPickableObjects:
         keep = make_labels(sc, prep, geo, LabelParams(exclude_occluded=False))
         assert keep.object_mask[sc.instances == 1].all()
 
+    def test_a_synthetic_scene_s_own_stack_record_decides_over_the_border_rule(self):
+        # The same overlap, but scene.json records (as synth does) that box 1 is free and box 2
+        # buried: the record wins; "border" and an incomplete record fall back to the rule.
+        sc = boxes_scene(boxes=((20, 40, 80, 90, 0.9), (70, 50, 130, 80, 0.85)))
+        sc = replace(sc, meta={**sc.meta, "objects": [{"id": 1, "buried": False},
+                                                      {"id": 2, "buried": True}]})
+        prep, geo = _inputs(sc)
+        lab = make_labels(sc, prep, geo)
+        assert lab.object_mask[sc.instances == 1].all()
+        assert not lab.object_mask[sc.instances == 2].any()
+        assert np.all(lab.label[sc.instances == 2] == 0)
+        rule = make_labels(sc, prep, geo, LabelParams(occlusion_truth="border"))
+        assert not rule.object_mask[sc.instances == 1].any() and rule.object_mask[sc.instances == 2].all()
+        partial = replace(sc, meta={**sc.meta, "objects": [{"id": 2, "buried": True}]})
+        np.testing.assert_array_equal(make_labels(partial, prep, geo).object_mask, rule.object_mask)
+
     def test_equal_height_neighbours_are_not_occluded(self, two_boxes):
         prep, geo = _inputs(two_boxes)
         lab = make_labels(two_boxes, prep, geo)
