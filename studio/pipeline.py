@@ -141,7 +141,7 @@ def prepare(scene: Scene, params: DetectParams = DetectParams(), quality_source=
     if quality_source is None:
         quality_source, msg = get_quality_source(params.quality, params.checkpoint)
         messages.append(msg)
-    q = np.asarray(quality_source.predict(QualityInputs(scene, prep, geometry, ws_mask)),
+    q = np.asarray(quality_source.predict(QualityInputs(scene, prep, geometry, ws_mask, ws.plane)),
                    np.float32)
     if q.shape != scene.shape:
         raise StudioError("quality source returned a map of the wrong size", field="quality",

@@ -15,6 +15,7 @@ from ..geometry import Geometry
 from ..params.detect import QUALITY_SOURCES
 from ..preprocessing import Preprocessed
 from ..scene_io import Scene
+from ..workspace.model import Plane
 
 __all__ = ["QualityInputs", "QualitySource", "get_quality_source", "available_sources"]
 
@@ -28,6 +29,8 @@ class QualityInputs:
     geometry: Geometry
     workspace_mask: np.ndarray | None = None
     """Pixels inside the workspace and off the support surface (bool), if one is known."""
+    support_plane: Plane | None = None
+    """The workspace's support plane (camera frame), if one is known."""
 
     @property
     def gray(self) -> np.ndarray | None:

@@ -16,15 +16,17 @@ import torch
 from torch.utils.data import Dataset
 
 from ..errors import StudioError
-from ..geometry import GeometryParams, compute_geometry
-from ..preprocessing import PreprocessParams, preprocess_depth
+from ..geometry import Geometry, GeometryParams, compute_geometry
+from ..preprocessing import Preprocessed, PreprocessParams, preprocess_depth
 from ..scene_io import Scene, load_scene
 from ..sensor_noise import depth_noise_m, noise_adapted
-from .inputs import DEPTH_CLIP, DEPTH_SCALE_M, INPUT_VERSION, network_input, reference_plane_depth
+from ..workspace.estimate import estimate_workspace
+from .inputs import (DEPTH_CLIP, DEPTH_SCALE_M, INPUT_VERSION, network_input, reference_plane_depth,
+                     support_reference_depth)
 from .labels import LabelParams, make_labels
 
 __all__ = ["DEPTH_SCALE_M", "DEPTH_CLIP", "INPUT_VERSION", "reference_plane_depth",
-           "network_input", "Sample", "make_sample", "rescale_sample", "load_samples",
+           "network_input", "Sample", "training_reference_depth", "make_sample", "rescale_sample", "load_samples",
            "QualityDataset"]
 
 log = logging.getLogger(__name__)
@@ -49,6 +51,15 @@ class Sample:
                               actual=(self.image.shape, self.mask.shape))
 
 
+def training_reference_depth(scene: Scene, prep: Preprocessed, geo: Geometry) -> np.ndarray | None:
+    """The depth channel's reference plane (H, W; m) for training (input version 3): the
+    support plane of the automatic workspace estimate, the plane a scene without an empty-bin
+    image or workspace file gets at inference; None (the dominant plane) if it finds none."""
+    trusted = ~prep.large_holes & (prep.depth_m > 0)
+    plane = estimate_workspace(geo.points_m, geo.normals, trusted, scene.intrinsics).plane
+    return support_reference_depth(plane, scene.intrinsics, scene.shape)
+
+
 def make_sample(scene: Scene, label_params: LabelParams = LabelParams(),
                 preprocess: PreprocessParams = PreprocessParams(),
                 geometry: GeometryParams = GeometryParams()) -> Sample:
@@ -57,7 +68,8 @@ def make_sample(scene: Scene, label_params: LabelParams = LabelParams(),
     geometry = noise_adapted(geometry, depth_noise_m(prep.depth_m, prep.measured))
     geo = compute_geometry(prep.depth_m, scene.intrinsics, prep.working_depth_m, geometry)
     labels = make_labels(scene, prep, geo, label_params)
-    image = network_input(scene.gray, prep.depth_m, prep.measured, geo.s_std)
+    image = network_input(scene.gray, prep.depth_m, prep.measured, geo.s_std,
+                          training_reference_depth(scene, prep, geo))
     return Sample(scene.name, image.astype(np.float16), labels.label.astype(np.float16),
                   labels.object_mask, geo.px_per_mm, scene.color is not None)
 

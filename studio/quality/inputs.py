@@ -7,12 +7,20 @@ The input image I = (S_Gray, S_Depth, S_Std), (3, H, W) float32, each channel sc
   Training drops the gray channel to 0 for a fraction of samples so that the network learns to
   work without colour.
 - depth: (z_ref - z) / ``DEPTH_SCALE_M``, clipped to +-``DEPTH_CLIP``; z the pre-processed (hole
-  filled) depth in metres, z_ref the depth of the image's dominant plane (the bin floor or the
-  ground around the bin; :func:`reference_plane_depth`). Nearer than the plane is positive. The
-  plane removes the camera's distance *and tilt*: in an oblique view (the ARC totes) the depth
-  of the floor itself changes by tens of cm across the image, which a median offset would
-  leave in and the network would read as height. Where no plane holds enough pixels, z_ref is
-  the median measured depth. The fixed scale keeps metric heights (10 cm = 1).
+  filled) depth in metres, z_ref the depth of a reference plane along each pixel's ray. Nearer
+  than the plane is positive. The plane removes the camera's distance *and tilt*: in an oblique
+  view (the ARC totes) the depth of the floor itself changes by tens of cm across the image,
+  which a median offset would leave in and the network would read as height. The fixed scale
+  keeps metric heights (10 cm = 1). Which plane (``INPUT_VERSION``, recorded in checkpoints):
+
+  - version 2: the image's dominant plane (:func:`reference_plane_depth`; where no plane holds
+    enough pixels, the median measured depth). It fails where the largest plane is not the
+    support: a packed layer of boxes becomes the floor (every box at height 0), and a tabletop
+    seen with more of the room's floor than of the table puts every object 70 cm up, clipped;
+  - version 3: the support plane (:func:`plane_depth`) of the scene's workspace (its
+    workspace.json or the automatic estimate), else the dominant plane of the empty-bin image,
+    else, as in version 2, the scene's dominant plane. Training uses the automatic estimate,
+    as a scene without an empty-bin image or workspace file gets at inference.
 - S_Std: 2 * S_Std - 1.
 
 This module needs numpy only: inference imports it without the training code
@@ -21,11 +29,18 @@ This module needs numpy only: inference imports it without the training code
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from ..errors import StudioError
 
-__all__ = ["DEPTH_SCALE_M", "DEPTH_CLIP", "INPUT_VERSION", "reference_plane_depth", "network_input"]
+if TYPE_CHECKING:  # annotations only: this module stays numpy-only at run time
+    from ..scene_io import Intrinsics
+    from ..workspace.model import Plane
+
+__all__ = ["DEPTH_SCALE_M", "DEPTH_CLIP", "INPUT_VERSION", "INPUT_VERSIONS", "reference_plane_depth",
+           "plane_depth", "support_reference_depth", "network_input"]
 
 #: Depth channel: metres per unit.
 DEPTH_SCALE_M = 0.1
@@ -33,8 +48,10 @@ DEPTH_SCALE_M = 0.1
 DEPTH_CLIP = 3.0
 
 
-#: Version of the input encoding; stored in checkpoints, which must match it.
-INPUT_VERSION = 2
+#: Version of the input encoding that training writes; stored in checkpoints.
+INPUT_VERSION = 3
+#: Encodings inference can still build (a checkpoint records the one it was trained on).
+INPUT_VERSIONS = (2, 3)
 
 
 def reference_plane_depth(depth_m: np.ndarray, measured: np.ndarray, tol_m: float = 0.01,
@@ -101,17 +118,49 @@ def _inlier_counts(coef: np.ndarray, A: np.ndarray, z: np.ndarray, tol_m: float,
     return counts
 
 
+def plane_depth(normal: tuple[float, float, float], d: float, fx: float, fy: float, cx: float,
+                cy: float, shape_hw: tuple[int, int]) -> np.ndarray:
+    """Depth (H, W) float32 metres at which each pixel's ray meets the plane n . X + d = 0
+    (camera frame, n towards the camera); +inf where the ray runs parallel to it or away."""
+    h, w = shape_hw
+    nx, ny, nz = (float(c) for c in normal)
+    u = (np.arange(w, dtype=np.float32) - cx) / fx
+    v = (np.arange(h, dtype=np.float32) - cy) / fy
+    denom = nx * u[None, :] + ny * v[:, None] + np.float32(nz)  # n . r for r = (u, v, 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = np.where(denom < -1e-4, -float(d) / denom, np.inf)
+    return z.astype(np.float32)
+
+
+def support_reference_depth(plane: "Plane | None", intrinsics: "Intrinsics", shape_hw: tuple[int, int],
+                            background_depth_m: np.ndarray | None = None) -> np.ndarray | None:
+    """Version 3's reference (H, W; m): the support plane's depth along each ray, else the
+    dominant plane of the empty-bin depth (m, 0 = unmeasured), else None (the scene's own
+    dominant plane, as in version 2)."""
+    if plane is not None:
+        k = intrinsics
+        return plane_depth(plane.normal, plane.d, k.fx, k.fy, k.cx, k.cy, shape_hw)
+    if background_depth_m is not None and background_depth_m.shape == tuple(shape_hw):
+        bg = background_depth_m.astype(np.float32)
+        return reference_plane_depth(bg, np.isfinite(bg) & (bg > 0))
+    return None
+
+
 def network_input(gray: np.ndarray | None, depth_m: np.ndarray, measured: np.ndarray,
-                  s_std: np.ndarray) -> np.ndarray:
-    """I (3, H, W) float32 from gray (H, W) in [0, 1] or None, filled depth (m), measured mask, S_Std."""
+                  s_std: np.ndarray, reference_depth_m: np.ndarray | None = None) -> np.ndarray:
+    """I (3, H, W) float32 from gray (H, W) in [0, 1] or None, filled depth (m), measured mask,
+    S_Std and the reference plane's depth (H, W; m; None: the dominant plane, version 2)."""
     if depth_m.ndim != 2 or s_std.shape != depth_m.shape or measured.shape != depth_m.shape:
         raise StudioError("input maps must share one (H, W) shape", field="network_input",
                           expected=depth_m.shape, actual=(s_std.shape, measured.shape))
     if gray is not None and gray.shape != depth_m.shape:
         raise StudioError("gray image and depth differ in size", field="gray",
                           expected=depth_m.shape, actual=gray.shape)
+    if reference_depth_m is not None and reference_depth_m.shape != depth_m.shape:
+        raise StudioError("reference plane depth and depth differ in size", field="reference",
+                          expected=depth_m.shape, actual=reference_depth_m.shape)
     z = depth_m.astype(np.float32)
-    z_ref = reference_plane_depth(z, measured)
+    z_ref = reference_plane_depth(z, measured) if reference_depth_m is None else reference_depth_m
     d = np.clip((z_ref - z) / DEPTH_SCALE_M, -DEPTH_CLIP, DEPTH_CLIP)
     g = np.zeros_like(z) if gray is None else 2.0 * gray.astype(np.float32) - 1.0
     s = 2.0 * s_std.astype(np.float32) - 1.0

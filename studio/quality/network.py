@@ -41,7 +41,7 @@ from ..errors import StudioError
 from ..params.spec import Params, nested, param
 from .analytic import ForegroundParams, foreground_from_background
 from .base import QualityInputs
-from .inputs import INPUT_VERSION, network_input
+from .inputs import INPUT_VERSION, INPUT_VERSIONS, network_input, support_reference_depth
 from .precision import PRECISIONS, autocast, resolve_precision
 from .unet import QualityUNet, UNetConfig, fuse_batch_norms, store_as
 
@@ -185,9 +185,10 @@ def model_from_checkpoint(path: str | Path) -> tuple[QualityUNet, dict[str, Any]
     except StudioError as exc:
         raise exc.with_file(p) from exc
     version = meta.get("input_version")
-    if version != INPUT_VERSION:
+    if version not in INPUT_VERSIONS:
         raise StudioError("checkpoint was trained on another input encoding", file=p,
-                          field="meta.input_version", expected=INPUT_VERSION, actual=version)
+                          field="meta.input_version", expected=" or ".join(map(str, INPUT_VERSIONS)),
+                          actual=version)
     with _no_weight_init():  # every weight is overwritten below
         model = QualityUNet(config)
     own = model.state_dict()
@@ -262,6 +263,7 @@ class NetworkQuality:
         self.path = path
         self.params = params
         self.precision = resolve_precision(params.precision, self.device)
+        self.input_version = int(self.meta.get("input_version", INPUT_VERSION))
 
     @classmethod
     def load(cls, path: str | Path, params: InferenceParams = InferenceParams(),
@@ -311,7 +313,9 @@ class NetworkQuality:
         """Q (H, W) float32 in [0, 1] for a scene's inputs."""
         scene, prep, geo = inputs.scene, inputs.prep, inputs.geometry
         h, w = scene.shape
-        image = network_input(inputs.gray, prep.depth_m, prep.measured, geo.s_std)
+        ref = None if self.input_version < 3 else support_reference_depth(
+            inputs.support_plane, scene.intrinsics, (h, w), scene.background_depth_m)
+        image = network_input(inputs.gray, prep.depth_m, prep.measured, geo.s_std, ref)
         f = self.working_scale((h, w), geo.px_per_mm)
         if abs(f - 1.0) > 1e-3:
             size = (max(32, round(w * f)), max(32, round(h * f)))

@@ -8,7 +8,10 @@ import torch
 
 from studio.errors import StudioError
 from studio.quality.dataset import (DEPTH_CLIP, QualityDataset, make_sample, network_input,
-                                    reference_plane_depth)
+                                    reference_plane_depth, training_reference_depth)
+from studio.quality.inputs import plane_depth, support_reference_depth
+from studio.scene_io import Intrinsics
+from studio.workspace.model import Plane
 
 from .conftest import boxes_scene
 
@@ -63,9 +66,69 @@ class TestNetworkInput:
         ref = reference_plane_depth(depth, np.ones_like(depth, bool))
         np.testing.assert_allclose(ref, np.median(depth), rtol=1e-6)
 
+    def test_plane_depth_by_hand(self):
+        # Floor 1 m away, fronto-parallel: every ray meets it at z = 1. Tilted: n = (0, s, -c)
+        # through (0, 0, 1); the ray of row v meets it where s y - c z + c = 0, y = z (v - cy)/fy.
+        np.testing.assert_allclose(plane_depth((0, 0, -1), 1.0, 100, 100, 2, 1, (3, 5)), 1.0)
+        c, s = np.cos(0.3), np.sin(0.3)
+        z = plane_depth((0, s, -c), c, 100.0, 100.0, 2.0, 1.0, (3, 5))
+        for v in range(3):
+            t = (v - 1.0) / 100.0
+            assert z[v, 0] == pytest.approx(c / (c - s * t), rel=1e-5)
+        # The wall x = -0.5 m: rays to its side meet it far away (0.5 / 0.02 = 25 m), the
+        # others run parallel or away and never do: +inf, which the depth channel clips.
+        wall = plane_depth((1, 0, 0), 0.5, 100, 100, 2, 1, (3, 5))
+        np.testing.assert_allclose(wall[:, :2], [[25.0, 50.0]] * 3, rtol=1e-5)
+        assert np.isinf(wall[:, 2:]).all()
+        assert network_input(None, np.ones((3, 5), np.float32), np.ones((3, 5), bool),
+                             np.zeros((3, 5), np.float32), wall)[1, 0, 4] == DEPTH_CLIP
+
+    def test_a_packed_layer_stands_on_the_support_not_at_height_zero(self):
+        # Boxes 10 cm tall cover 90 % of the view, the floor shows in a 10 % strip: the
+        # dominant plane (version 2) is the layer, so the boxes read as floor (0); against the
+        # support plane (version 3) they are 10 cm up (+1).
+        depth = np.full((60, 80), 0.9, np.float32)
+        depth[:, :8] = 1.0
+        depth[:, 40] = 0.95  # a seam
+        ones = np.ones_like(depth, bool)
+        v2 = network_input(None, depth, ones, np.zeros_like(depth))
+        ref = support_reference_depth(Plane.make(np.array([0, 0, -1.0]), 1.0),
+                                      Intrinsics(100, 100, 39.5, 29.5), depth.shape)
+        v3 = network_input(None, depth, ones, np.zeros_like(depth), ref)
+        np.testing.assert_allclose(v2[1][:, 10:30], 0.0, atol=1e-3)
+        np.testing.assert_allclose(v3[1][:, 10:30], 1.0, atol=1e-3)
+        np.testing.assert_allclose(v3[1][:, :8], 0.0, atol=1e-3)
+        with pytest.raises(StudioError, match="reference plane depth"):
+            network_input(None, depth, ones, np.zeros_like(depth), ref[:, :10])
+
+    def test_support_reference_falls_back_to_the_empty_bin_then_to_none(self):
+        intr = Intrinsics(100, 100, 39.5, 29.5)
+        bg = np.full((60, 80), 1.2, np.float32)
+        bg[:5] = 0  # unmeasured rows of the empty bin do not move its plane
+        np.testing.assert_allclose(support_reference_depth(None, intr, bg.shape, bg), 1.2,
+                                   rtol=1e-5)
+        assert support_reference_depth(None, intr, bg.shape, None) is None
+        plane = Plane.make(np.array([0, 0, -1.0]), 0.8)
+        np.testing.assert_allclose(support_reference_depth(plane, intr, bg.shape, bg), 0.8)
+
+    def test_training_reference_is_the_estimated_support(self):
+        # One box on a floor: the estimate's support is the floor 1 m away (conftest FLOOR_M).
+        sc = boxes_scene(w=160, h=128, boxes=((60, 40, 110, 90, 0.9),))
+        ref = training_reference_depth(sc, *_prep_geo(sc))
+        assert ref is not None
+        np.testing.assert_allclose(np.median(ref), 1.0, atol=0.005)
+
     def test_shape_mismatch(self):
         with pytest.raises(StudioError, match="share one"):
             network_input(None, np.ones((2, 2)), np.ones((2, 3), bool), np.ones((2, 2)))
+
+
+def _prep_geo(scene):
+    """Pre-processed depth and geometry of a scene with default parameters."""
+    from studio.geometry import compute_geometry
+    from studio.preprocessing import preprocess_depth
+    prep = preprocess_depth(scene.depth_m)
+    return prep, compute_geometry(prep.depth_m, scene.intrinsics, prep.working_depth_m)
 
 
 @pytest.fixture(scope="module")

@@ -331,3 +331,46 @@ def test_import_studio_makes_openmp_wait_passively_unless_told(given, expected):
                        capture_output=True, text=True, env=env, timeout=120)
     assert r.returncode == 0, r.stderr
     assert r.stdout.split() == [expected, "123" if given else "10000"]  # a short spin first
+
+
+class TestInputVersion:
+    def test_version_2_reads_the_dominant_plane_and_version_3_the_support(self, tmp_path,
+                                                                          real_scenes):
+        # kpick_test: a packed layer of boxes fills 82 % of the view. Its dominant plane is the
+        # layer's top, so version 2 feeds the boxes as floor (height ~0); the workspace
+        # estimate puts the support below them, so version 3 feeds them about 10 cm up.
+        from studio.pipeline import DetectParams, prepare
+        from studio.scene_io import load_scene
+
+        kpick = next(p for p in real_scenes if p.name == "kpick_test")
+        pr = prepare(load_scene(kpick), DetectParams(quality="analytic", workspace="estimate"))
+        assert pr.workspace.plane is not None
+        inp = QualityInputs(pr.scene, pr.prep, pr.geometry, pr.workspace_mask,
+                            pr.workspace.plane)
+        fed = {}
+        for version in (2, 3):
+            path = save_checkpoint(tmp_path / f"in{version}.pt", QualityUNet(TINY),
+                                   {"input_version": version})
+            net = NetworkQuality.load(path)
+            assert net.input_version == version
+
+            def spy(image, v=version):  # the real forward pass is irrelevant here
+                fed[v] = image
+                return np.zeros(image.shape[1:], np.float32)
+
+            net.predict_image = spy
+            assert net.predict(inp).shape == pr.scene.shape
+        assert abs(float(np.median(fed[2][1]))) < 0.1
+        assert 0.7 < float(np.median(fed[3][1])) < 1.5
+
+    def test_a_scene_with_an_empty_bin_image_and_no_workspace_uses_its_floor(self, tmp_path):
+        # Version 3 without a support plane: the empty bin's dominant plane (1 m) is the
+        # reference, so a box covering most of the view still stands 10 cm up.
+        sc = boxes_scene(w=160, h=128, boxes=((10, 10, 150, 118, 0.9),))
+        path = save_checkpoint(tmp_path / "in3.pt", QualityUNet(TINY), {"input_version": 3})
+        net = NetworkQuality.load(path)
+        fed = []
+        net.predict_image = lambda image: fed.append(image) or np.zeros(image.shape[1:],
+                                                                        np.float32)
+        net.predict(_inputs(sc))
+        assert float(np.median(fed[0][1])) == pytest.approx(1.0, abs=0.02)
