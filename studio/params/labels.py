@@ -36,11 +36,11 @@ class LabelParams(Params):
     exclude_occluded: bool = param(True, "with instances: objects partly under a neighbour are not "
                                          "pickable (M = 0 on them); beyond the paper, see "
                                          "studio.quality.labels.occluded_instances")
-    occlusion_truth: str = param("scene", "with exclude_occluded: 'scene' takes each instance's "
-                                          "'buried' flag from scene.json 'objects' where every "
-                                          "instance has one (synthetic scenes: the generator's "
-                                          "physical record), else the border rule; 'border' "
-                                          "always uses the border rule", choices=("scene", "border"))
+    occlusion_truth: str = param(
+        "scene", "with exclude_occluded: 'scene' takes each instance's 'buried' flag from "
+                 "scene.json 'objects' where every instance has one (synthetic scenes: the "
+                 "generator's physical record), else the border rule; 'border' always uses the "
+                 "border rule", choices=("scene", "border"))
     occlusion_step_mm: float = param(5.0, "a neighbouring instance this much nearer across the "
                                           "mask border lies on top (mm)",
                                      above=0.0, hi=1000.0, unit="mm")

@@ -26,8 +26,8 @@ from .inputs import (DEPTH_CLIP, DEPTH_SCALE_M, INPUT_VERSION, network_input, re
 from .labels import LabelParams, make_labels
 
 __all__ = ["DEPTH_SCALE_M", "DEPTH_CLIP", "INPUT_VERSION", "reference_plane_depth",
-           "network_input", "Sample", "training_reference_depth", "make_sample", "rescale_sample", "load_samples",
-           "QualityDataset"]
+           "network_input", "Sample", "training_reference_depth", "make_sample", "rescale_sample",
+           "load_samples", "QualityDataset"]
 
 log = logging.getLogger(__name__)
 

@@ -39,8 +39,8 @@ if TYPE_CHECKING:  # annotations only: this module stays numpy-only at run time
     from ..scene_io import Intrinsics
     from ..workspace.model import Plane
 
-__all__ = ["DEPTH_SCALE_M", "DEPTH_CLIP", "INPUT_VERSION", "INPUT_VERSIONS", "reference_plane_depth",
-           "plane_depth", "support_reference_depth", "network_input"]
+__all__ = ["DEPTH_SCALE_M", "DEPTH_CLIP", "INPUT_VERSION", "INPUT_VERSIONS",
+           "reference_plane_depth", "plane_depth", "support_reference_depth", "network_input"]
 
 #: Depth channel: metres per unit.
 DEPTH_SCALE_M = 0.1
@@ -132,7 +132,8 @@ def plane_depth(normal: tuple[float, float, float], d: float, fx: float, fy: flo
     return z.astype(np.float32)
 
 
-def support_reference_depth(plane: "Plane | None", intrinsics: "Intrinsics", shape_hw: tuple[int, int],
+def support_reference_depth(plane: "Plane | None", intrinsics: "Intrinsics",
+                            shape_hw: tuple[int, int],
                             background_depth_m: np.ndarray | None = None) -> np.ndarray | None:
     """Version 3's reference (H, W; m): the support plane's depth along each ray, else the
     dominant plane of the empty-bin depth (m, 0 = unmeasured), else None (the scene's own

@@ -5,8 +5,9 @@
              against background_depth.png (the paper's M_bg > 0); never inside large depth holes.
              With instances, two rules beyond the paper leave out objects that cannot be picked
              freely: objects lying partly under a neighbour (a synthetic scene's own record of
-             its stack, else a nearer instance across the mask border) and objects whose depth is mostly unmeasured (transparent, black); their
-             pixels get L = 0 and count as background in the loss
+             its stack, else a nearer instance across the mask border) and objects whose
+             depth is mostly unmeasured (transparent, black); their pixels get L = 0 and
+             count as background in the loss
     C_k    = clusters of graspable surface: connected parts of {M and L_Std >= graspable_l_std},
              split at instance borders (instances) or at depth steps (background subtraction)
     L_Dist = 1 - d / d_max(k) on cluster k, d = 3-D distance (mm) of the pixel's point from the
@@ -119,7 +120,8 @@ def object_mask(scene: Scene, prep: Preprocessed, params: LabelParams = LabelPar
             unmeasured = np.bincount(ids[~prep.measured], minlength=n)
             bad |= unmeasured > params.max_unmeasured_fraction * np.maximum(total, 1)
         if params.exclude_occluded:
-            recorded = buried_instances(scene.meta, n) if params.occlusion_truth == "scene" else None
+            recorded = (buried_instances(scene.meta, n) if params.occlusion_truth == "scene"
+                        else None)
             bad |= recorded if recorded is not None else occluded_instances(
                 ids, prep.depth_m, params.occlusion_step_mm, params.occluded_border_fraction)
         bad[0] = True

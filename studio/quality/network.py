@@ -187,8 +187,8 @@ def model_from_checkpoint(path: str | Path) -> tuple[QualityUNet, dict[str, Any]
     version = meta.get("input_version")
     if version not in INPUT_VERSIONS:
         raise StudioError("checkpoint was trained on another input encoding", file=p,
-                          field="meta.input_version", expected=" or ".join(map(str, INPUT_VERSIONS)),
-                          actual=version)
+                          field="meta.input_version",
+                          expected=" or ".join(map(str, INPUT_VERSIONS)), actual=version)
     with _no_weight_init():  # every weight is overwritten below
         model = QualityUNet(config)
     own = model.state_dict()

@@ -200,7 +200,8 @@ class TestPickableObjects:
         assert not lab.object_mask[sc.instances == 2].any()
         assert np.all(lab.label[sc.instances == 2] == 0)
         rule = make_labels(sc, prep, geo, LabelParams(occlusion_truth="border"))
-        assert not rule.object_mask[sc.instances == 1].any() and rule.object_mask[sc.instances == 2].all()
+        assert not rule.object_mask[sc.instances == 1].any()
+        assert rule.object_mask[sc.instances == 2].all()
         partial = replace(sc, meta={**sc.meta, "objects": [{"id": 2, "buried": True}]})
         np.testing.assert_array_equal(make_labels(partial, prep, geo).object_mask, rule.object_mask)
 

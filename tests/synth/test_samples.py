@@ -36,12 +36,14 @@ def test_sample_loads_with_ground_truth(name, category, seed):
 
 
 def test_regenerating_reproduces_a_sample():
-    """The committed files are what the generator makes today (up to the 0.1 mm encoding)."""
+    """The committed files are what the generator makes today (up to the 0.1 mm encoding, and
+    colour rounding: on another CPU a handful of pixels may differ by one 8-bit level)."""
     name, category, seed = sample_names()[0]
     saved = load_scene(SAMPLES / name)
     fresh = generate_scene(category, seed, SAMPLE_SIZE)
     np.testing.assert_array_equal(saved.instances, fresh.instances)
-    np.testing.assert_array_equal(saved.color, fresh.color)
+    colour_diff = np.abs(saved.color.astype(np.int16) - fresh.color.astype(np.int16))
+    assert colour_diff.max() <= 1 and (colour_diff > 0).mean() < 1e-4
     np.testing.assert_allclose(saved.quality_gt, fresh.quality_gt, atol=1 / 65535)
     same = np.abs(saved.depth_m - fresh.depth_m) <= 0.6e-4
     assert same.mean() > 0.999
