@@ -128,7 +128,7 @@ def prepare(scene: Scene, params: DetectParams = DetectParams(), quality_source=
         messages.append(f"geometry: depth noise {noise_m * 1e3:.1f} mm: normals smoothed "
                         f"over {geo_params.smooth_mm:.1f} mm, S_Std over "
                         f"{geo_params.std_window_mm:.0f} mm")
-    trusted = ~prep.large_holes & (prep.depth_m > 0)
+    trusted = prep.trusted
     ws = workspace if workspace is not None else resolve_workspace(
         scene, geometry.points_m, geometry.normals, trusted, params.workspace,
         params.workspace_file)

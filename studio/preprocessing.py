@@ -38,6 +38,12 @@ class Preprocessed:
     """Unmeasured pixels inside large holes (bool): no grasp quality there."""
 
     @property
+    def trusted(self) -> np.ndarray:
+        """Pixels whose depth is usable for fitting the workspace (bool): measured, or filled
+        inside small holes."""
+        return ~self.large_holes & (self.depth_m > 0)
+
+    @property
     def working_depth_m(self) -> float:
         """Median measured depth (metres): sets the footprint scale px/mm = fx / z."""
         return float(np.median(self.depth_m[self.measured]))

@@ -55,8 +55,7 @@ def training_reference_depth(scene: Scene, prep: Preprocessed, geo: Geometry) ->
     """The depth channel's reference plane (H, W; m) for training (input version 3): the
     support plane of the automatic workspace estimate, the plane a scene without an empty-bin
     image or workspace file gets at inference; None (the dominant plane) if it finds none."""
-    trusted = ~prep.large_holes & (prep.depth_m > 0)
-    plane = estimate_workspace(geo.points_m, geo.normals, trusted, scene.intrinsics).plane
+    plane = estimate_workspace(geo.points_m, geo.normals, prep.trusted, scene.intrinsics).plane
     return support_reference_depth(plane, scene.intrinsics, scene.shape)
 
 
