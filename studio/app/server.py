@@ -40,7 +40,7 @@ from .recompute import Outcome, Recomputer, Request, edge_wrap_changes, warm_up_
 from .scene_view import SceneView
 from .state import COLOR_MODES, AppConfig, AppState, SceneEntry, scene_labels
 from .uploads import UploadLimits, extract_scene_zip
-from .viser_compat import UploadGuard, install_upload_guard
+from .viser_compat import UploadGuard, install_upload_guard, resend_value
 from .workspace_actions import WorkspaceActions, workspace_hint
 from .workspace_panel import WorkspacePanel, WorkspaceView
 
@@ -49,6 +49,9 @@ __all__ = ["StudioApp"]
 log = logging.getLogger(__name__)
 #: Point colourings that change with every matching (the others only with the scene or Q).
 MATCH_COLOR_MODES = ("O_Q", "best gripper")
+#: Two clients editing one input within this many seconds are a conflict: every client is
+#: sent the server's value afterwards.
+CONFLICT_WINDOW_S = 2.0
 
 
 class StudioApp(EditorActions, WorkspaceActions):
@@ -75,6 +78,8 @@ class StudioApp(EditorActions, WorkspaceActions):
         self.updates = 0
         self.last_update_ms: float | None = None
         self._tls = threading.local()
+        self._edit_lock = threading.Lock()
+        self._last_editor: dict[int, tuple[Any, float]] = {}  # id(input) -> (client, time)
         self._shown_prepared: Prepared | None = None
         self._changes: list | None = None
         self.recomputer = Recomputer()
@@ -177,8 +182,24 @@ class StudioApp(EditorActions, WorkspaceActions):
                 log.exception("GUI callback failed")
                 self.report_error(f"internal error ({type(exc).__name__}); the server log has "
                                   "the details", client)
+            self._converge(event)
 
         return callback
+
+    def _converge(self, event: Any) -> None:
+        """After an edit of a shared input by one client within :data:`CONFLICT_WINDOW_S` of an
+        edit of the same input by another, send the server's value to every client (viser
+        forwards an edit to the *other* clients only, so the two editors can keep each other's
+        value)."""
+        target, client_id = getattr(event, "target", None), getattr(event, "client_id", None)
+        if client_id is None or target is None:
+            return
+        key, now = id(target), time.monotonic()
+        with self._edit_lock:
+            last = self._last_editor.get(key)
+            self._last_editor[key] = (client_id, now)
+        if last is not None and last[0] != client_id and now - last[1] < CONFLICT_WINDOW_S:
+            resend_value(target)
 
     def notify(self, title: str, body: str, client: viser.ClientHandle | None = None, *,
                error: bool = False) -> None:

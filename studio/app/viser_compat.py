@@ -1,4 +1,5 @@
-"""The one place the dashboard reaches into viser internals: dropping oversized uploads early.
+"""The one place the dashboard reaches into viser internals: dropping oversized uploads early,
+and re-sending a shared input's value to every client.
 
 viser buffers every part of an upload in memory before the upload button's callback sees the
 file. To refuse a too-large scene .zip before that, :func:`install_upload_guard` registers a
@@ -7,6 +8,12 @@ so its parts are ignored. These are private viser names, checked here against th
 they were verified on and against their shape; where either differs the guard is not installed
 (a logged warning says so), and the app still refuses the file once it has arrived
 (:meth:`studio.app.server.StudioApp.upload_zip`).
+
+viser forwards a client's edit of a shared input to every *other* client. When two clients edit
+one input at nearly the same moment, each receives the other's value and the server keeps the
+one that arrived last, so the two pages can disagree with the server for good.
+:func:`resend_value` sends the server's value to every client (the message viser's own value
+setter sends, which skips it when the value did not change).
 """
 
 from __future__ import annotations
@@ -17,7 +24,8 @@ from typing import Any, Callable
 
 import viser
 
-__all__ = ["TESTED_VISER", "UploadGuard", "install_upload_guard", "viser_version"]
+__all__ = ["TESTED_VISER", "UploadGuard", "install_upload_guard", "resend_value",
+           "viser_version"]
 
 log = logging.getLogger(__name__)
 
@@ -99,3 +107,19 @@ def install_upload_guard(server: viser.ViserServer, limit_bytes: int,
     log.warning("early upload size guard not installed (%s): uploads are size-checked only "
                 "once they have arrived", guard.reason)
     return guard
+
+
+def resend_value(handle: Any) -> bool:
+    """Send a GUI input's current server-side value to every client; False (nothing sent) if
+    ``handle`` is not a viser input or viser's internals differ from the tested ones."""
+    impl = getattr(handle, "_impl", None)
+    api = getattr(impl, "gui_api", None)
+    interface = getattr(api, "_websock_interface", None)
+    uuid = getattr(impl, "uuid", None)
+    message_type = getattr(viser, "_messages", None)
+    message_type = getattr(message_type, "GuiUpdateMessage", None)
+    if interface is None or uuid is None or message_type is None or getattr(impl, "is_button",
+                                                                             True):
+        return False
+    interface.queue_message(message_type(uuid, {"value": impl.value}))
+    return True

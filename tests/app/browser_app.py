@@ -83,3 +83,11 @@ def screen_point(app, page, p_world: np.ndarray) -> tuple[float, float]:
     v = 0.5 * cam.image_height + f * pc[1] / pc[2]
     return (rect["x"] + u * rect["width"] / cam.image_width,
             rect["y"] + v * rect["height"] / cam.image_height)
+
+
+def set_number(page, label: str, value: str) -> None:
+    """Type a value into a number field and commit it (no waiting for animation frames: pages
+    rendering software WebGL make Playwright's actionability checks take seconds)."""
+    field = page.get_by_label(label)
+    field.fill(value, force=True)
+    field.press("Enter")

@@ -14,6 +14,7 @@ import pytest
 
 from studio.footprints import load_gripper
 from tests import serving
+from tests.app.browser_app import set_number
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -82,14 +83,6 @@ def _settled(pages, timeout_s: float = 30.0) -> int:
     pytest.fail(f"pages never agreed on an update: {last}")
 
 
-def _set_number(page, label: str, value: str) -> None:
-    """Type a value into a number field and commit it (no waiting for animation frames: four
-    pages rendering software WebGL make Playwright's actionability checks take seconds)."""
-    field = page.get_by_label(label)
-    field.fill(value, force=True)
-    field.press("Enter")
-
-
 def test_four_clients_at_once(served_small, browser, capsys) -> None:
     url, lib = served_small
     t0 = time.perf_counter()
@@ -104,16 +97,16 @@ def test_four_clients_at_once(served_small, browser, capsys) -> None:
         base = _settled(pages)
 
         # 1. an edit in one page shows up in all of them
-        _set_number(pages[0], "Cup radius (mm)", "15")
+        set_number(pages[0], "Cup radius (mm)", "15")
         one_edit = _time_to_update(pages, base)
         _settled(pages)
         assert {p.get_by_label("Cup radius (mm)").input_value() for p in pages} == {"15"}
 
         # 2. two pages editing the same field at once: one consistent outcome everywhere
         before = _settled(pages)
-        _set_number(pages[1], "Cup radius (mm)", "17")
-        _set_number(pages[2], "Cup radius (mm)", "19")
-        _set_number(pages[1], "Cup x (mm)", "-55")
+        set_number(pages[1], "Cup radius (mm)", "17")
+        set_number(pages[2], "Cup radius (mm)", "19")
+        set_number(pages[1], "Cup x (mm)", "-55")
         concurrent = _time_to_update(pages, before)
         final = _settled(pages)
         radii = {p.get_by_label("Cup radius (mm)").input_value() for p in pages}
@@ -131,7 +124,7 @@ def test_four_clients_at_once(served_small, browser, capsys) -> None:
         load_gripper(bak)
 
         # 3. still responsive: an edit from the last page reaches all pages
-        _set_number(pages[3], "Cup radius (mm)", "12")
+        set_number(pages[3], "Cup radius (mm)", "12")
         last_edit = _time_to_update(pages, final)
         total = time.perf_counter() - t0
     finally:

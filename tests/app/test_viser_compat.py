@@ -72,3 +72,13 @@ def test_changed_internals_fall_back_without_raising(server, monkeypatch) -> Non
 def test_app_reports_whether_its_guard_is_installed(make_app) -> None:
     app = make_app(wait=False)
     assert app.upload_guard.installed
+
+
+def test_resend_value_needs_a_viser_input(server) -> None:
+    """Only inputs are re-sent; a button, or an object without viser's internals, is not."""
+    from studio.app.viser_compat import resend_value
+
+    number = server.gui.add_number("Radius", initial_value=3.0)
+    assert resend_value(number)
+    assert not resend_value(server.gui.add_button("Go"))
+    assert not resend_value(object())
