@@ -85,12 +85,15 @@ def _merge_parallel(planes: list[Plane], tol_m: float) -> list[Plane]:
 
 
 def _hull_mask(region: np.ndarray) -> np.ndarray:
-    """The convex hull of a pixel region, filled (bool H x W)."""
-    ys, xs = np.nonzero(region)
+    """The convex hull of a pixel region, filled (bool H x W). The hull of the outer contours'
+    pixels: the same hull as of every pixel, at a fraction of the points."""
+    contours, _ = cv2.findContours(region.astype(np.uint8), cv2.RETR_EXTERNAL,
+                                   cv2.CHAIN_APPROX_SIMPLE)
     m = np.zeros(region.shape, np.uint8)
-    if len(xs) >= 3:
-        hull = cv2.convexHull(np.stack([xs, ys], 1).astype(np.int32))
-        cv2.fillConvexPoly(m, hull, 1)
+    if contours:
+        pts = np.concatenate(contours).reshape(-1, 2)
+        if len(pts) >= 3:
+            cv2.fillConvexPoly(m, cv2.convexHull(pts), 1)
     return m.astype(bool)
 
 
