@@ -298,7 +298,7 @@ def evaluate(
     if not dirs:
         raise StudioError("no scene folders found", file=scenes[0] if scenes else None)
     grippers = list(grippers) if grippers is not None else load_library()
-    source, _ = get_quality_source(params.quality, params.checkpoint)
+    source, _ = get_quality_source(params.quality, params.checkpoint, params.adapt_norm)
     analytic, _ = get_quality_source("analytic")
     results: list[SceneResult] = []
     for i, d in enumerate(dirs):

@@ -139,7 +139,8 @@ def prepare(scene: Scene, params: DetectParams = DetectParams(), quality_source=
                                                      else ""))
     t2b = time.perf_counter()
     if quality_source is None:
-        quality_source, msg = get_quality_source(params.quality, params.checkpoint)
+        quality_source, msg = get_quality_source(params.quality, params.checkpoint,
+                                                 params.adapt_norm)
         messages.append(msg)
     q = np.asarray(quality_source.predict(QualityInputs(scene, prep, geometry, ws_mask, ws.plane)),
                    np.float32)

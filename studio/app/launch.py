@@ -97,7 +97,8 @@ def matching_threads(threads: int | None = None) -> int:
 
 def start_dashboard(scenes: Sequence[str | Path] = (), *, footprints: str | Path | None = None,
                     host: str = "127.0.0.1", port: int = 8080, max_side_px: int = WORKING_SIDE_PX,
-                    quality: str = "auto", upload_dir: str | Path | None = None,
+                    quality: str = "auto", adapt_norm: bool = False,
+                    upload_dir: str | Path | None = None,
                     threads: int | None = None, out: TextIO = sys.stdout):
     """Create the viser server and the app, start the worker; returns (server, app, url)."""
     import viser
@@ -114,7 +115,7 @@ def start_dashboard(scenes: Sequence[str | Path] = (), *, footprints: str | Path
         raise StudioError("working resolution too small", field="--max-side", expected=">= 32",
                           actual=max_side_px)
     config = AppConfig(tuple(scene_paths), fp_dir, uploads, max_side_px=max_side_px,
-                       quality=quality)
+                       quality=quality, adapt_norm=adapt_norm)
     if not 0 <= port <= 65535:
         raise StudioError("port out of range", field="--port", expected="0..65535 (0 = any free)",
                           actual=port)

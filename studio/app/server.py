@@ -69,7 +69,8 @@ class StudioApp(EditorActions, WorkspaceActions):
             raise StudioError(f"no usable footprint files{detail}", file=config.footprints_dir)
         paths = list(config.scene_paths)
         scenes = [SceneEntry(lab, p) for lab, p in zip(scene_labels(paths), paths)]
-        params = DetectParams(quality=config.quality, max_side_px=config.max_side_px)
+        params = DetectParams(quality=config.quality, max_side_px=config.max_side_px,
+                              adapt_norm=config.adapt_norm)
         self.state = AppState(scenes=scenes, library=list(grippers), params=params)
         self.notices: deque[tuple[str, str]] = deque(maxlen=100)
         """(title, body) of every notification sent, newest last (for tests and logs)."""

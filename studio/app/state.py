@@ -53,6 +53,8 @@ class AppConfig:
     """Largest point cloud sent to the browser (points)."""
     quality: str = "auto"
     """Initial Q source."""
+    adapt_norm: bool = False
+    """Network Q normalised by each image's own statistics (``DetectParams.adapt_norm``)."""
 
 
 def scene_labels(paths: list[Path]) -> list[str]:

@@ -12,7 +12,7 @@ from ._flags import add_param_flags, param_values
 
 #: DetectParams fields that are flags of ``studio eval`` (the quality source is that of 'ours'
 #: and of the baselines built on it; the workspace that of each scene).
-PARAM_FLAGS = ("quality", "checkpoint", "top_k", "max_side_px", "workspace")
+PARAM_FLAGS = ("quality", "checkpoint", "adapt_norm", "top_k", "max_side_px", "workspace")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -73,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
     params = DetectParams().replace(**param_values(args, PARAM_FLAGS))
     modes = {"on": (True,), "off": (False,), "both": (True, False)}[args.collision]
     params.validate()  # before the progress bar: an error is then one clean line
-    _, msg = get_quality_source(args.quality, args.checkpoint)
+    _, msg = get_quality_source(args.quality, args.checkpoint, args.adapt_norm)
     bar = tqdm(total=0, unit="scene", file=sys.stderr)
 
     def progress(i: int, n: int, name: str) -> None:
@@ -130,7 +130,7 @@ def run_by_gripper(args: argparse.Namespace) -> int:
     if not dirs:
         raise StudioError("no scene folders found", file=args.scenes[0])
     grippers = load_library(args.footprints)
-    source, msg = get_quality_source(args.quality, args.checkpoint)
+    source, msg = get_quality_source(args.quality, args.checkpoint, args.adapt_norm)
     preps = []
     for i, d in enumerate(dirs):
         print(f"eval --by-gripper: preparing {i + 1}/{len(dirs)} {d.name}", file=sys.stderr)

@@ -27,7 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--port", type=int, default=8080,
                    help="port (default 8080; the next free one is used if it is taken)")
     # the working resolution (longer image side) and the initial quality source
-    add_param_flags(p, DetectParams, ("max_side_px", "quality"),
+    add_param_flags(p, DetectParams, ("max_side_px", "quality", "adapt_norm"),
                     defaults={"max_side_px": WORKING_SIDE_PX})
     p.add_argument("--upload-dir", metavar="DIR", default=None,
                    help="where uploaded scenes are extracted (default: a new temporary folder)")
@@ -45,5 +45,6 @@ def run(args: argparse.Namespace) -> int:
     set_long_running()  # without the native kernel: torch.compile pays off here
     return serve(args.scenes or default_scenes(), footprints=args.footprints, host=args.host,
                  port=args.port,
-                 max_side_px=args.max_side_px, quality=args.quality, upload_dir=args.upload_dir,
+                 max_side_px=args.max_side_px, quality=args.quality, adapt_norm=args.adapt_norm,
+                 upload_dir=args.upload_dir,
                  threads=args.threads)

@@ -38,6 +38,11 @@ class DetectParams(Params):
     quality: str = param("auto", "grasp-quality source: the network if a checkpoint exists "
                                  "(auto), or force one", choices=QUALITY_SOURCES)
     checkpoint: str | None = param(None, "quality network checkpoint; unset = the shipped one")
+    adapt_norm: bool = param(False, "network Q: normalise each image's features by its own "
+                                    "statistics (prediction-time batch norm) instead of the "
+                                    "training data's; for cameras unlike the training data. On "
+                                    "the synthetic benchmark it reaches more objects at lower "
+                                    "Success (README)")
     max_side_px: int | None = param(None, "resample the scene so that its longer side is at most "
                                           "this many pixels; unset = as captured",
                                     lo=MIN_SIDE_PX, hi=MAX_SIDE_PX, unit="px", flag="--max-side")

@@ -55,13 +55,14 @@ def available_sources() -> tuple[str, ...]:
 
 
 def get_quality_source(
-    name: str = "auto", checkpoint: str | Path | None = None
+    name: str = "auto", checkpoint: str | Path | None = None, adapt_norm: bool = False
 ) -> tuple[QualitySource, str]:
     """The quality source called ``name`` and a one-line message on what was chosen and why.
 
     "auto" uses the network when its checkpoint exists (the shipped one unless ``checkpoint``
     names another) and falls back to the analytic Q otherwise; "network" raises if it cannot
-    load; "analytic" always works.
+    load; "analytic" always works. ``adapt_norm``: the network normalises each image by its
+    own statistics (``InferenceParams.adapt_norm``).
     """
     from .analytic import AnalyticQuality
 
@@ -82,13 +83,14 @@ def get_quality_source(
             raise StudioError("no network checkpoint found", file=path, field="quality")
         return AnalyticQuality(), f"quality: analytic (no network checkpoint at {path})"
     st = path.stat()
-    return _cached_network(str(path.resolve()), st.st_mtime_ns, st.st_size), \
-        f"quality: network ({path.name})"
+    return _cached_network(str(path.resolve()), st.st_mtime_ns, st.st_size, bool(adapt_norm)), \
+        f"quality: network ({path.name}{', image-adapted norms' if adapt_norm else ''})"
 
 
 @functools.lru_cache(maxsize=2)
-def _cached_network(path: str, mtime_ns: int, size: int) -> QualitySource:
+def _cached_network(path: str, mtime_ns: int, size: int, adapt_norm: bool = False
+                    ) -> QualitySource:
     """The network loaded from ``path`` once per file version (mtime and size are the key)."""
-    from .network import NetworkQuality
+    from .network import InferenceParams, NetworkQuality
 
-    return NetworkQuality.load(path)
+    return NetworkQuality.load(path, InferenceParams(adapt_norm=adapt_norm))

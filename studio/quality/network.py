@@ -43,7 +43,7 @@ from .analytic import ForegroundParams, foreground_from_background
 from .base import QualityInputs
 from .inputs import INPUT_VERSION, INPUT_VERSIONS, network_input, support_reference_depth
 from .precision import PRECISIONS, autocast, resolve_precision
-from .unet import QualityUNet, UNetConfig, fuse_batch_norms, store_as
+from .unet import QualityUNet, UNetConfig, adapt_batch_norms, fuse_batch_norms, store_as
 
 __all__ = [
     "CHECKPOINT_FORMAT",
@@ -226,6 +226,9 @@ class InferenceParams(Params):
                                                         "subtraction (its threshold and margin)")
     precision: str = param("auto", "auto (bf16 autocast where the CPU has AMX / AVX512-BF16, or on "
                                    "CUDA), fp32 or bf16", choices=PRECISIONS)
+    adapt_norm: bool = param(False, "normalise each image's features with its own statistics "
+                                    "(prediction-time batch norm) instead of the training data's: "
+                                    "for cameras unlike the training data; off = the paper's")
 
     def check(self) -> None:
         """The working image's bounds must leave room."""
@@ -270,10 +273,15 @@ class NetworkQuality:
              device: str | torch.device | None = None) -> "NetworkQuality":
         """Load a checkpoint written by :func:`save_checkpoint` (validated) for inference: its
         batch norms folded into the convolutions (:func:`fuse_batch_norms`: same Q, a tenth
-        faster) and, at bf16 precision, its weights stored as bf16 (:func:`store_as`)."""
+        faster), or with ``params.adapt_norm`` normalising by each image's own statistics
+        (:func:`adapt_batch_norms`), and, at bf16 precision, its weights stored as bf16
+        (:func:`store_as`)."""
         params.validate()
         model, meta = model_from_checkpoint(path)
-        fuse_batch_norms(model)
+        if params.adapt_norm:
+            adapt_batch_norms(model)
+        else:
+            fuse_batch_norms(model)
         dev = _device(device)
         if resolve_precision(params.precision, dev) == "bf16":
             store_as(model, torch.bfloat16)

@@ -13,6 +13,7 @@ concatenating the encoder feature of the same scale (strides 16, 8, 4, 2, then f
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Iterator, Mapping
 
@@ -30,6 +31,8 @@ __all__ = [
     "QualityUNet",
     "load_encoder_weights",
     "fuse_batch_norms",
+    "ImageBatchNorm2d",
+    "adapt_batch_norms",
     "store_as",
     "RESNET34_LAYERS",
 ]
@@ -255,3 +258,44 @@ def load_encoder_weights(model: QualityUNet, state_dict: Mapping[str, Tensor]) -
                               expected=tuple(own[k].shape), actual=tuple(v.shape))
     model.encoder.load_state_dict(wanted, strict=True)
     return ignored
+
+
+class ImageBatchNorm2d(nn.BatchNorm2d):
+    """Prediction-time batch norm: normalises with the statistics of the input itself, mixed
+    with the training statistics (running mean and variance) as ``prior`` pseudo-images to one
+    (0 = the input's own, AdaBN; Li et al. 2018, Schneider et al. 2020). For inputs unlike the
+    training data (another camera), where the training statistics no longer centre the
+    features. Statistics in float32; parameters and state-dict keys those of ``nn.BatchNorm2d``.
+    """
+
+    prior: float = 0.0
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """Normalised x (N, C, H, W) over N, H, W."""
+        xf = x.float()
+        mean = xf.mean(dim=(0, 2, 3))
+        var = xf.var(dim=(0, 2, 3), unbiased=False)
+        w = self.prior / (self.prior + 1.0)
+        mean = w * self.running_mean.float() + (1.0 - w) * mean
+        var = w * self.running_var.float() + (1.0 - w) * var
+        weight = None if self.weight is None else self.weight.float()
+        bias = None if self.bias is None else self.bias.float()
+        y = F.batch_norm(xf, mean, var, weight, bias, False, 0.0, self.eps)
+        return y.to(x.dtype)
+
+
+def adapt_batch_norms(model: nn.Module, prior: float = 0.0) -> nn.Module:
+    """Turn every ``nn.BatchNorm2d`` of ``model`` into an :class:`ImageBatchNorm2d` with
+    ``prior`` (>= 0), in place: same parameters and buffers, not foldable into convolutions."""
+    if not (math.isfinite(prior) and prior >= 0):
+        raise StudioError("must be a finite number >= 0", field="prior", actual=prior)
+    for parent in list(model.modules()):
+        for name, bn in list(parent.named_children()):
+            if type(bn) is not nn.BatchNorm2d:
+                continue
+            new = ImageBatchNorm2d(bn.num_features, bn.eps, bn.momentum, bn.affine,
+                                   bn.track_running_stats)
+            new.load_state_dict(bn.state_dict())
+            new.prior = float(prior)
+            parent.register_module(name, new.to(bn.running_mean.device))
+    return model

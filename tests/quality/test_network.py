@@ -374,3 +374,43 @@ class TestInputVersion:
                                                                         np.float32)
         net.predict(_inputs(sc))
         assert float(np.median(fed[0][1])) == pytest.approx(1.0, abs=0.02)
+
+
+class TestAdaptNorm:
+    """``adapt_norm``: each image normalised by its own statistics (prediction-time BN)."""
+
+    def test_loading_keeps_the_norms_and_follows_the_image(self, ckpt):
+        from studio.quality.unet import ImageBatchNorm2d
+
+        net = NetworkQuality.load(ckpt, device="cpu",
+                                  params=InferenceParams(precision="fp32", adapt_norm=True))
+        plain = NetworkQuality.load(ckpt, device="cpu", params=InferenceParams(precision="fp32"))
+        assert sum(isinstance(m, ImageBatchNorm2d) for m in net.model.modules()) == 46
+        torch.manual_seed(4)
+        x = torch.randn(3, 64, 96).numpy()
+        q, q_plain = net.predict_image(x), plain.predict_image(x)
+        assert q.shape == q_plain.shape == (64, 96) and np.isfinite(q).all()
+        assert float(np.abs(q - q_plain).max()) > 1e-3  # other statistics than the training's
+        np.testing.assert_array_equal(net.predict_image(x), q)  # no state carried over
+
+    def test_registry_and_detect_flag(self, ckpt, capsys):
+        source, msg = get_quality_source("network", ckpt, adapt_norm=True)
+        assert isinstance(source, NetworkQuality) and source.params.adapt_norm
+        assert "image-adapted norms" in msg
+        assert get_quality_source("network", ckpt)[0] is not source  # cached apart
+
+    @pytest.mark.slow
+    def test_shipped_network_on_a_real_tote_finds_at_least_as_many_grasps(self, real_scenes):
+        """arc_test-image (real camera, empty-tote image for the truth): with adapted norms the
+        shipped network returns at least as many grasps as without, every one on an object."""
+        from studio.pipeline import detect
+        from studio.quality.realcheck import _object_truth
+
+        path = next(p for p in real_scenes if p.name == "arc_test-image")
+        counts = {}
+        for adapt in (False, True):
+            det = detect(path, quality="network", adapt_norm=adapt)
+            truth, _ = _object_truth(det.prepared.scene, det.prepared.prep)
+            assert all(truth[g.pixel[1], g.pixel[0]] for g in det.grasps)
+            counts[adapt] = len(det.grasps)
+        assert counts[True] >= counts[False] and counts[True] > 0, counts

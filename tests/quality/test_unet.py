@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import pytest
 import torch
 
@@ -115,3 +117,52 @@ class TestForward:
                      "decoder.0.conv1.0.weight", "decoder.4.conv2.0.weight", "head.weight"):
             g = dict(m.named_parameters())[name].grad
             assert g is not None and float(g.abs().sum()) > 0, name
+
+
+class TestImageBatchNorm:
+    """Prediction-time batch norm: the input's own statistics, mixed with the training ones."""
+
+    def _bn(self) -> torch.nn.BatchNorm2d:
+        torch.manual_seed(3)
+        bn = torch.nn.BatchNorm2d(4)
+        with torch.no_grad():
+            bn.weight.uniform_(0.5, 2.0)
+            bn.bias.uniform_(-1.0, 1.0)
+            bn.running_mean.uniform_(-2.0, 2.0)
+            bn.running_var.uniform_(0.5, 3.0)
+        return bn.eval()
+
+    def test_prior_zero_is_the_inputs_statistics_and_a_large_prior_the_training_ones(self):
+        from studio.quality.unet import adapt_batch_norms
+
+        bn = self._bn()
+        x = torch.randn(2, 4, 16, 24) * 3 + 5  # far from the running statistics
+        with torch.no_grad():
+            frozen = bn(x)
+            bn.train()
+            batch = bn(x.clone())  # training mode: normalised by the batch itself
+            bn.load_state_dict(self._bn().state_dict())  # the running stats it just moved
+            bn.eval()
+        own = adapt_batch_norms(torch.nn.Sequential(copy.deepcopy(bn)), prior=0.0)
+        trained = adapt_batch_norms(torch.nn.Sequential(copy.deepcopy(bn)), prior=1e9)
+        with torch.no_grad():
+            torch.testing.assert_close(own(x), batch, rtol=1e-4, atol=1e-4)
+            torch.testing.assert_close(trained(x), frozen, rtol=1e-4, atol=1e-4)
+            assert float((own(x) - frozen).abs().max()) > 1.0
+
+    def test_keys_and_parameters_stay_and_bad_priors_are_refused(self):
+        from studio.quality.unet import ImageBatchNorm2d, adapt_batch_norms
+
+        torch.manual_seed(1)
+        model = QualityUNet(UNetConfig(decoder_channels=(32, 16, 16, 8, 8)))
+        before = {k: v.clone() for k, v in model.state_dict().items()}
+        adapt_batch_norms(model, prior=2.0)
+        after = model.state_dict()
+        assert before.keys() == after.keys()
+        assert all(torch.equal(before[k], after[k]) for k in before)
+        norms = [m for m in model.modules() if isinstance(m, torch.nn.BatchNorm2d)]
+        assert len(norms) == 46 and all(isinstance(m, ImageBatchNorm2d) and m.prior == 2.0
+                                        for m in norms)
+        for bad in (-1.0, float("nan"), float("inf")):
+            with pytest.raises(StudioError, match="prior"):
+                adapt_batch_norms(model, prior=bad)
