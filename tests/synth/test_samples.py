@@ -37,7 +37,9 @@ def test_sample_loads_with_ground_truth(name, category, seed):
 
 def test_regenerating_reproduces_a_sample():
     """The committed files are what the generator makes today (up to the 0.1 mm encoding, and
-    colour rounding: on another CPU a handful of pixels may differ by one 8-bit level)."""
+    colour rounding: on another CPU a handful of pixels may differ by one 8-bit level). The
+    first sample only: across CPUs some seeds give another layout (complex_0000 does on an AVX2
+    machine; docs/synth.md, "Same seed, another CPU")."""
     name, category, seed = sample_names()[0]
     saved = load_scene(SAMPLES / name)
     fresh = generate_scene(category, seed, SAMPLE_SIZE)
