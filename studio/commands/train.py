@@ -66,6 +66,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--export-by", choices=["val", "real"], default="val",
                    help="--export the best epoch by validation loss (val) or by the real-scene "
                         "figure (real, model_real_best.pt)")
+    p.add_argument("--norm", choices=["batch", "image"], default=None,
+                   help="batch: the paper's batch norms (default); image: every batch norm "
+                        "normalises each sample by its own statistics, in training and at "
+                        "inference (recorded in the checkpoint)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -81,7 +85,7 @@ def build_config(args: argparse.Namespace):
         "optimizer": args.optimizer, "momentum": args.momentum, "weight_decay": args.weight_decay,
         "val_fraction": args.val_fraction, "seed": args.seed, "num_threads": args.threads,
         "label_workers": args.label_workers, "max_steps": args.max_steps, "notes": args.notes,
-        "px_per_mm": args.px_per_mm, "precision": args.precision,
+        "px_per_mm": args.px_per_mm, "precision": args.precision, "norm": args.norm,
     }
     kw.update({k: v for k, v in overrides.items() if v is not None})
     if args.size is not None:

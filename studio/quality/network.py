@@ -273,12 +273,12 @@ class NetworkQuality:
              device: str | torch.device | None = None) -> "NetworkQuality":
         """Load a checkpoint written by :func:`save_checkpoint` (validated) for inference: its
         batch norms folded into the convolutions (:func:`fuse_batch_norms`: same Q, a tenth
-        faster), or with ``params.adapt_norm`` normalising by each image's own statistics
-        (:func:`adapt_batch_norms`), and, at bf16 precision, its weights stored as bf16
-        (:func:`store_as`)."""
+        faster), or normalising by each image's own statistics (:func:`adapt_batch_norms`)
+        with ``params.adapt_norm`` or when the checkpoint was trained so (metadata ``norm`` =
+        "image"), and, at bf16 precision, its weights stored as bf16 (:func:`store_as`)."""
         params.validate()
         model, meta = model_from_checkpoint(path)
-        if params.adapt_norm:
+        if params.adapt_norm or meta.get("norm") == "image":
             adapt_batch_norms(model)
         else:
             fuse_batch_norms(model)

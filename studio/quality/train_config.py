@@ -14,6 +14,9 @@ from .labels import LabelParams
 from .precision import PRECISIONS
 from .unet import UNetConfig
 
+#: Batch-norm modes of training (``TrainConfig.norm``).
+NORMS = ("batch", "image")
+
 __all__ = ["TrainConfig", "PRESETS"]
 
 
@@ -90,6 +93,10 @@ class TrainConfig:
     fp32 elsewhere), fp32 or bf16."""
     init: str | None = None
     """Checkpoint whose weights (and architecture) the run starts from (fine-tuning)."""
+    norm: str = "batch"
+    """"batch": the paper's batch norms (running statistics at inference); "image": every batch
+    norm normalises each sample by its own statistics, in training and at inference (the
+    checkpoint records it; see :class:`studio.quality.unet.ImageBatchNorm2d`)."""
     real_scenes: tuple[str, ...] = ()
     """Real camera scenes checked after every epoch (grasps, share on objects; never trained
     on); the best epoch by these figures is kept as model_real_best.pt."""
@@ -111,6 +118,7 @@ class TrainConfig:
             ("depth_ramp", 0 <= self.depth_ramp <= DEPTH_CLIP, f"0..{DEPTH_CLIP}"),
             ("height_scale", 0 < self.height_scale <= 1, "0 < h <= 1"),
             ("precision", self.precision in PRECISIONS, " | ".join(PRECISIONS)),
+            ("norm", self.norm in NORMS, " | ".join(NORMS)),
             ("px_per_mm", self.px_per_mm is None or (math.isfinite(self.px_per_mm)
                                                      and 0.05 <= self.px_per_mm <= 20),
              "None or 0.05..20"),

@@ -48,7 +48,7 @@ from .network import NetworkQuality, save_checkpoint
 from .precision import autocast, resolve_precision
 from .realcheck import real_scene_report, real_score
 from .train_config import PRESETS, TrainConfig
-from .unet import QualityUNet
+from .unet import QualityUNet, adapt_batch_norms
 
 __all__ = ["TrainConfig", "PRESETS", "weighted_mse", "split_scenes", "DistInfo",
            "init_distributed", "train", "train_on_samples"]
@@ -227,6 +227,9 @@ def train_on_samples(train_samples: Sequence[Sample], val_samples: Sequence[Samp
         say(f"starting from the weights of {cfg.init}")
     else:
         model = QualityUNet(cfg.model).to(info.device)
+    if cfg.norm == "image":
+        adapt_batch_norms(model, prior=0.0)
+        say("batch norms: each sample's own statistics (--norm image)")
     layout = torch.channels_last if cfg.channels_last else torch.contiguous_format
     model = model.to(memory_format=layout)
     opt = _make_optimizer(model, cfg)
@@ -258,6 +261,7 @@ def train_on_samples(train_samples: Sequence[Sample], val_samples: Sequence[Samp
     meta_base = {
         "train_px_per_mm": train_px_per_mm,
         "input_version": INPUT_VERSION,
+        "norm": cfg.norm,
         "training": {
             "config": {k: v for k, v in cfg.to_dict().items() if k != "scenes"},
             "scene_sources": list(cfg.scenes),

@@ -261,26 +261,30 @@ def load_encoder_weights(model: QualityUNet, state_dict: Mapping[str, Tensor]) -
 
 
 class ImageBatchNorm2d(nn.BatchNorm2d):
-    """Prediction-time batch norm: normalises with the statistics of the input itself, mixed
-    with the training statistics (running mean and variance) as ``prior`` pseudo-images to one
-    (0 = the input's own, AdaBN; Li et al. 2018, Schneider et al. 2020). For inputs unlike the
-    training data (another camera), where the training statistics no longer centre the
-    features. Statistics in float32; parameters and state-dict keys those of ``nn.BatchNorm2d``.
+    """Per-image batch norm: normalises each image with its own statistics (per channel, over
+    H and W), mixed with the training statistics (running mean and variance) as ``prior``
+    pseudo-images to one (0 = the image's own: prediction-time batch norm, AdaBN; Li et al.
+    2018, Schneider et al. 2020). For inputs unlike the training data (another camera), where
+    the training statistics no longer centre the features; a network trained with these norms
+    (``studio train --norm image``) sees the same normalisation in training and inference.
+    Statistics in float32; parameters and state-dict keys those of ``nn.BatchNorm2d``; the
+    running statistics are never updated.
     """
 
     prior: float = 0.0
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """Normalised x (N, C, H, W) over N, H, W."""
+        """Normalised x (N, C, H, W), each image over its H, W."""
         xf = x.float()
-        mean = xf.mean(dim=(0, 2, 3))
-        var = xf.var(dim=(0, 2, 3), unbiased=False)
+        mean = xf.mean(dim=(2, 3), keepdim=True)
+        var = xf.var(dim=(2, 3), unbiased=False, keepdim=True)
         w = self.prior / (self.prior + 1.0)
-        mean = w * self.running_mean.float() + (1.0 - w) * mean
-        var = w * self.running_var.float() + (1.0 - w) * var
-        weight = None if self.weight is None else self.weight.float()
-        bias = None if self.bias is None else self.bias.float()
-        y = F.batch_norm(xf, mean, var, weight, bias, False, 0.0, self.eps)
+        if w > 0:
+            mean = w * self.running_mean.float().view(1, -1, 1, 1) + (1.0 - w) * mean
+            var = w * self.running_var.float().view(1, -1, 1, 1) + (1.0 - w) * var
+        y = (xf - mean) * torch.rsqrt(var + self.eps)
+        if self.weight is not None:
+            y = y * self.weight.float().view(1, -1, 1, 1) + self.bias.float().view(1, -1, 1, 1)
         return y.to(x.dtype)
 
 

@@ -112,6 +112,26 @@ class TestSteps:
             if a.is_floating_point():
                 torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-5, msg=k)
 
+    @pytest.mark.slow
+    def test_per_image_norms_train_and_the_checkpoint_asks_for_them(self, tmp_path):
+        """--norm image: the loss falls, the checkpoint records it, and inference loads the
+        per-image norms without being asked (the same normalisation as in training)."""
+        from studio.quality.unet import ImageBatchNorm2d
+
+        samples = _samples(6)
+        cfg = TrainConfig(out_dir=str(tmp_path / "run"), epochs=3, batch_size=2, optimizer="adamw",
+                          lr=3e-3, crop_hw=(64, 96), model=TINY, progress=False, gray_dropout=0.0,
+                          norm="image")
+        res = train_on_samples(samples[:4], samples[4:], cfg)
+        assert res["history"][-1]["train_loss"] < res["history"][0]["train_loss"]
+        net = NetworkQuality.load(tmp_path / "run" / "model_last.pt")
+        assert net.meta["norm"] == "image"
+        assert sum(isinstance(m, ImageBatchNorm2d) for m in net.model.modules()) == 46
+        x = samples[4].image.astype(np.float32)[:, :64, :96]
+        with torch.no_grad():  # the trained model and the loaded one (fp16 weights) agree
+            q_train = res["model"].eval()(torch.from_numpy(np.ascontiguousarray(x))[None])[0, 0]
+        np.testing.assert_allclose(net.predict_image(x), q_train.numpy(), atol=2e-3)
+
     def test_bad_batch_and_settings(self, tmp_path):
         samples = _samples(3)
         with pytest.raises(StudioError, match="fewer training scenes than one batch"):
@@ -119,6 +139,8 @@ class TestSteps:
                 out_dir=str(tmp_path), batch_size=4, crop_hw=(64, 96), model=TINY, progress=False))
         with pytest.raises(StudioError, match="optimizer"):
             TrainConfig(optimizer="rmsprop").validate()
+        with pytest.raises(StudioError, match="norm"):
+            TrainConfig(norm="group").validate()
 
 
 def test_split_is_disjoint_seeded_and_complete():

@@ -132,15 +132,16 @@ class TestImageBatchNorm:
             bn.running_var.uniform_(0.5, 3.0)
         return bn.eval()
 
-    def test_prior_zero_is_the_inputs_statistics_and_a_large_prior_the_training_ones(self):
+    def test_prior_zero_is_each_images_statistics_and_a_large_prior_the_training_ones(self):
         from studio.quality.unet import adapt_batch_norms
 
         bn = self._bn()
         x = torch.randn(2, 4, 16, 24) * 3 + 5  # far from the running statistics
+        x[1] = x[1] * 0.5 - 4  # the second image differs from the first
         with torch.no_grad():
             frozen = bn(x)
-            bn.train()
-            batch = bn(x.clone())  # training mode: normalised by the batch itself
+            bn.train()  # training mode, one image at a time: normalised by that image
+            batch = torch.cat([bn(x[i:i + 1].clone()) for i in range(2)])
             bn.load_state_dict(self._bn().state_dict())  # the running stats it just moved
             bn.eval()
         own = adapt_batch_norms(torch.nn.Sequential(copy.deepcopy(bn)), prior=0.0)
