@@ -276,15 +276,22 @@ class ImageBatchNorm2d(nn.BatchNorm2d):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """Normalised x (N, C, H, W), each image over its H, W."""
         xf = x.float()
+        weight = None if self.weight is None else self.weight.float()
+        bias = None if self.bias is None else self.bias.float()
+        w = self.prior / (self.prior + 1.0)
+        if x.shape[0] == 1:  # one image (inference): a plain batch norm with its statistics,
+            mean = xf.mean(dim=(0, 2, 3))  # which keeps a channels-last tensor as it is
+            var = xf.var(dim=(0, 2, 3), unbiased=False)
+            mean = w * self.running_mean.float() + (1.0 - w) * mean
+            var = w * self.running_var.float() + (1.0 - w) * var
+            return F.batch_norm(xf, mean, var, weight, bias, False, 0.0, self.eps).to(x.dtype)
         mean = xf.mean(dim=(2, 3), keepdim=True)
         var = xf.var(dim=(2, 3), unbiased=False, keepdim=True)
-        w = self.prior / (self.prior + 1.0)
-        if w > 0:
-            mean = w * self.running_mean.float().view(1, -1, 1, 1) + (1.0 - w) * mean
-            var = w * self.running_var.float().view(1, -1, 1, 1) + (1.0 - w) * var
+        mean = w * self.running_mean.float().view(1, -1, 1, 1) + (1.0 - w) * mean
+        var = w * self.running_var.float().view(1, -1, 1, 1) + (1.0 - w) * var
         y = (xf - mean) * torch.rsqrt(var + self.eps)
-        if self.weight is not None:
-            y = y * self.weight.float().view(1, -1, 1, 1) + self.bias.float().view(1, -1, 1, 1)
+        if weight is not None:
+            y = y * weight.view(1, -1, 1, 1) + bias.view(1, -1, 1, 1)
         return y.to(x.dtype)
 
 
