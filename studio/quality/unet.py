@@ -278,18 +278,16 @@ class ImageBatchNorm2d(nn.BatchNorm2d):
         xf = x.float()
         weight = None if self.weight is None else self.weight.float()
         bias = None if self.bias is None else self.bias.float()
+        mean = xf.mean(dim=(2, 3))  # (N, C)
+        var = xf.var(dim=(2, 3), unbiased=False)
         w = self.prior / (self.prior + 1.0)
-        if x.shape[0] == 1:  # one image (inference): a plain batch norm with its statistics,
-            mean = xf.mean(dim=(0, 2, 3))  # which keeps a channels-last tensor as it is
-            var = xf.var(dim=(0, 2, 3), unbiased=False)
+        if w > 0:
             mean = w * self.running_mean.float() + (1.0 - w) * mean
             var = w * self.running_var.float() + (1.0 - w) * var
-            return F.batch_norm(xf, mean, var, weight, bias, False, 0.0, self.eps).to(x.dtype)
-        mean = xf.mean(dim=(2, 3), keepdim=True)
-        var = xf.var(dim=(2, 3), unbiased=False, keepdim=True)
-        mean = w * self.running_mean.float().view(1, -1, 1, 1) + (1.0 - w) * mean
-        var = w * self.running_var.float().view(1, -1, 1, 1) + (1.0 - w) * var
-        y = (xf - mean) * torch.rsqrt(var + self.eps)
+        if x.shape[0] == 1:  # one image (inference): batch_norm keeps a channels-last layout
+            return F.batch_norm(xf, mean[0], var[0], weight, bias, False, 0.0,
+                                self.eps).to(x.dtype)
+        y = (xf - mean[..., None, None]) * torch.rsqrt(var[..., None, None] + self.eps)
         if weight is not None:
             y = y * weight.view(1, -1, 1, 1) + bias.view(1, -1, 1, 1)
         return y.to(x.dtype)

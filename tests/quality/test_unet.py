@@ -148,6 +148,8 @@ class TestImageBatchNorm:
         trained = adapt_batch_norms(torch.nn.Sequential(copy.deepcopy(bn)), prior=1e9)
         with torch.no_grad():
             torch.testing.assert_close(own(x), batch, rtol=1e-4, atol=1e-4)
+            # one image alone (the inference path) is normalised as within a batch
+            torch.testing.assert_close(own(x[1:]), own(x)[1:], rtol=1e-5, atol=1e-5)
             torch.testing.assert_close(trained(x), frozen, rtol=1e-4, atol=1e-4)
             assert float((own(x) - frozen).abs().max()) > 1.0
 
