@@ -21,7 +21,7 @@ from ..errors import StudioError
 from ..params.stages import WorkspaceParams
 
 __all__ = ["Plane", "Box", "Workspace", "WorkspaceParams", "support_height", "support_surface",
-           "smooth_normals", "pixels_per_mm", "drop_narrow",
+           "smooth_normals", "pixels_per_mm", "image_scale", "drop_narrow",
            "drop_rims", "drop_frames", "steep_surfaces"]
 
 #: Largest size of a bin or box side (m): anything larger is a unit mistake.
@@ -112,6 +112,24 @@ def pixels_per_mm(points_m: np.ndarray, valid: np.ndarray) -> float:
     return 1.0 / (1000.0 * med) if med > 1e-7 else 1.0
 
 
+def image_scale(points_m: np.ndarray, valid: np.ndarray, px_per_mm: float) -> np.ndarray:
+    """Each pixel's image scale relative to ``px_per_mm`` (H, W): how many times larger a
+    millimetre looks at the pixel's own depth, fx / (1000 z) / px_per_mm (1 where invalid).
+    1 / fx is the step of x / z between horizontal neighbours, exact for a pinhole camera."""
+    both = valid[:, 1:] & valid[:, :-1]
+    out = np.ones(valid.shape, np.float32)
+    if not both.any() or px_per_mm <= 0:
+        return out
+    z = np.where(valid, points_m[..., 2], 1.0).astype(np.float64)
+    ray = np.where(valid, points_m[..., 0], 0.0) / np.maximum(z, 1e-9)
+    inv_fx = float(np.median((ray[:, 1:] - ray[:, :-1])[both]))
+    if inv_fx <= 0:
+        return out
+    ok = valid & (z > 1e-6)
+    out[ok] = 1.0 / (1000.0 * z[ok] * inv_fx * px_per_mm)
+    return out
+
+
 def drop_narrow(mask: np.ndarray, width_px: float) -> np.ndarray:
     """The parts of a mask (H, W bool) at least ``width_px`` wide: a morphological opening with
     a disc of that diameter (nothing changes below 2 px)."""
@@ -140,38 +158,62 @@ def _long_side(piece: np.ndarray) -> float:
     return max(a, b)
 
 
-def drop_rims(mask: np.ndarray, max_width_px: float, min_length_px: float) -> np.ndarray:
+def _piece_scale(scale: np.ndarray | None, box: tuple[slice, slice], piece: np.ndarray) -> float:
+    """A part's own image scale: the median of ``scale`` over its pixels (1 without a map)."""
+    return 1.0 if scale is None else float(np.median(scale[box][piece]))
+
+
+def _largest_scale(scale: np.ndarray | None, mask: np.ndarray) -> float:
+    """The largest image scale among a mask's pixels (its nearest surfaces; 1 without a map):
+    the widest that a rim of a given size can look."""
+    return 1.0 if scale is None or not mask.any() else max(1.0, float(np.max(scale[mask])))
+
+
+def drop_rims(mask: np.ndarray, max_width_px: float, min_length_px: float,
+              scale: np.ndarray | None = None) -> np.ndarray:
     """A mask (H, W bool) without its long thin parts: the parts that an opening with a disc
     of ``max_width_px`` removes, where they form a connected piece at least ``min_length_px``
     long (the longer side of its minimum-area rectangle), then without its frames
     (:func:`drop_frames`, up to 3 x ``max_width_px`` wide). A rim touching objects goes, the
     objects stay. Below 4 px of rim width the image is too coarse to tell a rim from the
-    border of an object: nothing changes."""
-    d = int(round(max_width_px))
+    border of an object: nothing changes.
+
+    ``scale`` (H, W), optional: each pixel's image scale relative to the one the pixel sizes
+    refer to (reference depth / the pixel's depth). A rim nearer the camera than the reference
+    looks wider and longer: the opening takes the nearest surface's scale, and each piece is
+    measured at its own (median) scale, its width by the mask's distance transform.
+    """
+    d = int(round(max_width_px * _largest_scale(scale, mask)))
     if d < 4:
         return mask
     out = mask.copy()
+    dist = None if scale is None else cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, 3)
     for box, piece, _ in _pieces(mask & ~drop_narrow(mask, d), min_length_px):
-        if _long_side(piece) >= min_length_px:
+        s = _piece_scale(scale, box, piece)
+        if dist is not None and 2 * float(np.percentile(dist[box][piece], 90)) > max_width_px * s:
+            continue  # wider than a rim at its own depth (a far object the near disc removed)
+        if _long_side(piece) >= min_length_px * s:
             out[box][piece] = False
-    return drop_frames(out, 3 * max_width_px, min_length_px)
+    return drop_frames(out, 3 * max_width_px, min_length_px, scale=scale)
 
 
 def drop_frames(mask: np.ndarray, max_width_px: float, min_length_px: float,
-                max_solidity: float = 0.35) -> np.ndarray:
+                max_solidity: float = 0.35, scale: np.ndarray | None = None) -> np.ndarray:
     """A mask (H, W bool) without its frames: connected parts that are thin (90 % of their
     pixels nearer than ``max_width_px / 2`` to their border), long (minimum-area rectangle at
     least ``min_length_px``) and hollow (area at most ``max_solidity`` of their convex hull):
-    the rim of a bin seen whole, or three sides of it, also with a small object touching it."""
+    the rim of a bin seen whole, or three sides of it, also with a small object touching it.
+    ``scale`` as in :func:`drop_rims`: each part's sizes are taken at its own scale."""
     if not mask.any():
         return mask
     dist = cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, 3)
     out = mask.copy()
     for box, piece, area in _pieces(mask, min_length_px):
-        if area < 10 or 2 * float(np.percentile(dist[box][piece], 90)) > max_width_px:
+        s = _piece_scale(scale, box, piece)
+        if area < 10 or 2 * float(np.percentile(dist[box][piece], 90)) > max_width_px * s:
             continue
         pts = np.stack(np.nonzero(piece)[::-1], 1).astype(np.float32)
-        if _long_side(piece) >= min_length_px and area <= max_solidity * cv2.contourArea(
+        if _long_side(piece) >= min_length_px * s and area <= max_solidity * cv2.contourArea(
                 cv2.convexHull(pts)):
             out[box][piece] = False
     return out
@@ -296,5 +338,6 @@ class Workspace:
         if params.min_width_mm > 0:
             keep = drop_narrow(keep, params.min_width_mm * ppmm)
         if self.plane is not None and params.rim_width_mm > 0:
-            keep = drop_rims(keep, params.rim_width_mm * ppmm, params.rim_length_mm * ppmm)
+            keep = drop_rims(keep, params.rim_width_mm * ppmm, params.rim_length_mm * ppmm,
+                             scale=image_scale(points_m, valid, ppmm))
         return keep

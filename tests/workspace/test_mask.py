@@ -6,7 +6,8 @@ import cv2
 import numpy as np
 
 from studio.workspace import Plane, Workspace, WorkspaceParams
-from studio.workspace.model import drop_narrow, drop_rims, pixels_per_mm, smooth_normals
+from studio.workspace.model import (drop_narrow, drop_rims, image_scale, pixels_per_mm,
+                                    smooth_normals)
 
 FX, W, H = 500.0, 320, 240
 
@@ -98,3 +99,45 @@ def test_a_wide_frame_goes_objects_inside_it_stay():
     solid = np.zeros((H, W), bool)
     solid[60:180, 60:260] = True  # a large solid object: not hollow, kept
     assert drop_rims(solid, 10, 150)[solid].all()
+
+
+def test_image_scale_is_each_pixels_own_depth_against_the_reference():
+    depth = np.full((H, W), 1.0)
+    depth[:, : W // 4] = 0.5  # a near strip
+    pts = _cloud(depth)
+    valid = np.ones((H, W), bool)
+    valid[0, :] = False
+    ppmm = FX / 1000.0  # the scale at 1 m
+    s = image_scale(pts, valid, ppmm)
+    assert np.allclose(s[1:, W // 4:], 1.0, atol=1e-4)
+    assert np.allclose(s[1:, : W // 4], 2.0, atol=1e-4)  # twice as near: twice as large
+    assert (s[0] == 1.0).all()  # invalid pixels read 1
+
+
+def test_rims_are_measured_at_their_own_depth():
+    """A shelf board's front edge 0.5 m from the camera, the rest of the scene at 1 m: 16 mm
+    wide, it looks 32 mm wide at the scene's reference scale, wider than a 20 mm rim; at its
+    own depth it is a rim and goes. A 32 mm wide strip at 2 m looks 16 mm wide at the
+    reference scale but is no rim of 20 mm at its own depth: it stays."""
+    depth = np.full((H, W), 1.0)
+    near = np.zeros((H, W), bool)
+    near[20:36, 20:300] = True  # 16 px wide, 280 px long at 0.5 m: 16 x 280 mm
+    far = np.zeros((H, W), bool)
+    far[150:158, 20:300] = True  # 8 px wide at 2 m: 32 mm wide, 1,120 mm long
+    blob = np.zeros((H, W), bool)
+    blob[80:130, 100:180] = True  # an object at the reference depth
+    depth[near] = 0.5
+    depth[far] = 2.0
+    pts = _cloud(depth)
+    valid = np.ones((H, W), bool)
+    mask = near | far | blob
+    ppmm = FX / 1000.0
+    width_px, length_px = 20 * ppmm, 100 * ppmm  # a rim: <= 20 mm wide, >= 100 mm long
+    scale = image_scale(pts, valid, ppmm)
+    fixed = drop_rims(mask, width_px, length_px)
+    assert fixed[near].all()  # at the reference scale the near edge looks too wide
+    assert not fixed[far].any()  # ... and the far strip thin enough
+    out = drop_rims(mask, width_px, length_px, scale=scale)
+    assert out[near].mean() < 0.05
+    assert out[far].all()
+    assert out[blob].all()
