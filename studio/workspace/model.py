@@ -152,9 +152,13 @@ def _pieces(mask: np.ndarray, min_length_px: float):
 
 
 def _long_side(piece: np.ndarray) -> float:
-    """The longer side (px) of the minimum-area rectangle of a part's pixels (bool)."""
-    ys, xs = np.nonzero(piece)
-    (_, _), (a, b), _ = cv2.minAreaRect(np.stack([xs, ys], 1).astype(np.float32))
+    """The longer side (px) of the minimum-area rectangle of a part's pixels (bool): that of
+    its outer contours' points, which hold the pixels' convex hull."""
+    contours, _ = cv2.findContours(piece.astype(np.uint8), cv2.RETR_EXTERNAL,
+                                   cv2.CHAIN_APPROX_SIMPLE)
+    if not contours:
+        return 0.0
+    (_, _), (a, b), _ = cv2.minAreaRect(np.concatenate(contours).reshape(-1, 2))
     return max(a, b)
 
 
@@ -163,10 +167,37 @@ def _piece_scale(scale: np.ndarray | None, box: tuple[slice, slice], piece: np.n
     return 1.0 if scale is None else float(np.median(scale[box][piece]))
 
 
-def _largest_scale(scale: np.ndarray | None, mask: np.ndarray) -> float:
-    """The largest image scale among a mask's pixels (its nearest surfaces; 1 without a map):
-    the widest that a rim of a given size can look."""
-    return 1.0 if scale is None or not mask.any() else max(1.0, float(np.max(scale[mask])))
+def _thin_parts(mask: np.ndarray, max_width_px: float, scale: np.ndarray | None,
+                band: float = 1.25) -> np.ndarray | None:
+    """The pixels of a mask (H, W bool) that an opening with a disc of ``max_width_px`` removes,
+    the disc taken at each pixel's own scale: the mask is opened once per band of ``scale``
+    (bands ``band`` apart, from its 1st to its 99th percentile over the mask) and each pixel
+    keeps its band's answer. Bands whose disc is below 4 px keep their pixels; None when every
+    band's does (the image is too coarse to tell a rim from the border of an object). Openings
+    by Euclidean distance transforms (erode: farther than r from the border; dilate: within r
+    of what remains), whose cost does not grow with the disc."""
+    s = np.ones(1) if scale is None or not mask.any() else scale[mask]
+    lo, hi = (float(v) for v in np.percentile(s, [1, 99]))
+    n = max(1, int(math.ceil(math.log(max(hi / lo, 1.0)) / math.log(band))))
+    edges = lo * band ** np.arange(n + 1)
+    widths = [max_width_px * (1.0 if scale is None else math.sqrt(edges[k] * edges[k + 1]))
+              for k in range(n)]
+    if int(round(max(widths))) < 4:
+        return None
+    m8 = mask.astype(np.uint8)
+    inside = cv2.distanceTransform(m8, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    which = (np.zeros(mask.shape, np.int64) if scale is None else
+             np.clip(np.searchsorted(edges, scale, side="right") - 1, 0, n - 1))
+    out = np.zeros_like(mask)
+    for k, w in enumerate(widths):
+        sel = mask & (which == k)
+        if int(round(w)) < 4 or not sel.any():
+            continue
+        r = 0.5 * int(round(w))
+        core = (inside > r).astype(np.uint8)  # erosion by the disc
+        opened = cv2.distanceTransform(1 - core, cv2.DIST_L2, cv2.DIST_MASK_PRECISE) <= r
+        out |= sel & ~opened
+    return out
 
 
 def drop_rims(mask: np.ndarray, max_width_px: float, min_length_px: float,
@@ -180,18 +211,19 @@ def drop_rims(mask: np.ndarray, max_width_px: float, min_length_px: float,
 
     ``scale`` (H, W), optional: each pixel's image scale relative to the one the pixel sizes
     refer to (reference depth / the pixel's depth). A rim nearer the camera than the reference
-    looks wider and longer: the opening takes the nearest surface's scale, and each piece is
-    measured at its own (median) scale, its width by the mask's distance transform.
+    looks wider and longer: the opening takes each pixel's own scale (:func:`_thin_parts`),
+    and each piece is measured at its own (median) scale, its width by the mask's distance
+    transform.
     """
-    d = int(round(max_width_px * _largest_scale(scale, mask)))
-    if d < 4:
+    thin = _thin_parts(mask, max_width_px, scale)
+    if thin is None:
         return mask
     out = mask.copy()
     dist = None if scale is None else cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, 3)
-    for box, piece, _ in _pieces(mask & ~drop_narrow(mask, d), min_length_px):
+    for box, piece, _ in _pieces(thin, min_length_px):
         s = _piece_scale(scale, box, piece)
         if dist is not None and 2 * float(np.percentile(dist[box][piece], 90)) > max_width_px * s:
-            continue  # wider than a rim at its own depth (a far object the near disc removed)
+            continue  # wider than a rim at its own depth (cut at a band's edge)
         if _long_side(piece) >= min_length_px * s:
             out[box][piece] = False
     return drop_frames(out, 3 * max_width_px, min_length_px, scale=scale)

@@ -126,11 +126,14 @@ def test_rims_are_measured_at_their_own_depth():
     far[150:158, 20:300] = True  # 8 px wide at 2 m: 32 mm wide, 1,120 mm long
     blob = np.zeros((H, W), bool)
     blob[80:130, 100:180] = True  # an object at the reference depth
-    depth[near] = 0.5
+    touching = np.zeros((H, W), bool)
+    touching[36:90, 145:175] = True  # a near object touching the near edge in its middle
+    depth[near | touching] = 0.5
     depth[far] = 2.0
+    depth[100, 120] = 0.1  # one stray near pixel does not widen every opening
     pts = _cloud(depth)
     valid = np.ones((H, W), bool)
-    mask = near | far | blob
+    mask = near | far | blob | touching
     ppmm = FX / 1000.0
     width_px, length_px = 20 * ppmm, 100 * ppmm  # a rim: <= 20 mm wide, >= 100 mm long
     scale = image_scale(pts, valid, ppmm)
@@ -138,6 +141,10 @@ def test_rims_are_measured_at_their_own_depth():
     assert fixed[near].all()  # at the reference scale the near edge looks too wide
     assert not fixed[far].any()  # ... and the far strip thin enough
     out = drop_rims(mask, width_px, length_px, scale=scale)
-    assert out[near].mean() < 0.05
+    beside = near.copy()
+    beside[:, 125:195] = False  # the edge away from the object it touches
+    assert out[beside].mean() < 0.05
+    assert out[near].mean() < 0.3
     assert out[far].all()
     assert out[blob].all()
+    assert out[touching].mean() > 0.9
