@@ -2,8 +2,9 @@
 
 1. Up to six dominant planes by sequential RANSAC (open3d), inlier distance growing with depth.
 2. The **support plane** is the plane facing the camera (within ``max_facing_angle_deg``) with
-   the largest share of inliers x cos(angle to the camera): a bin's floor, a tabletop, or the
-   back of a shelf bin seen from the front; a nearer parallel plane that holds things wins over
+   the largest share of inliers x cos^2(angle to the camera): a bin's floor, a tabletop, or the
+   back of a shelf bin seen from the front (not one of its side walls, which can fill more of
+   the image at 55-65 degrees to the view); a nearer parallel plane that holds things wins over
    it (a table over the room's floor, a bin's floor over the ground), unless the farther
    plane is seen through it (inside the outline of its pixels: then it only joins the tops of
    objects standing on the farther plane); when nothing rests on the farther plane either,
@@ -239,7 +240,7 @@ def _heights_inside(c: _Candidate, points_m: np.ndarray, trusted: np.ndarray) ->
 def _choose_support(cands: list[_Candidate], pts: np.ndarray, towards_camera: np.ndarray,
                     tol: float, params: EstimateParams, points_m: np.ndarray,
                     trusted: np.ndarray) -> tuple[_Candidate, list[str]]:
-    """The support: the plane with the largest inlier share x facing (cos to the camera).
+    """The support: the plane with the largest inlier share x facing^2 (cos to the camera).
 
     A plane on which nothing rests and through which the scene is seen (points below it
     inside its outline: the gaps between boxes of a packed layer, or between the objects of a
@@ -252,7 +253,7 @@ def _choose_support(cands: list[_Candidate], pts: np.ndarray, towards_camera: np
     def facing(c: _Candidate) -> float:
         return float(np.asarray(c.plane.normal) @ towards_camera)
 
-    best = max(cands, key=lambda c: inliers(c) * facing(c))
+    best = max(cands, key=lambda c: inliers(c) * facing(c) ** 2)
     # a nearer parallel plane that holds things is the support, the farther one lies beyond
     # it (a table over the room's floor, a bin's floor over the ground around the bin); one
     # through which the farther plane is seen only joins the tops of objects standing on it

@@ -94,6 +94,50 @@ def test_tabletop_support_is_the_table_not_the_floor_behind_it():
     assert mask[table].mean() < 0.02
 
 
+def shelf_front_cloud(side_x: float = -0.1, side_nz: float = -0.7):
+    """Ray-cast depth (H, W) of a shelf compartment seen from the front: its back wall 1 m away
+    (17 degrees to the view), a side wall at 55 degrees to the view through (side_x, 0, 0.8)
+    that fills most of the image, and a box standing 0.1 m out from the back wall; with the
+    back wall's and the side wall's normals and the box's pixels."""
+    u, v = np.meshgrid(np.arange(W), np.arange(H))
+    rays = np.stack([(u - K.cx) / K.fx, (v - K.cy) / K.fy, np.ones_like(u, float)], -1)
+    best = np.full((H, W), np.inf)
+    owner = np.zeros((H, W), np.int64)
+
+    def plane(n, p0, label, inside=lambda p: np.ones(p.shape[:2], bool)):
+        n = np.asarray(n, float) / np.linalg.norm(n)
+        t = (p0 @ n) / (rays @ n)
+        ok = (t > 0) & inside(rays * t[..., None]) & (t < best)
+        best[ok], owner[ok] = t[ok], label
+        return n
+
+    nb = plane([0.3, 0.0, -1.0], np.array([0.0, 0.0, 1.0]), 1)
+    ns = plane([-1.0, 0.0, side_nz], np.array([side_x, 0.0, 0.8]), 2)
+    x, y = -0.3, 0.05  # the box's centre on the back wall, then 0.1 m out from it
+    c = np.array([x, y, (nb[2] - nb[0] * x) / nb[2]]) + 0.1 * nb
+    e1 = np.cross(nb, [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    plane(nb, c, 3, lambda p: (np.abs((p - c) @ e1) < 0.08) & (np.abs(p[..., 1] - c[1]) < 0.08))
+    return np.where(np.isfinite(best), best, 0.0).astype(np.float32), nb, ns, owner == 3
+
+
+def test_a_shelf_seen_from_the_front_rests_on_its_back_wall_not_a_larger_side_wall():
+    """The side wall holds 2.7 x the back wall's points, at 55 degrees to the view: inliers x
+    facing would take it (a wall standing across the compartment); inliers x facing^2 takes
+    the back wall, and the box standing out from it is the workspace."""
+    depth, nb, ns, box = shelf_front_cloud()
+    pts, nrm = _cloud(depth)
+    trusted = depth > 0
+    back = trusted & (np.abs(pts @ nb - nb[2]) < 0.005)
+    side = trusted & ~back & ~box
+    assert side.sum() > 2 * back.sum()
+    ws = estimate_workspace(pts, nrm, trusted, K)
+    assert float(np.asarray(ws.plane.normal) @ nb) > math.cos(math.radians(3))
+    mask = ws.mask(pts, nrm, trusted)
+    assert mask[box].mean() > 0.8
+    assert mask[side].mean() < 0.02 and mask[back].mean() < 0.02
+
+
 def _support_offset(boxes, **kw):
     """Height (m) of the table centre above the estimated support plane, and the masks."""
     depth, n_true, o = tabletop_cloud(boxes=boxes, **kw)
