@@ -25,7 +25,7 @@ from .collision import (CLEARANCE_CAP_MM, CollisionParams, check_collisions, con
                         nearest_depth)
 from .frames import add_frames, scene_pose
 from .poses import CollisionCheck, CollisionConfirm, Grasp, grasps_from_matches
-from .preprocessing import Preprocessed, preprocess_depth
+from .preprocessing import Preprocessed, coverage_note, preprocess_depth
 from .quality import QualityInputs, get_quality_source
 from .scene_io import Scene, load_scene, validate_scene
 from .sensor_noise import depth_noise_m, noise_adapted, noise_adapted_poses
@@ -124,6 +124,9 @@ def prepare(scene: Scene, params: DetectParams = DetectParams(), quality_source=
     geometry = compute_geometry(prep.depth_m, scene.intrinsics, prep.working_depth_m, geo_params)
     t2 = time.perf_counter()
     messages = []
+    sparse = coverage_note(prep)
+    if sparse:
+        messages.append(sparse)
     if geo_params is not params.geometry:
         messages.append(f"geometry: depth noise {noise_m * 1e3:.1f} mm: normals smoothed "
                         f"over {geo_params.smooth_mm:.1f} mm, S_Std over "

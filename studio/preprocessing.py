@@ -16,6 +16,8 @@ from .params.stages import PreprocessParams
 __all__ = [
     "PreprocessParams",
     "Preprocessed",
+    "SPARSE_DEPTH_SHARE",
+    "coverage_note",
     "valid_depth_mask",
     "fill_holes",
     "find_outliers",
@@ -47,6 +49,24 @@ class Preprocessed:
     def working_depth_m(self) -> float:
         """Median measured depth (metres): sets the footprint scale px/mm = fx / z."""
         return float(np.median(self.depth_m[self.measured]))
+
+
+#: Share of unmeasured pixels from which :func:`coverage_note` warns.
+SPARSE_DEPTH_SHARE = 0.4
+
+
+def coverage_note(prep: Preprocessed) -> str | None:
+    """A warning when much of the depth image is unmeasured (at least ``SPARSE_DEPTH_SHARE``
+    of the pixels), else None: the holes are filled for Q, but the collision check cannot see
+    what lies in them."""
+    missing = 1.0 - float(prep.measured.mean())
+    if missing < SPARSE_DEPTH_SHARE:
+        return None
+    return (f"depth: {missing:.0%} of the pixels have no measurement "
+            f"({float(prep.large_holes.mean()):.0%} in large holes, where Q is 0); the holes are "
+            "filled from their borders, so a grasp beside them can hit what the camera did not "
+            "see (a scene outside the camera's working range, dark, shiny or transparent "
+            "surfaces, or depth registered to a larger colour image)")
 
 
 def valid_depth_mask(depth_m: np.ndarray, params: PreprocessParams = PreprocessParams()) -> np.ndarray:

@@ -7,8 +7,8 @@ import pytest
 
 from studio.errors import StudioError
 from studio.preprocessing import (
-    PreprocessParams, fill_holes, find_outliers, large_hole_mask, preprocess_depth,
-    valid_depth_mask,
+    SPARSE_DEPTH_SHARE, PreprocessParams, coverage_note, fill_holes, find_outliers,
+    large_hole_mask, preprocess_depth, valid_depth_mask,
 )
 
 
@@ -91,6 +91,18 @@ def test_working_depth_is_median_of_measured():
     assert preprocess_depth(d).working_depth_m == pytest.approx(float(np.median(d)), rel=1e-6)
 
 
+def test_mostly_unmeasured_depth_is_reported_with_its_share():
+    d = ramp(120, 160)
+    assert coverage_note(preprocess_depth(d)) is None
+    sparse = d.copy()
+    sparse[:, :100] = 0.0  # 62 % of the columns out of range: one large hole
+    note = coverage_note(preprocess_depth(sparse))
+    assert note is not None and "62%" in note and "did not see" in note
+    few = d.copy()
+    few[:, : int(0.3 * 160)] = 0.0  # 30 %: below the warning's share
+    assert 0.3 < SPARSE_DEPTH_SHARE and coverage_note(preprocess_depth(few)) is None
+
+
 def test_real_scenes_preprocess(real_scenes):
     from studio.scene_io import load_scene
 
@@ -101,6 +113,8 @@ def test_real_scenes_preprocess(real_scenes):
         raw_valid = s.depth_m > 0
         assert out.measured.sum() >= 0.9 * raw_valid.sum(), p.name  # outliers are rare
         assert out.depth_m.max() < 3 * out.working_depth_m + 1e-6, p.name  # spikes are gone
+        # the apc_* depth, registered to the colour image, is 72-74 % holes; the others <= 38 %
+        assert (coverage_note(out) is not None) == p.name.startswith("apc_"), p.name
 
 
 # --- the hole filling against the per-pixel reference (tests/reference_geometry.py) ---
