@@ -27,7 +27,8 @@ VIEW_WIDTH_PX = 480
 
 def status_markdown(scene: str, outcome: Outcome | None, update_ms: float | None, warm: bool,
                     error: str | None, updates: int) -> str:
-    """The status line: scene, grasp count, last matching time, warm-up and error notes."""
+    """The status line: scene, grasp count, last matching time, the quality source, a warning
+    on mostly unmeasured depth, warm-up and error notes."""
     parts = [f"**Scene:** {scene}"]
     if outcome is None:
         parts.append("matching... (the first run compiles the matching kernels)")
@@ -42,7 +43,8 @@ def status_markdown(scene: str, outcome: Outcome | None, update_ms: float | None
             latency = f" · edit to update {update_ms:.0f} ms"
         parts.append(f"**{len(det.grasps)} grasps** · matching {det.timings_ms['matching']:.0f} ms"
                      f"{latency} · {w}x{h} px · update #{updates}")
-        parts.extend(f"_{m}_" for m in outcome.prepared.messages if m.startswith("quality:"))
+        parts.extend(f"_{m}_" for m in outcome.prepared.messages
+                     if m.startswith(("quality:", "depth:")))
     if not warm:
         parts.append("_warming up: compiling matching kernels in the background..._")
     if error:

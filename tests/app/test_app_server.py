@@ -48,10 +48,18 @@ def test_first_result_is_shown(app) -> None:
     assert good.prepared.scene.shape == (180, 240)
     status = app.status.text.content
     assert f"**{len(good.grasps)} grasps**" in status and "matching" in status
+    assert "no measurement" not in status  # its depth is complete
     cloud = app.view._cloud
     assert cloud is not None and len(cloud.points) == int(good.prepared.prep.measured.sum())
     owners = app.view.instance_owners("/grasps/cups")
     assert set(owners.tolist()) == set(range(len(good.grasps)))  # every grasp has cups drawn
+
+
+def test_mostly_unmeasured_depth_is_said_in_the_status(make_app, real_scenes) -> None:
+    """apc_shelf_frame00's depth is 74 % holes: the status line says so; a generated bin's not."""
+    apc = next(p for p in real_scenes if p.name == "apc_shelf_frame00")
+    status = make_app([apc]).status.text.content
+    assert "depth: 7" in status and "no measurement" in status
 
 
 def test_cup_radius_edit_changes_the_grasps(app) -> None:
