@@ -167,6 +167,12 @@ def _piece_scale(scale: np.ndarray | None, box: tuple[slice, slice], piece: np.n
     return 1.0 if scale is None else float(np.median(scale[box][piece]))
 
 
+def _smallest_scale(scale: np.ndarray | None, mask: np.ndarray) -> float:
+    """The smallest image scale over a mask (1 without a map): a part's length test at its own
+    scale asks at least this times the reference length, so shorter parts can be skipped."""
+    return 1.0 if scale is None or not mask.any() else min(1.0, float(np.min(scale[mask])))
+
+
 def _thin_parts(mask: np.ndarray, max_width_px: float, scale: np.ndarray | None,
                 band: float = 1.25) -> np.ndarray | None:
     """The pixels of a mask (H, W bool) that an opening with a disc of ``max_width_px`` removes,
@@ -220,7 +226,7 @@ def drop_rims(mask: np.ndarray, max_width_px: float, min_length_px: float,
         return mask
     out = mask.copy()
     dist = None if scale is None else cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, 3)
-    for box, piece, _ in _pieces(thin, min_length_px):
+    for box, piece, _ in _pieces(thin, min_length_px * _smallest_scale(scale, thin)):
         s = _piece_scale(scale, box, piece)
         if dist is not None and 2 * float(np.percentile(dist[box][piece], 90)) > max_width_px * s:
             continue  # wider than a rim at its own depth (cut at a band's edge)
@@ -240,7 +246,7 @@ def drop_frames(mask: np.ndarray, max_width_px: float, min_length_px: float,
         return mask
     dist = cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, 3)
     out = mask.copy()
-    for box, piece, area in _pieces(mask, min_length_px):
+    for box, piece, area in _pieces(mask, min_length_px * _smallest_scale(scale, mask)):
         s = _piece_scale(scale, box, piece)
         if area < 10 or 2 * float(np.percentile(dist[box][piece], 90)) > max_width_px * s:
             continue

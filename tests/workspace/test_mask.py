@@ -129,11 +129,13 @@ def test_rims_are_measured_at_their_own_depth():
     touching = np.zeros((H, W), bool)
     touching[36:90, 145:175] = True  # a near object touching the near edge in its middle
     depth[near | touching] = 0.5
-    depth[far] = 2.0
+    short_far = np.zeros((H, W), bool)
+    short_far[200:204, 40:80] = True  # 4 x 40 px at 2 m: 16 x 160 mm, a rim there
+    depth[far | short_far] = 2.0
     depth[100, 120] = 0.1  # one stray near pixel does not widen every opening
     pts = _cloud(depth)
     valid = np.ones((H, W), bool)
-    mask = near | far | blob | touching
+    mask = near | far | blob | touching | short_far
     ppmm = FX / 1000.0
     width_px, length_px = 20 * ppmm, 100 * ppmm  # a rim: <= 20 mm wide, >= 100 mm long
     scale = image_scale(pts, valid, ppmm)
@@ -148,3 +150,4 @@ def test_rims_are_measured_at_their_own_depth():
     assert out[far].all()
     assert out[blob].all()
     assert out[touching].mean() > 0.9
+    assert not out[short_far].any()  # shorter than 100 mm at the reference scale, not at 2 m
