@@ -27,6 +27,7 @@ from .frames import add_frames, scene_pose
 from .poses import CollisionCheck, CollisionConfirm, Grasp, grasps_from_matches
 from .preprocessing import Preprocessed, coverage_note, preprocess_depth
 from .quality import QualityInputs, get_quality_source
+from .quality.analytic import transfer_note
 from .scene_io import Scene, load_scene, validate_scene
 from .sensor_noise import depth_noise_m, noise_adapted, noise_adapted_poses
 from .threads import blas_single_threaded
@@ -145,14 +146,18 @@ def prepare(scene: Scene, params: DetectParams = DetectParams(), quality_source=
         quality_source, msg = get_quality_source(params.quality, params.checkpoint,
                                                  params.adapt_norm)
         messages.append(msg)
-    q = np.asarray(quality_source.predict(QualityInputs(scene, prep, geometry, ws_mask, ws.plane)),
-                   np.float32)
+    inputs = QualityInputs(scene, prep, geometry, ws_mask, ws.plane)
+    q = np.asarray(quality_source.predict(inputs), np.float32)
     if q.shape != scene.shape:
         raise StudioError("quality source returned a map of the wrong size", field="quality",
                           expected=scene.shape, actual=q.shape)
     q = np.clip(np.nan_to_num(q), 0, 1)
     if ws_mask is not None:
         q = q * ws_mask
+    if quality_source.name == "network":
+        note = transfer_note(q, inputs, params.poses.cluster_quality)
+        if note:
+            messages.append(note)
     t3 = time.perf_counter()
     return Prepared(scene, prep, geometry, q, quality_source.name,
                     messages, {"preprocess": (t1 - t0) * 1e3, "geometry": (t2 - t1) * 1e3,

@@ -23,6 +23,7 @@ __all__ = [
     "foreground_from_background",
     "foreground_from_planes",
     "foreground_mask",
+    "transfer_note",
 ]
 
 
@@ -231,3 +232,30 @@ class AnalyticQuality:
         fg, _ = foreground_mask(inputs, self.params)
         q = (1.0 - inputs.geometry.s_std) * fg * ~inputs.prep.large_holes
         return q.astype(np.float32)
+
+
+#: The check of :func:`transfer_note` runs only when the other source marks less than this
+#: share of the view graspable (it then computes the analytic Q once more).
+TRANSFER_CHECK_SHARE = 0.025
+#: A note when the other source marks less than this fraction of the analytic Q's area ...
+TRANSFER_RATIO = 0.2
+#: ... and the analytic Q marks at least this share of the view.
+TRANSFER_MIN_SHARE = 0.005
+
+
+def transfer_note(q: np.ndarray, inputs: QualityInputs, threshold: float) -> str | None:
+    """A note when a learnt Q (H, W) marks far less of the view graspable (Q >= ``threshold``,
+    inside the workspace) than the analytic Q on the same inputs: a camera or cell unlike the
+    network's training data. None when the network marks enough, or both mark little."""
+    net = float((q >= threshold).mean())
+    if net >= TRANSFER_CHECK_SHARE:
+        return None
+    qa = AnalyticQuality().predict(inputs)
+    if inputs.workspace_mask is not None:
+        qa = qa * inputs.workspace_mask
+    ana = float((qa >= threshold).mean())
+    if ana < TRANSFER_MIN_SHARE or net >= TRANSFER_RATIO * ana:
+        return None
+    return (f"quality: the network marks {net:.1%} of the view graspable, the analytic Q "
+            f"{ana:.1%}: this camera or cell may be unlike the network's training data; compare "
+            "with --quality analytic or --adapt-norm (README: Real scenes)")

@@ -414,3 +414,32 @@ class TestAdaptNorm:
             assert all(truth[g.pixel[1], g.pixel[0]] for g in det.grasps)
             counts[adapt] = len(det.grasps)
         assert counts[True] >= counts[False] and counts[True] > 0, counts
+
+
+@pytest.mark.slow
+def test_a_camera_unlike_the_training_data_is_pointed_out(real_scenes):
+    """The shipped network marks 2 % of arc_test-image graspable where the analytic Q marks
+    16 %: detect says so and names the way out; on the bundled synthetic samples (the
+    network's own kind of data) it says nothing."""
+    from studio.pipeline import DetectParams, prepare
+    from studio.quality.analytic import TRANSFER_RATIO, transfer_note
+    from studio.scene_io import find_scenes, load_scene
+
+    arc = next(p for p in real_scenes if p.name == "arc_test-image")
+    pr = prepare(load_scene(arc), DetectParams(quality="network"))
+    notes = [m for m in pr.messages if "the analytic Q" in m]
+    assert len(notes) == 1 and "--quality analytic" in notes[0]
+    net = float((pr.quality >= 0.5).mean())
+    inputs = QualityInputs(pr.scene, pr.prep, pr.geometry, pr.workspace_mask, pr.workspace.plane)
+    assert transfer_note(pr.quality, inputs, 0.5) == notes[0]
+    assert transfer_note(np.zeros_like(pr.quality), inputs, 0.5) is not None
+    # the analytic Q itself as the "learnt" one: it marks as much as itself, so no note
+    from studio.quality.analytic import AnalyticQuality
+    qa = AnalyticQuality().predict(inputs) * pr.workspace_mask if pr.workspace_mask is not None \
+        else AnalyticQuality().predict(inputs)
+    assert net < TRANSFER_RATIO * float((qa >= 0.5).mean())
+    assert transfer_note(qa, inputs, 0.5) is None
+    root = Path(__file__).resolve().parents[2] / "sample_scenes"
+    for path in find_scenes([str(root)]):
+        pr = prepare(load_scene(path), DetectParams(quality="network"))
+        assert not [m for m in pr.messages if "the analytic Q" in m], path.name
