@@ -24,6 +24,9 @@ __all__ = ["Plane", "Box", "Workspace", "WorkspaceParams", "support_height", "su
            "smooth_normals", "pixels_per_mm", "image_scale", "drop_narrow",
            "drop_rims", "drop_frames", "steep_surfaces"]
 
+#: Most scale bands (openings) of the rim test: a view spanning more than 1.25^12 = 15x in depth
+#: gets wider bands.
+MAX_SCALE_BANDS = 12
 #: Largest size of a bin or box side (m): anything larger is a unit mistake.
 MAX_SIDE_M = 20.0
 
@@ -177,14 +180,16 @@ def _thin_parts(mask: np.ndarray, max_width_px: float, scale: np.ndarray | None,
                 band: float = 1.25) -> np.ndarray | None:
     """The pixels of a mask (H, W bool) that an opening with a disc of ``max_width_px`` removes,
     the disc taken at each pixel's own scale: the mask is opened once per band of ``scale``
-    (bands ``band`` apart, from its 1st to its 99th percentile over the mask) and each pixel
-    keeps its band's answer. Bands whose disc is below 4 px keep their pixels; None when every
+    (bands ``band`` apart, at most ``MAX_SCALE_BANDS``, from its 1st to its 99th percentile over
+    the mask) and each pixel keeps its band's answer. Bands whose disc is below 4 px keep their
+    pixels; None when every
     band's does (the image is too coarse to tell a rim from the border of an object). Openings
     by Euclidean distance transforms (erode: farther than r from the border; dilate: within r
     of what remains), whose cost does not grow with the disc."""
     s = np.ones(1) if scale is None or not mask.any() else scale[mask]
     lo, hi = (float(v) for v in np.percentile(s, [1, 99]))
-    n = max(1, int(math.ceil(math.log(max(hi / lo, 1.0)) / math.log(band))))
+    band = max(band, (hi / lo) ** (1.0 / MAX_SCALE_BANDS))  # a deep view: wider bands
+    n = max(1, int(math.ceil(math.log(max(hi / lo, 1.0)) / math.log(band) - 1e-9)))
     edges = lo * band ** np.arange(n + 1)
     widths = [max_width_px * (1.0 if scale is None else math.sqrt(edges[k] * edges[k + 1]))
               for k in range(n)]

@@ -151,3 +151,24 @@ def test_rims_are_measured_at_their_own_depth():
     assert out[blob].all()
     assert out[touching].mean() > 0.9
     assert not out[short_far].any()  # shorter than 100 mm at the reference scale, not at 2 m
+
+
+def test_a_deep_view_is_opened_in_at_most_max_scale_bands(monkeypatch):
+    """Scales spanning 200x (a spike near the camera beside a far floor) cost at most
+    MAX_SCALE_BANDS openings (each two distance transforms, plus one for the mask), and a thin
+    strip at the far end is still found thin."""
+    import studio.workspace.model as model
+
+    mask = np.zeros((H, W), bool)
+    mask[20:200, 20:300] = True
+    strip = np.zeros((H, W), bool)
+    strip[210:214, 20:300] = True  # 4 px wide at scale 1
+    scale = np.ones((H, W), np.float32)
+    scale[20:200, 20:160] = 200.0
+    calls = []
+    real = cv2.distanceTransform
+    monkeypatch.setattr(model.cv2, "distanceTransform",
+                        lambda *a, **k: calls.append(1) or real(*a, **k))
+    thin = model._thin_parts(mask | strip, 10.0, scale)
+    assert len(calls) <= 1 + 2 * model.MAX_SCALE_BANDS
+    assert thin[strip].all() and not thin[60:160, 200:260].any()
