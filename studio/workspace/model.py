@@ -27,6 +27,8 @@ __all__ = ["Plane", "Box", "Workspace", "WorkspaceParams", "support_height", "su
 #: Most scale bands (openings) of the rim test: a view spanning more than 1.25^12 = 15x in depth
 #: gets wider bands.
 MAX_SCALE_BANDS = 12
+#: Leftovers of a dropped rim smaller than (this x the rim width)^2 are its corners.
+REMNANT_FACTOR = 1.5
 #: Largest size of a bin or box side (m): anything larger is a unit mistake.
 MAX_SIDE_M = 20.0
 
@@ -215,9 +217,9 @@ def drop_rims(mask: np.ndarray, max_width_px: float, min_length_px: float,
               scale: np.ndarray | None = None) -> np.ndarray:
     """A mask (H, W bool) without its long thin parts: the parts that an opening with a disc
     of ``max_width_px`` removes, where they form a connected piece at least ``min_length_px``
-    long (the longer side of its minimum-area rectangle), then without its frames
-    (:func:`drop_frames`, up to 3 x ``max_width_px`` wide). A rim touching objects goes, the
-    objects stay. Below 4 px of rim width the image is too coarse to tell a rim from the
+    long (the longer side of its minimum-area rectangle) and their small leftovers (corners,
+    :func:`_drop_remnants`), then without its frames (:func:`drop_frames`, up to 3 x
+    ``max_width_px`` wide). A rim touching objects goes, the objects stay. Below 4 px of rim width the image is too coarse to tell a rim from the
     border of an object: nothing changes.
 
     ``scale`` (H, W), optional: each pixel's image scale relative to the one the pixel sizes
@@ -237,7 +239,30 @@ def drop_rims(mask: np.ndarray, max_width_px: float, min_length_px: float,
             continue  # wider than a rim at its own depth (cut at a band's edge)
         if _long_side(piece) >= min_length_px * s:
             out[box][piece] = False
+    out = _drop_remnants(out, mask & ~out, max_width_px, scale)
     return drop_frames(out, 3 * max_width_px, min_length_px, scale=scale)
+
+
+def _drop_remnants(mask: np.ndarray, dropped: np.ndarray, max_width_px: float,
+                   scale: np.ndarray | None) -> np.ndarray:
+    """A mask (H, W bool) without the small leftovers of its dropped rims: parts touching a
+    dropped pixel whose area is below (``REMNANT_FACTOR`` x ``max_width_px``)^2 px at their own
+    scale (a rim's corner, wider than its straight runs)."""
+    if not dropped.any():
+        return mask
+    near = cv2.dilate(dropped.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    out = mask.copy()
+    for k in range(1, n):
+        x, y, w, h, area = (int(v) for v in stats[k])
+        box = (slice(y, y + h), slice(x, x + w))
+        piece = labels[box] == k
+        if not near[box][piece].any():
+            continue
+        s = _piece_scale(scale, box, piece)
+        if area < (REMNANT_FACTOR * max_width_px * s) ** 2:
+            out[box][piece] = False
+    return out
 
 
 def drop_frames(mask: np.ndarray, max_width_px: float, min_length_px: float,

@@ -172,3 +172,22 @@ def test_a_deep_view_is_opened_in_at_most_max_scale_bands(monkeypatch):
     thin = model._thin_parts(mask | strip, 10.0, scale)
     assert len(calls) <= 1 + 2 * model.MAX_SCALE_BANDS
     assert thin[strip].all() and not thin[60:160, 200:260].any()
+
+
+def test_a_rims_corner_goes_with_it_an_object_touching_it_stays():
+    """An L of two 10 px rims meeting in a 24 px square (wider than the 20 px disc, so the
+    opening keeps it): the square is a leftover of the dropped rims, smaller than
+    (1.5 x 20)^2, and goes; a 40 x 40 px object touching the top rim near its end stays."""
+    rim = np.zeros((H, W), bool)
+    rim[20:30, 40:300] = True
+    rim[20:220, 40:50] = True
+    corner = np.zeros((H, W), bool)
+    corner[16:40, 36:60] = True
+    obj = np.zeros((H, W), bool)
+    obj[30:70, 250:290] = True  # touching the top rim from below
+    out = drop_rims(rim | corner | obj, max_width_px=20, min_length_px=150)
+    assert not out[corner].any()
+    away = rim & ~corner
+    away[:, 240:] = False  # the rim over the object stays with it
+    assert not out[away].any()
+    assert out[obj].all()
