@@ -27,7 +27,7 @@ import numpy as np
 
 from ..params.stages import EstimateParams
 from ..scene_io import Intrinsics
-from .model import Box, Plane, Workspace, smooth_normals
+from .model import Box, Plane, Workspace, outline_points, smooth_normals
 
 __all__ = ["EstimateParams", "fit_planes", "estimate_workspace"]
 
@@ -86,15 +86,11 @@ def _merge_parallel(planes: list[Plane], tol_m: float) -> list[Plane]:
 
 
 def _hull_mask(region: np.ndarray) -> np.ndarray:
-    """The convex hull of a pixel region, filled (bool H x W). The hull of the outer contours'
-    pixels: the same hull as of every pixel, at a fraction of the points."""
-    contours, _ = cv2.findContours(region.astype(np.uint8), cv2.RETR_EXTERNAL,
-                                   cv2.CHAIN_APPROX_SIMPLE)
+    """The convex hull of a pixel region, filled (bool H x W), from its outline points."""
+    pts = outline_points(region)
     m = np.zeros(region.shape, np.uint8)
-    if contours:
-        pts = np.concatenate(contours).reshape(-1, 2)
-        if len(pts) >= 3:
-            cv2.fillConvexPoly(m, cv2.convexHull(pts), 1)
+    if len(pts) >= 3:
+        cv2.fillConvexPoly(m, cv2.convexHull(pts), 1)
     return m.astype(bool)
 
 

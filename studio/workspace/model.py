@@ -21,7 +21,7 @@ from ..errors import StudioError
 from ..params.stages import WorkspaceParams
 
 __all__ = ["Plane", "Box", "Workspace", "WorkspaceParams", "support_height", "support_surface",
-           "smooth_normals", "pixels_per_mm", "image_scale", "drop_narrow",
+           "smooth_normals", "pixels_per_mm", "image_scale", "outline_points", "drop_narrow",
            "drop_rims", "drop_frames", "steep_surfaces"]
 
 #: Most scale bands (openings) of the rim test: a view spanning more than 1.25^12 = 15x in depth
@@ -156,14 +156,20 @@ def _pieces(mask: np.ndarray, min_length_px: float):
             yield box, labels[box] == k, area
 
 
-def _long_side(piece: np.ndarray) -> float:
-    """The longer side (px) of the minimum-area rectangle of a part's pixels (bool): that of
-    its outer contours' points, which hold the pixels' convex hull."""
-    contours, _ = cv2.findContours(piece.astype(np.uint8), cv2.RETR_EXTERNAL,
+def outline_points(region: np.ndarray) -> np.ndarray:
+    """The (N, 2) int32 pixel points (x, y) of a region's outer contours (bool H x W): they hold
+    the vertices of the convex hull of all its pixels, so hulls and minimum-area rectangles of
+    the region need only these."""
+    contours, _ = cv2.findContours(region.astype(np.uint8), cv2.RETR_EXTERNAL,
                                    cv2.CHAIN_APPROX_SIMPLE)
-    if not contours:
+    return np.concatenate(contours).reshape(-1, 2) if contours else np.zeros((0, 2), np.int32)
+
+
+def _long_side(pts: np.ndarray) -> float:
+    """The longer side (px) of the minimum-area rectangle of a part's outline points (N, 2)."""
+    if not len(pts):
         return 0.0
-    (_, _), (a, b), _ = cv2.minAreaRect(np.concatenate(contours).reshape(-1, 2))
+    (_, _), (a, b), _ = cv2.minAreaRect(pts)
     return max(a, b)
 
 
@@ -184,10 +190,9 @@ def _thin_parts(mask: np.ndarray, max_width_px: float, scale: np.ndarray | None,
     the disc taken at each pixel's own scale: the mask is opened once per band of ``scale``
     (bands ``band`` apart, at most ``MAX_SCALE_BANDS``, from its 1st to its 99th percentile over
     the mask) and each pixel keeps its band's answer. Bands whose disc is below 4 px keep their
-    pixels; None when every
-    band's does (the image is too coarse to tell a rim from the border of an object). Openings
-    by Euclidean distance transforms (erode: farther than r from the border; dilate: within r
-    of what remains), whose cost does not grow with the disc."""
+    pixels; None when every band's does (the image is too coarse to tell a rim from the border
+    of an object). Openings by Euclidean distance transforms (erode: farther than r from the
+    border; dilate: within r of what remains), whose cost does not grow with the disc."""
     s = np.ones(1) if scale is None or not mask.any() else scale[mask]
     lo, hi = (float(v) for v in np.percentile(s, [1, 99]))
     band = max(band, (hi / lo) ** (1.0 / MAX_SCALE_BANDS))  # a deep view: wider bands
@@ -219,8 +224,8 @@ def drop_rims(mask: np.ndarray, max_width_px: float, min_length_px: float,
     of ``max_width_px`` removes, where they form a connected piece at least ``min_length_px``
     long (the longer side of its minimum-area rectangle) and their small leftovers (corners,
     :func:`_drop_remnants`), then without its frames (:func:`drop_frames`, up to 3 x
-    ``max_width_px`` wide). A rim touching objects goes, the objects stay. Below 4 px of rim width the image is too coarse to tell a rim from the
-    border of an object: nothing changes.
+    ``max_width_px`` wide). A rim touching objects goes, the objects stay. Below 4 px of rim
+    width the image is too coarse to tell a rim from the border of an object: nothing changes.
 
     ``scale`` (H, W), optional: each pixel's image scale relative to the one the pixel sizes
     refer to (reference depth / the pixel's depth). A rim nearer the camera than the reference
@@ -237,7 +242,7 @@ def drop_rims(mask: np.ndarray, max_width_px: float, min_length_px: float,
         s = _piece_scale(scale, box, piece)
         if dist is not None and 2 * float(np.percentile(dist[box][piece], 90)) > max_width_px * s:
             continue  # wider than a rim at its own depth (cut at a band's edge)
-        if _long_side(piece) >= min_length_px * s:
+        if _long_side(outline_points(piece)) >= min_length_px * s:
             out[box][piece] = False
     out = _drop_remnants(out, mask & ~out, max_width_px, scale)
     return drop_frames(out, 3 * max_width_px, min_length_px, scale=scale)
@@ -280,8 +285,8 @@ def drop_frames(mask: np.ndarray, max_width_px: float, min_length_px: float,
         s = _piece_scale(scale, box, piece)
         if area < 10 or 2 * float(np.percentile(dist[box][piece], 90)) > max_width_px * s:
             continue
-        pts = np.stack(np.nonzero(piece)[::-1], 1).astype(np.float32)
-        if _long_side(piece) >= min_length_px * s and area <= max_solidity * cv2.contourArea(
+        pts = outline_points(piece)
+        if _long_side(pts) >= min_length_px * s and area <= max_solidity * cv2.contourArea(
                 cv2.convexHull(pts)):
             out[box][piece] = False
     return out
