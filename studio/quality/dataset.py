@@ -27,7 +27,7 @@ from .labels import LabelParams, make_labels
 
 __all__ = ["DEPTH_SCALE_M", "DEPTH_CLIP", "INPUT_VERSION", "reference_plane_depth",
            "network_input", "Sample", "training_reference_depth", "make_sample", "rescale_sample",
-           "load_samples", "QualityDataset"]
+           "load_samples", "instance_weights", "QualityDataset"]
 
 log = logging.getLogger(__name__)
 
@@ -145,6 +145,26 @@ def _maybe_tqdm(it, total: int, enabled: bool, desc: str):
     return tqdm(it, total=total, desc=desc, unit="scene", dynamic_ncols=True)
 
 
+#: Relative instance weights are clipped to [1/x, x] (a few pixels of an object cut by the
+#: image border must not dominate a batch).
+MAX_INSTANCE_WEIGHT = 4.0
+
+
+def instance_weights(mask: np.ndarray, balance: float) -> np.ndarray:
+    """Loss weight (H, W) float32 per object pixel, 0 off objects: each connected object part of
+    area A (pixels) gets (A / mean A) ** -balance, clipped to [1/4, 4], scaled so that the mean
+    over object pixels is 1. balance 0 = every pixel counts alike (the paper's loss), 1 = every
+    object counts alike."""
+    n, ids, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    if n <= 1:
+        return mask.astype(np.float32)
+    area = stats[1:, cv2.CC_STAT_AREA].astype(np.float64)
+    rel = np.clip((area / area.mean()) ** -float(balance), 1 / MAX_INSTANCE_WEIGHT,
+                  MAX_INSTANCE_WEIGHT)
+    rel *= area.sum() / float((rel * area).sum())
+    return np.concatenate([[0.0], rel]).astype(np.float32)[ids]
+
+
 class QualityDataset(Dataset):
     """Training view of samples: random crop to ``crop_hw`` (around a random object pixel), flips, gray dropout.
 
@@ -153,14 +173,17 @@ class QualityDataset(Dataset):
     h < 1 multiplies the depth channel (height above the reference plane) by a log-uniform factor
     in [h, h^-0.25]; ``depth_ramp`` r adds a linear ramp of up to +-r (depth units) at the crop
     edges and smooth bumps of up to +-r; ``gray_field`` g adds a smooth brightness field of up
-    to +-g to the gray channel. Items are (I (3, h, w), L (1, h, w), M (1, h, w)) float32 tensors. Without ``augment``
+    to +-g to the gray channel; ``instance_balance`` a > 0 returns, instead of the 0/1 mask, a
+    weight per object pixel (see :func:`instance_weights`), so that small and thin objects are
+    not outweighed by large ones. Items are (I (3, h, w), L (1, h, w), M (1, h, w)) float32 tensors. Without ``augment``
     the crop is centred and nothing is flipped or dropped (validation).
     """
 
     def __init__(self, samples: Sequence[Sample], crop_hw: tuple[int, int], augment: bool,
                  gray_dropout: float = 0.0, seed: int = 0, scale_jitter: float = 0.0,
                  gray_jitter: float = 0.0, depth_ramp: float = 0.0,
-                 height_scale: float = 1.0, gray_field: float = 0.0) -> None:
+                 height_scale: float = 1.0, gray_field: float = 0.0,
+                 instance_balance: float = 0.0) -> None:
         if crop_hw[0] % 32 or crop_hw[1] % 32:
             raise StudioError("crop size must be a multiple of 32", field="crop_hw",
                               expected="multiples of 32", actual=crop_hw)
@@ -178,6 +201,7 @@ class QualityDataset(Dataset):
         self.depth_ramp = float(depth_ramp)
         self.height_scale = float(height_scale)
         self.gray_field = float(gray_field)
+        self.instance_balance = float(instance_balance)
         self.seed = seed
         self.epoch = 0
         self._objects: dict[int, np.ndarray] = {}
@@ -221,7 +245,8 @@ class QualityDataset(Dataset):
         sl = (slice(y0, y0 + sh), slice(x0, x0 + sw))
         img = s.image[:, sl[0], sl[1]].astype(np.float32)
         lab = s.label[sl].astype(np.float32)
-        msk = s.mask[sl].astype(np.uint8)
+        msk = (instance_weights(s.mask, self.instance_balance)[sl] if self.instance_balance > 0
+               else s.mask[sl].astype(np.uint8))
         if (sh, sw) != (ch, cw):  # scale jitter: resample the window to the crop size
             img = np.stack([cv2.resize(c, (cw, ch), interpolation=cv2.INTER_LINEAR) for c in img])
             lab = cv2.resize(lab, (cw, ch), interpolation=cv2.INTER_LINEAR)

@@ -65,6 +65,10 @@ class TrainConfig:
     height_scale: float = 0.3
     """Heights above the reference plane are scaled by a random factor in [h, h^-0.25]: thin
     objects (real ones are often 2-4 cm) as well as tall ones; 1 = off."""
+    instance_balance: float = 0.0
+    """Object pixels are weighted in the loss by (area of their object / mean area) ** -a: 0 =
+    the paper's loss (every pixel alike), 1 = every object alike. Small and thin objects (tools,
+    cans seen from the side) are otherwise outweighed by large boxes and under-fitted."""
     seed: int = 0
     """Seed of the split, the initial weights and the augmentation."""
     num_threads: int | None = None
@@ -117,6 +121,7 @@ class TrainConfig:
             ("gray_field", 0 <= self.gray_field <= 1, "0..1"),
             ("depth_ramp", 0 <= self.depth_ramp <= DEPTH_CLIP, f"0..{DEPTH_CLIP}"),
             ("height_scale", 0 < self.height_scale <= 1, "0 < h <= 1"),
+            ("instance_balance", 0 <= self.instance_balance <= 1, "0..1"),
             ("precision", self.precision in PRECISIONS, " | ".join(PRECISIONS)),
             ("norm", self.norm in NORMS, " | ".join(NORMS)),
             ("px_per_mm", self.px_per_mm is None or (math.isfinite(self.px_per_mm)

@@ -57,20 +57,22 @@ STATE_FORMAT = "studio-quality-train-state"
 
 
 def weighted_mse(q: Tensor, label: Tensor, mask: Tensor, fg_share: float = 0.5) -> Tensor:
-    """Paper's loss for Q, L, M (B, 1, H, W): per image fg_share/f * MSE(M E) + (1-fg_share)/(1-f) * MSE((1-M) E), batch mean."""
+    """Paper's loss for Q, L, M (B, 1, H, W): per image fg_share * MSE over object pixels +
+    (1 - fg_share) * MSE over the background, batch mean.
+
+    M may hold non-negative weights instead of 0/1 (``instance_balance``): object pixels are
+    those with M > 0, and their squared errors are averaged with weights M. For a 0/1 mask this
+    is exactly fg_share/f * MSE(M E) + (1-fg_share)/(1-f) * MSE((1-M) E), f = mean M.
+    """
     if q.shape != label.shape or q.shape != mask.shape or q.ndim != 4:
         raise StudioError("loss inputs must share one (B, 1, H, W) shape", field="loss",
                           expected=tuple(q.shape), actual=(tuple(label.shape), tuple(mask.shape)))
     e2 = (label - q) ** 2
-    m = mask.to(q.dtype)
-    n = q.shape[-1] * q.shape[-2]
-    f = m.flatten(1).mean(1)
-    eps = 1.0 / n
-    obj = (m * e2).flatten(1).mean(1)
-    bg = ((1 - m) * e2).flatten(1).mean(1)
-    w_obj = fg_share / f.clamp(min=eps)
-    w_bg = (1.0 - fg_share) / (1.0 - f).clamp(min=eps)
-    return (w_obj * obj + w_bg * bg).mean()
+    w = mask.to(q.dtype).clamp(min=0)
+    bg = (w <= 0).to(q.dtype)
+    obj = (w * e2).flatten(1).sum(1) / w.flatten(1).sum(1).clamp(min=1.0)
+    back = (bg * e2).flatten(1).sum(1) / bg.flatten(1).sum(1).clamp(min=1.0)
+    return (fg_share * obj + (1.0 - fg_share) * back).mean()
 
 
 def split_scenes(paths: Sequence[Path], val_fraction: float, seed: int) -> tuple[list[Path], list[Path]]:
@@ -207,7 +209,7 @@ def train_on_samples(train_samples: Sequence[Sample], val_samples: Sequence[Samp
     crop = cfg.crop_hw or _default_crop(list(train_samples) + list(val_samples))
     train_ds = QualityDataset(train_samples, crop, True, cfg.gray_dropout, cfg.seed,
                               cfg.scale_jitter, cfg.gray_jitter, cfg.depth_ramp,
-                              cfg.height_scale, cfg.gray_field)
+                              cfg.height_scale, cfg.gray_field, cfg.instance_balance)
     val_ds = QualityDataset(val_samples, crop, False)
     steps_per_epoch = len(train_ds) // cfg.batch_size
     if steps_per_epoch < 1:

@@ -7,8 +7,9 @@ import pytest
 import torch
 
 from studio.errors import StudioError
-from studio.quality.dataset import (DEPTH_CLIP, QualityDataset, make_sample, network_input,
-                                    reference_plane_depth, training_reference_depth)
+from studio.quality.dataset import (DEPTH_CLIP, QualityDataset, instance_weights, make_sample,
+                                    network_input, reference_plane_depth,
+                                    training_reference_depth)
 from studio.quality.inputs import plane_depth, support_reference_depth
 from studio.scene_io import Intrinsics
 from studio.workspace.model import Plane
@@ -209,3 +210,31 @@ def test_rescale_sample_reaches_the_fixed_scale_and_keeps_the_mask_binary():
     floor = rescale_sample(s, s.px_per_mm / 4, min_hw=(64, 96))  # never below the crop
     assert floor.label.shape[0] >= 64 and floor.label.shape[1] >= 96
     assert rescale_sample(s, s.px_per_mm) is s
+
+
+def test_instance_weights_favour_small_objects_and_keep_the_mean():
+    m = np.zeros((60, 90), bool)
+    m[5:45, 5:45] = True   # 1,600 px box
+    m[50:54, 50:80] = True  # 120 px tool
+    w = instance_weights(m, 0.5)
+    assert (w[~m] == 0).all() and w[m].mean() == pytest.approx(1.0, abs=1e-5)
+    big, small = float(w[10, 10]), float(w[52, 60])
+    # per-pixel ratio = (area ratio) ** 0.5
+    assert small / big == pytest.approx((1600 / 120) ** 0.5, rel=1e-4)
+    assert (instance_weights(m, 0.0)[m] == pytest.approx(1.0))
+    # balance 1 with a one-pixel fragment (mean area 574 px): the tool (4.8x) and the fragment
+    # (574x) are both clipped at 4x the weight of a mean-sized object
+    m2 = m.copy()
+    m2[58, 88] = True
+    w2 = instance_weights(m2, 1.0)
+    assert w2[58, 88] == pytest.approx(w2[52, 60])
+    assert w2[52, 60] / w2[10, 10] == pytest.approx(4.0 / (574 / 1600), rel=1e-3)
+    assert instance_weights(np.zeros((4, 4), bool), 0.5).sum() == 0
+
+
+def test_balanced_dataset_returns_weights_where_the_mask_was():
+    s = make_sample(boxes_scene(w=96, h=64, boxes=((5, 5, 60, 50, 0.9), (70, 10, 76, 40, 0.85))))
+    plain = QualityDataset([s], (32, 64), False)[0][2]
+    weighted = QualityDataset([s], (32, 64), False, instance_balance=0.5)[0][2]
+    assert torch.equal(plain > 0, weighted > 0)
+    assert float(weighted.max()) > float(weighted[weighted > 0].min())

@@ -41,6 +41,15 @@ class TestWeightedMSE:
         lab[1, 0, 1, 1] = 0.5  # image 1: no objects, E^2 = .25 on one of 4 bg px -> .5 * .0625 / 1
         assert float(weighted_mse(q, lab, m)) == pytest.approx((0.5 + 0.5 * 0.0625) / 2, abs=1e-6)
 
+    def test_weights_average_the_object_errors(self):
+        # M = [2, 1, 0, 0]: object errors .25 and .04 averaged with weights 2:1 -> .18
+        q = torch.tensor([[[[0.5, 0.8, 0.0, 0.4]]]])
+        lab = torch.tensor([[[[1.0, 1.0, 0.0, 0.0]]]])
+        m = torch.tensor([[[[2.0, 1.0, 0.0, 0.0]]]])
+        assert float(weighted_mse(q, lab, m)) == pytest.approx(0.5 * 0.18 + 0.5 * 0.08, abs=1e-6)
+        # scaling every weight alike changes nothing: only their ratios count
+        assert float(weighted_mse(q, lab, 3 * m)) == pytest.approx(float(weighted_mse(q, lab, m)))
+
     def test_shape_mismatch(self):
         with pytest.raises(StudioError, match="shape"):
             weighted_mse(torch.zeros(1, 1, 2, 2), torch.zeros(1, 1, 2, 3), torch.zeros(1, 1, 2, 2))
