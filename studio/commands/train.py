@@ -70,6 +70,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="batch: the paper's batch norms (default); image: every batch norm "
                         "normalises each sample by its own statistics, in training and at "
                         "inference (recorded in the checkpoint)")
+    p.add_argument("--height-scale", type=float, default=None, metavar="H",
+                   help="augmentation: heights above the support scaled by a random factor in "
+                        "[H, H^-0.25] (default 0.3): H = 0.1 also shows objects 1-2 cm tall, "
+                        "as flat items lying in a real tote are")
     p.add_argument("--instance-balance", type=float, default=None, metavar="A",
                    help="weight object pixels by (object area / mean area) ** -A in the loss: "
                         "0 = every pixel alike (the paper's, default), 1 = every object alike; "
@@ -90,7 +94,7 @@ def build_config(args: argparse.Namespace):
         "val_fraction": args.val_fraction, "seed": args.seed, "num_threads": args.threads,
         "label_workers": args.label_workers, "max_steps": args.max_steps, "notes": args.notes,
         "px_per_mm": args.px_per_mm, "precision": args.precision, "norm": args.norm,
-        "instance_balance": args.instance_balance,
+        "instance_balance": args.instance_balance, "height_scale": args.height_scale,
     }
     kw.update({k: v for k, v in overrides.items() if v is not None})
     if args.size is not None:

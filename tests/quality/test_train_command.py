@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from studio.cli import build_parser, main
+from studio.errors import StudioError
 from studio.commands.train import build_config
 from studio.quality.network import NetworkQuality, model_from_checkpoint
 from studio.quality.training import PRESETS
@@ -36,6 +37,12 @@ def test_cli_overrides_preset():
     assert cfg.optimizer == PRESETS["cpu"]["optimizer"] and cfg.batch_size == PRESETS["cpu"]["batch_size"]
     paper = build_config(build_parser().parse_args(["train", "x"]))
     assert (paper.optimizer, paper.lr, paper.batch_size, paper.epochs) == ("sgd", 1e-4, 16, 30)
+    assert (paper.instance_balance, paper.height_scale) == (0.0, 0.3)
+    tuned = build_config(build_parser().parse_args(
+        ["train", "x", "--instance-balance", "0.5", "--height-scale", "0.1"]))
+    assert (tuned.instance_balance, tuned.height_scale) == (0.5, 0.1)
+    with pytest.raises(StudioError, match="invalid training setting"):
+        build_config(build_parser().parse_args(["train", "x", "--instance-balance", "2"]))
 
 
 @pytest.mark.slow
