@@ -78,6 +78,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="weight object pixels by (object area / mean area) ** -A in the loss: "
                         "0 = every pixel alike (the paper's, default), 1 = every object alike; "
                         "small and thin objects are otherwise under-fitted")
+    p.add_argument("--loss-region", choices=["all", "workspace"], default=None,
+                   help="pixels that count in the loss: all (the paper's, default) or workspace: "
+                        "only those the automatic workspace estimate keeps, the pixels where "
+                        "inference uses Q")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -95,6 +99,7 @@ def build_config(args: argparse.Namespace):
         "label_workers": args.label_workers, "max_steps": args.max_steps, "notes": args.notes,
         "px_per_mm": args.px_per_mm, "precision": args.precision, "norm": args.norm,
         "instance_balance": args.instance_balance, "height_scale": args.height_scale,
+        "loss_region": args.loss_region,
     }
     kw.update({k: v for k, v in overrides.items() if v is not None})
     if args.size is not None:

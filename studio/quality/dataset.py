@@ -20,21 +20,24 @@ from ..geometry import Geometry, GeometryParams, compute_geometry
 from ..preprocessing import Preprocessed, PreprocessParams, preprocess_depth
 from ..scene_io import Scene, load_scene
 from ..sensor_noise import depth_noise_m, noise_adapted
+from ..workspace import Workspace
 from ..workspace.estimate import estimate_workspace
 from .inputs import (DEPTH_CLIP, DEPTH_SCALE_M, INPUT_VERSION, network_input, reference_plane_depth,
                      support_reference_depth)
 from .labels import LabelParams, make_labels
 
 __all__ = ["DEPTH_SCALE_M", "DEPTH_CLIP", "INPUT_VERSION", "reference_plane_depth",
-           "network_input", "Sample", "training_reference_depth", "make_sample", "rescale_sample",
-           "load_samples", "instance_weights", "QualityDataset"]
+           "network_input", "Sample", "LOSS_REGIONS", "training_workspace",
+           "training_reference_depth", "make_sample", "rescale_sample", "load_samples",
+           "instance_weights", "QualityDataset"]
 
 log = logging.getLogger(__name__)
 
 
 @dataclass
 class Sample:
-    """One labelled scene: input I (3, H, W), label L (H, W), object mask M (H, W), float16/bool."""
+    """One labelled scene: input I (3, H, W), label L (H, W), object mask M (H, W), float16/bool;
+    optionally the pixels that count in the loss (H, W) bool (None = all)."""
 
     name: str
     image: np.ndarray
@@ -42,35 +45,60 @@ class Sample:
     mask: np.ndarray
     px_per_mm: float
     has_color: bool
+    loss_mask: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         h, w = self.label.shape
-        if self.image.shape != (3, h, w) or self.mask.shape != (h, w):
+        if self.image.shape != (3, h, w) or self.mask.shape != (h, w) or (
+                self.loss_mask is not None and self.loss_mask.shape != (h, w)):
             raise StudioError("sample arrays disagree in shape", field=self.name,
                               expected=f"(3, {h}, {w}), ({h}, {w})",
-                              actual=(self.image.shape, self.mask.shape))
+                              actual=(self.image.shape, self.mask.shape,
+                                      None if self.loss_mask is None else self.loss_mask.shape))
 
 
-def training_reference_depth(scene: Scene, prep: Preprocessed, geo: Geometry) -> np.ndarray | None:
+#: Which pixels count in the loss: every pixel (the paper), or only those the automatic
+#: workspace keeps (inference multiplies Q by that mask, so the rest is never used).
+LOSS_REGIONS = ("all", "workspace")
+
+
+def training_workspace(scene: Scene, prep: Preprocessed, geo: Geometry) -> Workspace:
+    """The automatic workspace estimate of a training scene: what a scene without an empty-bin
+    image or workspace file gets at inference."""
+    return estimate_workspace(geo.points_m, geo.normals, prep.trusted, scene.intrinsics)
+
+
+def training_reference_depth(scene: Scene, prep: Preprocessed, geo: Geometry,
+                             workspace: Workspace | None = None) -> np.ndarray | None:
     """The depth channel's reference plane (H, W; m) for training (input version 3): the
     support plane of the automatic workspace estimate, the plane a scene without an empty-bin
     image or workspace file gets at inference; None (the dominant plane) if it finds none."""
-    plane = estimate_workspace(geo.points_m, geo.normals, prep.trusted, scene.intrinsics).plane
-    return support_reference_depth(plane, scene.intrinsics, scene.shape)
+    ws = workspace if workspace is not None else training_workspace(scene, prep, geo)
+    return support_reference_depth(ws.plane, scene.intrinsics, scene.shape)
 
 
 def make_sample(scene: Scene, label_params: LabelParams = LabelParams(),
                 preprocess: PreprocessParams = PreprocessParams(),
-                geometry: GeometryParams = GeometryParams()) -> Sample:
-    """Pre-process, compute geometry and labels of a scene: a training :class:`Sample`."""
+                geometry: GeometryParams = GeometryParams(),
+                loss_region: str = "all") -> Sample:
+    """Pre-process, compute geometry and labels of a scene: a training :class:`Sample`; with
+    ``loss_region`` "workspace" its loss mask is the automatic workspace's mask (None where the
+    estimate finds no workspace)."""
+    if loss_region not in LOSS_REGIONS:
+        raise StudioError("unknown loss region", field="loss_region",
+                          expected=" | ".join(LOSS_REGIONS), actual=loss_region)
     prep = preprocess_depth(scene.depth_m, preprocess)
     geometry = noise_adapted(geometry, depth_noise_m(prep.depth_m, prep.measured))
     geo = compute_geometry(prep.depth_m, scene.intrinsics, prep.working_depth_m, geometry)
     labels = make_labels(scene, prep, geo, label_params)
+    ws = training_workspace(scene, prep, geo)
     image = network_input(scene.gray, prep.depth_m, prep.measured, geo.s_std,
-                          training_reference_depth(scene, prep, geo))
+                          training_reference_depth(scene, prep, geo, ws))
+    loss_mask = None
+    if loss_region == "workspace" and not ws.empty:
+        loss_mask = ws.mask(geo.points_m, geo.normals, prep.trusted)
     return Sample(scene.name, image.astype(np.float16), labels.label.astype(np.float16),
-                  labels.object_mask, geo.px_per_mm, scene.color is not None)
+                  labels.object_mask, geo.px_per_mm, scene.color is not None, loss_mask)
 
 
 def rescale_sample(s: Sample, px_per_mm: float, min_hw: tuple[int, int] = (0, 0)) -> Sample:
@@ -87,7 +115,9 @@ def rescale_sample(s: Sample, px_per_mm: float, min_hw: tuple[int, int] = (0, 0)
                       for c in s.image]).astype(np.float16)
     label = cv2.resize(s.label.astype(np.float32), size, interpolation=interp).astype(np.float16)
     mask = cv2.resize(s.mask.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST).astype(bool)
-    return Sample(s.name, image, label, mask, s.px_per_mm * f, s.has_color)
+    loss_mask = None if s.loss_mask is None else cv2.resize(
+        s.loss_mask.astype(np.uint8), size, interpolation=cv2.INTER_NEAREST).astype(bool)
+    return Sample(s.name, image, label, mask, s.px_per_mm * f, s.has_color, loss_mask)
 
 
 def _load_one(args: tuple) -> Sample | StudioError:
@@ -102,22 +132,24 @@ def _load_one(args: tuple) -> Sample | StudioError:
 
 def _load_one_or_raise(args: tuple) -> Sample:
     """:func:`_load_one`, raising."""
-    path, size, params, scale, min_hw = args
+    path, size, params, scale, min_hw, loss_region = args
     scene = load_scene(path)
     if size is not None:
         scene = scene.resized(*size)
-    sample = make_sample(scene, params)
+    sample = make_sample(scene, params, loss_region=loss_region)
     return sample if scale is None else rescale_sample(sample, scale, min_hw)
 
 
 def load_samples(paths: Sequence[str | os.PathLike[str]], size: tuple[int, int] | None = None,
                  params: LabelParams = LabelParams(), workers: int = 1,
                  progress: bool = False, px_per_mm: float | None = None,
-                 min_hw: tuple[int, int] = (0, 0), skip_bad: bool = False) -> list[Sample]:
+                 min_hw: tuple[int, int] = (0, 0), skip_bad: bool = False,
+                 loss_region: str = "all") -> list[Sample]:
     """Samples for scene folders (in order), resampled to ``size`` = (W, H) when given, then
     to ``px_per_mm`` (one metric scale for every camera) when given. With ``skip_bad``, scenes
-    that cannot be used (e.g. no valid depth) are left out with a warning, up to 5 % of them."""
-    jobs = [(str(p), size, params, px_per_mm, min_hw) for p in paths]
+    that cannot be used (e.g. no valid depth) are left out with a warning, up to 5 % of them.
+    ``loss_region`` as in :func:`make_sample`."""
+    jobs = [(str(p), size, params, px_per_mm, min_hw, loss_region) for p in paths]
     if workers > 1 and len(jobs) > 1:
         from multiprocessing import get_context
 
@@ -175,7 +207,8 @@ class QualityDataset(Dataset):
     edges and smooth bumps of up to +-r; ``gray_field`` g adds a smooth brightness field of up
     to +-g to the gray channel; ``instance_balance`` a > 0 returns, instead of the 0/1 mask, a
     weight per object pixel (see :func:`instance_weights`), so that small and thin objects are
-    not outweighed by large ones. Items are (I (3, h, w), L (1, h, w), M (1, h, w)) float32 tensors. Without ``augment``
+    not outweighed by large ones; a sample's ``loss_mask`` marks the pixels left out of the loss
+    with M = -1. Items are (I (3, h, w), L (1, h, w), M (1, h, w)) float32 tensors. Without ``augment``
     the crop is centred and nothing is flipped or dropped (validation).
     """
 
@@ -246,7 +279,9 @@ class QualityDataset(Dataset):
         img = s.image[:, sl[0], sl[1]].astype(np.float32)
         lab = s.label[sl].astype(np.float32)
         msk = (instance_weights(s.mask, self.instance_balance)[sl] if self.instance_balance > 0
-               else s.mask[sl].astype(np.uint8))
+               else s.mask[sl].astype(np.float32))
+        if s.loss_mask is not None:  # pixels outside it are left out of the loss: -1
+            msk = np.where(s.loss_mask[sl], msk, np.float32(-1.0))
         if (sh, sw) != (ch, cw):  # scale jitter: resample the window to the crop size
             img = np.stack([cv2.resize(c, (cw, ch), interpolation=cv2.INTER_LINEAR) for c in img])
             lab = cv2.resize(lab, (cw, ch), interpolation=cv2.INTER_LINEAR)

@@ -69,6 +69,11 @@ class TrainConfig:
     """Object pixels are weighted in the loss by (area of their object / mean area) ** -a: 0 =
     the paper's loss (every pixel alike), 1 = every object alike. Small and thin objects (tools,
     cans seen from the side) are otherwise outweighed by large boxes and under-fitted."""
+    loss_region: str = "all"
+    """Pixels that count in the loss: "all" (the paper), or "workspace": only those that the
+    automatic workspace estimate keeps (above the support, inside the bin or region). Inference
+    multiplies Q by that mask, so elsewhere the network's answer is never used; trained on
+    every pixel it must also learn to tell the support from flat objects lying on it."""
     seed: int = 0
     """Seed of the split, the initial weights and the augmentation."""
     num_threads: int | None = None
@@ -122,6 +127,7 @@ class TrainConfig:
             ("depth_ramp", 0 <= self.depth_ramp <= DEPTH_CLIP, f"0..{DEPTH_CLIP}"),
             ("height_scale", 0 < self.height_scale <= 1, "0 < h <= 1"),
             ("instance_balance", 0 <= self.instance_balance <= 1, "0..1"),
+            ("loss_region", self.loss_region in ("all", "workspace"), "all | workspace"),
             ("precision", self.precision in PRECISIONS, " | ".join(PRECISIONS)),
             ("norm", self.norm in NORMS, " | ".join(NORMS)),
             ("px_per_mm", self.px_per_mm is None or (math.isfinite(self.px_per_mm)

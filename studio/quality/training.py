@@ -60,16 +60,18 @@ def weighted_mse(q: Tensor, label: Tensor, mask: Tensor, fg_share: float = 0.5) 
     """Paper's loss for Q, L, M (B, 1, H, W): per image fg_share * MSE over object pixels +
     (1 - fg_share) * MSE over the background, batch mean.
 
-    M may hold non-negative weights instead of 0/1 (``instance_balance``): object pixels are
-    those with M > 0, and their squared errors are averaged with weights M. For a 0/1 mask this
-    is exactly fg_share/f * MSE(M E) + (1-fg_share)/(1-f) * MSE((1-M) E), f = mean M.
+    M may hold weights instead of 0/1: object pixels are those with M > 0, their squared
+    errors averaged with weights M (``instance_balance``); the background is M = 0; pixels with
+    M < 0 are left out (``loss_region`` "workspace"). For a 0/1 mask this is exactly
+    fg_share/f * MSE(M E) + (1-fg_share)/(1-f) * MSE((1-M) E), f = mean M.
     """
     if q.shape != label.shape or q.shape != mask.shape or q.ndim != 4:
         raise StudioError("loss inputs must share one (B, 1, H, W) shape", field="loss",
                           expected=tuple(q.shape), actual=(tuple(label.shape), tuple(mask.shape)))
     e2 = (label - q) ** 2
-    w = mask.to(q.dtype).clamp(min=0)
-    bg = (w <= 0).to(q.dtype)
+    m = mask.to(q.dtype)
+    w = m.clamp(min=0)
+    bg = (m == 0).to(q.dtype)
     obj = (w * e2).flatten(1).sum(1) / w.flatten(1).sum(1).clamp(min=1.0)
     back = (bg * e2).flatten(1).sum(1) / bg.flatten(1).sum(1).clamp(min=1.0)
     return (fg_share * obj + (1.0 - fg_share) * back).mean()
@@ -404,10 +406,12 @@ def train(cfg: TrainConfig, log: Callable[[str], None] | None = None) -> dict[st
     min_hw = cfg.crop_hw or (0, 0)
     train_samples = load_samples(train_paths, cfg.size, cfg.labels, cfg.label_workers,
                                  progress=cfg.progress and info.is_main, px_per_mm=cfg.px_per_mm,
-                                 min_hw=(int(min_hw[0]), int(min_hw[1])), skip_bad=True)
+                                 min_hw=(int(min_hw[0]), int(min_hw[1])), skip_bad=True,
+                                 loss_region=cfg.loss_region)
     val_samples = load_samples(val_paths, cfg.size, cfg.labels, cfg.label_workers,
                                progress=cfg.progress and info.is_main, px_per_mm=cfg.px_per_mm,
-                               min_hw=(int(min_hw[0]), int(min_hw[1])), skip_bad=True)
+                               min_hw=(int(min_hw[0]), int(min_hw[1])), skip_bad=True,
+                               loss_region=cfg.loss_region)
     if info.is_main:
         skipped = len(train_paths) + len(val_paths) - len(train_samples) - len(val_samples)
         log(f"labelled {len(train_samples) + len(val_samples)} scenes in "

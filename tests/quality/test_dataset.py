@@ -8,7 +8,7 @@ import torch
 
 from studio.errors import StudioError
 from studio.quality.dataset import (DEPTH_CLIP, QualityDataset, instance_weights, make_sample,
-                                    network_input, reference_plane_depth,
+                                    network_input, reference_plane_depth, rescale_sample,
                                     training_reference_depth)
 from studio.quality.inputs import plane_depth, support_reference_depth
 from studio.scene_io import Intrinsics
@@ -238,3 +238,26 @@ def test_balanced_dataset_returns_weights_where_the_mask_was():
     weighted = QualityDataset([s], (32, 64), False, instance_balance=0.5)[0][2]
     assert torch.equal(plain > 0, weighted > 0)
     assert float(weighted.max()) > float(weighted[weighted > 0].min())
+
+
+def test_workspace_loss_region_leaves_the_support_out_of_the_loss():
+    """loss_region "workspace": the floor the estimate finds is out of the loss (-1), the boxes
+    on it are in (their mask weight), as inference multiplies Q by that workspace mask."""
+    sc = boxes_scene(w=160, h=128, boxes=((20, 20, 70, 60, 0.9), (90, 60, 140, 110, 0.92)))
+    plain = make_sample(sc)
+    s = make_sample(sc, loss_region="workspace")
+    assert plain.loss_mask is None and s.loss_mask is not None
+    assert np.array_equal(plain.mask, s.mask) and np.array_equal(plain.image, s.image)
+    inner = np.zeros_like(s.mask)
+    inner[25:55, 25:65] = inner[65:105, 95:135] = True  # the boxes without their borders
+    assert s.loss_mask[inner].all()
+    floor = np.ones_like(s.mask)
+    floor[10:70, 10:80] = floor[50:120, 80:150] = False
+    assert not s.loss_mask[floor].any()
+    m = QualityDataset([s], (128, 160), False)[0][2][0].numpy()
+    assert (m[floor] == -1).all() and (m[inner] == 1).all()
+    half = rescale_sample(s, 0.5 * s.px_per_mm)
+    assert half.loss_mask.shape == half.mask.shape == (64, 80)
+    assert half.loss_mask[15:25, 15:30].all() and not half.loss_mask[:4].any()
+    with pytest.raises(StudioError, match="loss region"):
+        make_sample(sc, loss_region="bin")

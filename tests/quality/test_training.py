@@ -50,6 +50,16 @@ class TestWeightedMSE:
         # scaling every weight alike changes nothing: only their ratios count
         assert float(weighted_mse(q, lab, 3 * m)) == pytest.approx(float(weighted_mse(q, lab, m)))
 
+    def test_pixels_marked_minus_one_are_left_out(self):
+        q = torch.tensor([[[[0.5, 0.2, 0.0, 0.4]]]])
+        lab = torch.tensor([[[[1.0, 0.0, 0.0, 0.0]]]])
+        m = torch.tensor([[[[1.0, 0.0, -1.0, -1.0]]]])
+        # object .25, background .04 (one pixel); the two left-out pixels count nowhere
+        assert float(weighted_mse(q, lab, m)) == pytest.approx(0.5 * 0.25 + 0.5 * 0.04, abs=1e-6)
+        q2 = q.clone()
+        q2[..., 2:] = torch.tensor([0.9, 0.1])
+        assert float(weighted_mse(q2, lab, m)) == pytest.approx(float(weighted_mse(q, lab, m)))
+
     def test_shape_mismatch(self):
         with pytest.raises(StudioError, match="shape"):
             weighted_mse(torch.zeros(1, 1, 2, 2), torch.zeros(1, 1, 2, 3), torch.zeros(1, 1, 2, 2))
