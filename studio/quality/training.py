@@ -62,7 +62,10 @@ def weighted_mse(q: Tensor, label: Tensor, mask: Tensor, fg_share: float = 0.5) 
 
     M may hold weights instead of 0/1: object pixels are those with M > 0, their squared
     errors averaged with weights M (``instance_balance``); the background is M = 0; pixels with
-    M < 0 are left out (``loss_region`` "workspace"). For a 0/1 mask this is exactly
+    M < 0 are left out (``loss_region`` "workspace"): they add no error but still count in the
+    background's pixel count, so each background pixel that is left in keeps the weight it has
+    in the paper's loss (were the mean taken over the remaining ones only, the few hard ones,
+    rims and buried objects, would weigh many times more). For a 0/1 mask this is exactly
     fg_share/f * MSE(M E) + (1-fg_share)/(1-f) * MSE((1-M) E), f = mean M.
     """
     if q.shape != label.shape or q.shape != mask.shape or q.ndim != 4:
@@ -73,7 +76,8 @@ def weighted_mse(q: Tensor, label: Tensor, mask: Tensor, fg_share: float = 0.5) 
     w = m.clamp(min=0)
     bg = (m == 0).to(q.dtype)
     obj = (w * e2).flatten(1).sum(1) / w.flatten(1).sum(1).clamp(min=1.0)
-    back = (bg * e2).flatten(1).sum(1) / bg.flatten(1).sum(1).clamp(min=1.0)
+    n_bg = (m <= 0).to(q.dtype).flatten(1).sum(1)
+    back = (bg * e2).flatten(1).sum(1) / n_bg.clamp(min=1.0)
     return (fg_share * obj + (1.0 - fg_share) * back).mean()
 
 

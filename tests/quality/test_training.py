@@ -54,8 +54,10 @@ class TestWeightedMSE:
         q = torch.tensor([[[[0.5, 0.2, 0.0, 0.4]]]])
         lab = torch.tensor([[[[1.0, 0.0, 0.0, 0.0]]]])
         m = torch.tensor([[[[1.0, 0.0, -1.0, -1.0]]]])
-        # object .25, background .04 (one pixel); the two left-out pixels count nowhere
-        assert float(weighted_mse(q, lab, m)) == pytest.approx(0.5 * 0.25 + 0.5 * 0.04, abs=1e-6)
+        # object .25; background .04 on one pixel, over the three non-object pixels as in the
+        # paper's loss (the two left out add no error)
+        assert float(weighted_mse(q, lab, m)) == pytest.approx(0.5 * 0.25 + 0.5 * 0.04 / 3,
+                                                                abs=1e-6)
         q2 = q.clone()
         q2[..., 2:] = torch.tensor([0.9, 0.1])
         assert float(weighted_mse(q2, lab, m)) == pytest.approx(float(weighted_mse(q, lab, m)))
