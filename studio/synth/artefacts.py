@@ -20,7 +20,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-__all__ = ["stereo_sigma", "nguyen_sigma", "quadratic_sigma", "linear_sigma", "unit_noise",
+__all__ = ["stereo_sigma", "nguyen_sigma", "quadratic_sigma", "linear_sigma", "unit_noise", "ripple",
            "add_axial_noise", "quantise_disparity", "disparity_levels", "jitter_grid",
            "dot_window_filter", "left_band", "dropout_probability", "flying_pixels", "spikes",
            "ramp"]
@@ -64,6 +64,18 @@ def unit_noise(rng: np.random.Generator, shape: tuple[int, int], correlation: fl
     smooth = cv2.GaussianBlur(smooth, (0, 0), scale_px, borderType=cv2.BORDER_REFLECT)
     smooth /= max(float(smooth.std()), 1e-9)
     return (np.sqrt(1.0 - correlation) * white + np.sqrt(correlation) * smooth).astype(np.float32)
+
+
+def ripple(rng: np.random.Generator, shape: tuple[int, int], scale_px: float) -> np.ndarray:
+    """Zero-mean, unit-std noise (H, W) float32, smooth over ``scale_px``: white noise blurred by
+    a Gaussian of that sigma (pixels). Real structured-light, coded-light and stereo cameras
+    filter their depth internally, so their error on a flat surface is such a ripple: on the
+    SR300 / F200 scenes measured here the 25 px plane residual is 2-5x the 7 px one, where
+    white noise gives 1 (``studio synth-stats``)."""
+    field = rng.standard_normal(shape).astype(np.float32)
+    if scale_px >= 0.3:
+        field = cv2.GaussianBlur(field, (0, 0), scale_px, borderType=cv2.BORDER_REFLECT)
+    return (field / max(float(field.std()), 1e-9)).astype(np.float32)
 
 
 def add_axial_noise(z_m: np.ndarray, sigma_m: np.ndarray, noise: np.ndarray) -> np.ndarray:

@@ -61,6 +61,12 @@ class ArtefactParams:
     hole_blob_px: float = 2.0
     spike_fraction: float = 2e-5
     spike_max_m: float = 6.0
+    # ripple: depth error smooth over several pixels (what a camera's own filtering leaves of
+    # its noise), drawn per scene with this probability: std = gain x the axial sigma, Gaussian
+    # correlation of scale_px (native pixels); see studio.synth.artefacts.ripple
+    ripple_probability: float = 0.7
+    ripple_gain: tuple[float, float] = (0.5, 6.0)
+    ripple_scale_px: tuple[float, float] = (3.0, 12.0)
 
 
 @dataclass(frozen=True)

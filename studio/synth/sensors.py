@@ -8,7 +8,8 @@ with their own parameters and baseline. The other families compose the artefacts
 2. dropout on dark, specular and grazing surfaces (in blobs), occlusion shadows from the
    projector / second imager (a second ray cast, :mod:`.render`), the stereo left band;
 3. flying pixels at depth edges (time of flight, coded light);
-4. grid jitter (Kinect v1), axial noise, disparity quantisation, the dot-window test;
+4. grid jitter (Kinect v1), axial noise and, per scene at random, a ripple (noise smooth over
+   several pixels, :func:`.artefacts.ripple`), disparity quantisation, the dot-window test;
 5. the working range, then spikes.
 
 Depth is camera-frame z in metres, 0 = no measurement.
@@ -33,11 +34,19 @@ NOMINAL_SUBPIXEL_PX = 0.08
 
 
 def sample_sensor_state(preset: CameraPreset, rng: np.random.Generator) -> dict[str, Any]:
-    """Per-scene random sensor constants (stereo: the subpixel RMS s, px) drawn from ``rng``."""
-    if preset.sensor is None and preset.artefacts.noise == "stereo":
-        lo, hi = preset.artefacts.subpixel_px
-        return {"subpixel_px": round(float(rng.uniform(lo, hi)), 4)}
-    return {}
+    """Per-scene random sensor constants drawn from ``rng``: stereo's subpixel RMS s (px) and,
+    with the preset's ``ripple_probability``, a ripple's gain and scale (native px)."""
+    if preset.sensor is not None:
+        return {}
+    p = preset.artefacts
+    state: dict[str, Any] = {}
+    if p.noise == "stereo":
+        lo, hi = p.subpixel_px
+        state["subpixel_px"] = round(float(rng.uniform(lo, hi)), 4)
+    if p.ripple_probability > 0 and rng.random() < p.ripple_probability:
+        state["ripple_gain"] = round(float(rng.uniform(*p.ripple_gain)), 3)
+        state["ripple_scale_px"] = round(float(rng.uniform(*p.ripple_scale_px)), 2)
+    return state
 
 
 def axial_sigma(z_m: np.ndarray, preset: CameraPreset, state: dict[str, Any],
@@ -117,6 +126,10 @@ def _measure_family(render: Render, albedo: np.ndarray, specular: np.ndarray,
     z = af.jitter_grid(z, rng, p.lateral_jitter_px * px)
     sigma = axial_sigma(z, preset, state, incidence)
     z = af.add_axial_noise(z, sigma, af.unit_noise(rng, (H, W), p.noise_correlation, 2.0 * px))
+    gain = float(state.get("ripple_gain", 0.0))
+    if gain > 0:
+        z = af.add_axial_noise(z, gain * sigma, af.ripple(rng, (H, W),
+                                                          state["ripple_scale_px"] * px))
     if p.disparity_step_px > 0:
         z = af.quantise_disparity(z, preset.focal_px, preset.baseline_m, p.disparity_step_px)
     if p.dot_window_px > 1:

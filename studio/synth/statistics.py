@@ -1,4 +1,11 @@
-"""Sensor statistics of depth images: holes, noise on planar regions, spikes.
+"""Sensor statistics of depth images: holes, noise on planar regions (fine and coarse), spikes.
+
+Noise is the median residual of local plane fits, in 7 x 7 windows (``noise_mm``) and in
+25 x 25 windows (``coarse_noise_mm``). White noise gives both alike (ratio about 1); noise that
+is smooth over several pixels (the ripple of real structured-light and stereo cameras after
+their own filtering) hides from the small window, which fits it as part of the plane, and shows
+in the large one: the ratio ``coarse_noise_mm / noise_mm`` measures how spatially correlated the
+noise is.
 
 The same measurement runs on synthetic and on real scenes so that the sensor model of
 :mod:`studio.synth.sensor` can be compared with real cameras side by side
@@ -25,6 +32,8 @@ __all__ = [
 
 #: Side of the window (pixels) of the local plane fit.
 PLANE_WINDOW_PX = 7
+#: Side of the coarse window (pixels): noise correlated over a few pixels shows here.
+COARSE_WINDOW_PX = 25
 #: A window is used when at least this fraction of its pixels hold a measurement.
 MIN_VALID_FRACTION = 0.5
 #: A valid pixel is a spike if it departs from its 5x5 median by more than this (metres).
@@ -46,6 +55,25 @@ class DepthStatistics:
     spike_fraction: float
     background_hole_fraction: float | None = None
     background_noise_mm: float | None = None
+    coarse_noise_mm: float | None = None
+    background_coarse_noise_mm: float | None = None
+
+    @property
+    def noise_ratio(self) -> float | None:
+        """Coarse / fine noise of the scene (about 1 for white noise)."""
+        return _ratio(self.coarse_noise_mm, self.noise_mm)
+
+    @property
+    def background_noise_ratio(self) -> float | None:
+        """Coarse / fine noise of the empty-bin image, if any."""
+        return _ratio(self.background_coarse_noise_mm, self.background_noise_mm)
+
+
+def _ratio(a: float | None, b: float | None) -> float | None:
+    """a / b, None when either is missing or b is not positive."""
+    if a is None or b is None or not np.isfinite(a) or not np.isfinite(b) or b <= 0:
+        return None
+    return float(a / b)
 
 
 def local_plane_residual_mm(depth_m: np.ndarray, window_px: int = PLANE_WINDOW_PX) -> np.ndarray:
@@ -114,9 +142,9 @@ def _spike_fraction(depth_m: np.ndarray) -> float:
     return float(spikes.sum() / valid.sum())
 
 
-def _noise_summary(depth_m: np.ndarray) -> tuple[float, float]:
+def _noise_summary(depth_m: np.ndarray, window_px: int = PLANE_WINDOW_PX) -> tuple[float, float]:
     """(median local plane residual in mm, the same divided by z^2 in mm/m^2)."""
-    sigma = local_plane_residual_mm(depth_m)
+    sigma = local_plane_residual_mm(depth_m, window_px)
     finite = np.isfinite(sigma) & np.isfinite(depth_m) & (depth_m > 0)
     if not finite.any():
         return float("nan"), float("nan")
@@ -136,11 +164,13 @@ def depth_statistics(
     valid = np.isfinite(depth_m) & (depth_m > 0)
     median = float(np.median(depth_m[valid])) if valid.any() else float("nan")
     noise, noise_z2 = _noise_summary(depth_m)
-    bg_holes = bg_noise = None
+    coarse = _noise_summary(depth_m, COARSE_WINDOW_PX)[0]
+    bg_holes = bg_noise = bg_coarse = None
     if background_depth_m is not None:
         bg = np.asarray(background_depth_m, dtype=np.float32)
         bg_holes = float(1.0 - (np.isfinite(bg) & (bg > 0)).mean())
         bg_noise = _noise_summary(bg)[0]
+        bg_coarse = _noise_summary(bg, COARSE_WINDOW_PX)[0]
     return DepthStatistics(
         name=name,
         camera=camera,
@@ -153,6 +183,8 @@ def depth_statistics(
         spike_fraction=_spike_fraction(depth_m),
         background_hole_fraction=bg_holes,
         background_noise_mm=bg_noise,
+        coarse_noise_mm=coarse,
+        background_coarse_noise_mm=bg_coarse,
     )
 
 
@@ -191,6 +223,8 @@ def mean_statistics(rows: list[DepthStatistics], name: str) -> DepthStatistics:
         spike_fraction=mean([r.spike_fraction for r in rows]) or 0.0,
         background_hole_fraction=mean([r.background_hole_fraction for r in rows]),
         background_noise_mm=mean([r.background_noise_mm for r in rows]),
+        coarse_noise_mm=mean([r.coarse_noise_mm for r in rows]),
+        background_coarse_noise_mm=mean([r.background_coarse_noise_mm for r in rows]),
     )
 
 
@@ -205,8 +239,8 @@ def statistics_table(rows: list[DepthStatistics]) -> str:
     """A Markdown table of the statistics, one row per scene."""
     head = (
         "| scene | camera | size | median z (m) | holes | noise (mm) | noise/z^2 (mm/m^2) "
-        "| spikes | bg holes | bg noise (mm) |\n"
-        "|---|---|---|---:|---:|---:|---:|---:|---:|---:|\n"
+        "| coarse/fine | spikes | bg holes | bg noise (mm) | bg coarse/fine |\n"
+        "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n"
     )
     lines = []
     for s in rows:
@@ -216,8 +250,8 @@ def statistics_table(rows: list[DepthStatistics]) -> str:
         lines.append(
             f"| {s.name} | {s.camera} | {s.width}x{s.height} | {_fmt(s.median_depth_m, '.3f')} "
             f"| {_fmt(s.hole_fraction, '.1f', 100)} % | {_fmt(s.noise_mm, '.2f')} "
-            f"| {_fmt(s.noise_mm_per_m2, '.2f')} | {_fmt(s.spike_fraction, '.3f', 100)} % "
-            f"| {bg_holes} "
-            f"| {_fmt(s.background_noise_mm, '.2f')} |"
+            f"| {_fmt(s.noise_mm_per_m2, '.2f')} | {_fmt(s.noise_ratio, '.2f')} "
+            f"| {_fmt(s.spike_fraction, '.3f', 100)} % | {bg_holes} "
+            f"| {_fmt(s.background_noise_mm, '.2f')} | {_fmt(s.background_noise_ratio, '.2f')} |"
         )
     return head + "\n".join(lines) + "\n"

@@ -251,3 +251,34 @@ def test_jitter_and_dot_window():
     valid[2, 2] = True  # an isolated valid pixel has too few valid neighbours
     kept = af.dot_window_filter(valid, 9, 0.6)
     assert not kept[2, 2] and kept[15, 15] and not kept[5, 5]
+
+
+def test_ripple_is_smooth_noise_of_gain_times_sigma():
+    """A ripple of gain 3 adds std 3 sigma (total sqrt(1 + 9) sigma) that is smooth: the 25 px
+    plane residual is well above the 7 px one, as on the real SR300 / F200 scenes; without
+    it the noise is white (ratio about 1)."""
+    from studio.synth.statistics import depth_statistics
+
+    preset = _preset("realsense-sr300", flying_probability=0.0)
+    size = (320, 240)
+    plain_std, z = _plane_std(preset, 0.6, {}, size)
+    rippled_std, _ = _plane_std(preset, 0.6, {"ripple_gain": 3.0, "ripple_scale_px": 8.0}, size)
+    assert rippled_std == pytest.approx(np.sqrt(10.0) * plain_std, rel=0.2)
+    _, plain = _measure(preset, size, 0.6)
+    _, rippled = _measure(preset, size, 0.6, state={"ripple_gain": 3.0, "ripple_scale_px": 8.0})
+    assert depth_statistics(plain).noise_ratio < 1.3
+    assert depth_statistics(rippled).noise_ratio > 2.0
+
+
+def test_ripple_is_drawn_per_scene_for_the_camera_families_only():
+    from studio.synth.sensors import sample_sensor_state
+
+    rng = np.random.default_rng(0)
+    states = [sample_sensor_state(get_preset("realsense-d435"), rng) for _ in range(400)]
+    share = np.mean(["ripple_gain" in s for s in states])
+    assert share == pytest.approx(get_preset("realsense-d435").artefacts.ripple_probability, abs=0.07)
+    gains = [s["ripple_gain"] for s in states if "ripple_gain" in s]
+    assert 0.5 <= min(gains) and max(gains) <= 6.0 and all("subpixel_px" in s for s in states)
+    assert sample_sensor_state(get_preset("zivid-two"), rng) == {}
+    never = _preset("realsense-sr300", ripple_probability=0.0)
+    assert all("ripple_gain" not in sample_sensor_state(never, rng) for _ in range(50))

@@ -45,6 +45,22 @@ class TestLocalPlaneResidual:
             local_plane_residual_mm(np.ones((10, 10)), window_px=4)
 
 
+def test_coarse_over_fine_noise_tells_white_from_smooth_noise():
+    """White noise: the 25 px and 7 px plane residuals agree (ratio about 1); the same noise
+    blurred over 6 px (a ripple) nearly vanishes from the 7 px fit and shows at 25 px."""
+    import cv2
+
+    rng = np.random.default_rng(3)
+    white = rng.normal(0, 0.001, (160, 200))
+    s = depth_statistics(_tilted_plane(160, 200) + white)
+    assert s.noise_ratio == pytest.approx(1.0, abs=0.1)
+    ripple = cv2.GaussianBlur(white, (0, 0), 6)
+    ripple *= 0.002 / ripple.std()
+    r = depth_statistics(_tilted_plane(160, 200) + 0.0005 * rng.standard_normal((160, 200))
+                         + ripple)
+    assert r.noise_ratio > 1.8
+
+
 def test_hole_and_spike_fractions():
     depth = np.full((100, 100), 1.0, np.float32)
     depth[:25] = 0.0  # 25 % holes
@@ -84,6 +100,11 @@ class TestRealScenes:
     def test_noise_is_sub_millimetre(self, stats):
         for s in stats.values():
             assert 0.1 < s.noise_mm < 1.5
+
+    def test_real_noise_is_spatially_correlated(self, stats):
+        """Every real camera here: coarse/fine noise 1.5-6 (the synthetic sensors: 1.0-1.4)."""
+        for s in stats.values():
+            assert 1.5 < s.noise_ratio < 6.0, (s.name, s.noise_ratio)
 
     def test_backgrounds_are_measured(self, stats):
         for name, s in stats.items():
