@@ -418,14 +418,14 @@ class TestAdaptNorm:
 
 @pytest.mark.slow
 def test_a_camera_unlike_the_training_data_is_pointed_out(real_scenes):
-    """The shipped network marks 2 % of arc_test-image graspable where the analytic Q marks
-    16 %: detect says so and names the way out; on the bundled synthetic samples (the
+    """The shipped network marks almost nothing of arc_input-0 graspable where the analytic Q
+    marks 1.9 %: detect says so and names the way out; on the bundled synthetic samples (the
     network's own kind of data) it says nothing."""
     from studio.pipeline import DetectParams, prepare
     from studio.quality.analytic import TRANSFER_RATIO, transfer_note
     from studio.scene_io import find_scenes, load_scene
 
-    arc = next(p for p in real_scenes if p.name == "arc_test-image")
+    arc = next(p for p in real_scenes if p.name == "arc_input-0")
     pr = prepare(load_scene(arc), DetectParams(quality="network"))
     notes = [m for m in pr.messages if "the analytic Q" in m]
     assert len(notes) == 1 and "--quality analytic" in notes[0]
