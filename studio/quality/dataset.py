@@ -25,6 +25,7 @@ from ..workspace.estimate import estimate_workspace
 from .inputs import (DEPTH_CLIP, DEPTH_SCALE_M, INPUT_VERSION, network_input, reference_plane_depth,
                      support_reference_depth)
 from .labels import LabelParams, make_labels
+from .train_config import LOSS_REGIONS
 
 __all__ = ["DEPTH_SCALE_M", "DEPTH_CLIP", "INPUT_VERSION", "reference_plane_depth",
            "network_input", "Sample", "LOSS_REGIONS", "training_workspace",
@@ -55,11 +56,6 @@ class Sample:
                               expected=f"(3, {h}, {w}), ({h}, {w})",
                               actual=(self.image.shape, self.mask.shape,
                                       None if self.loss_mask is None else self.loss_mask.shape))
-
-
-#: Which pixels count in the loss: every pixel (the paper), or only those the automatic
-#: workspace keeps (inference multiplies Q by that mask, so the rest is never used).
-LOSS_REGIONS = ("all", "workspace")
 
 
 def training_workspace(scene: Scene, prep: Preprocessed, geo: Geometry) -> Workspace:

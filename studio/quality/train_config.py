@@ -16,6 +16,9 @@ from .unet import UNetConfig
 
 #: Batch-norm modes of training (``TrainConfig.norm``).
 NORMS = ("batch", "image")
+#: Which pixels count in the loss (``TrainConfig.loss_region``): every pixel (the paper), or
+#: only those the automatic workspace keeps (inference multiplies Q by that mask).
+LOSS_REGIONS = ("all", "workspace")
 
 __all__ = ["TrainConfig", "PRESETS"]
 
@@ -127,7 +130,7 @@ class TrainConfig:
             ("depth_ramp", 0 <= self.depth_ramp <= DEPTH_CLIP, f"0..{DEPTH_CLIP}"),
             ("height_scale", 0 < self.height_scale <= 1, "0 < h <= 1"),
             ("instance_balance", 0 <= self.instance_balance <= 1, "0..1"),
-            ("loss_region", self.loss_region in ("all", "workspace"), "all | workspace"),
+            ("loss_region", self.loss_region in LOSS_REGIONS, " | ".join(LOSS_REGIONS)),
             ("precision", self.precision in PRECISIONS, " | ".join(PRECISIONS)),
             ("norm", self.norm in NORMS, " | ".join(NORMS)),
             ("px_per_mm", self.px_per_mm is None or (math.isfinite(self.px_per_mm)
