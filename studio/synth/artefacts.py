@@ -20,8 +20,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-__all__ = ["stereo_sigma", "nguyen_sigma", "quadratic_sigma", "linear_sigma", "unit_noise", "ripple",
-           "add_axial_noise", "quantise_disparity", "disparity_levels", "jitter_grid",
+__all__ = ["stereo_sigma", "nguyen_sigma", "quadratic_sigma", "linear_sigma", "smooth_normal",
+           "unit_noise", "add_axial_noise", "quantise_disparity", "disparity_levels", "jitter_grid",
            "dot_window_filter", "left_band", "dropout_probability", "flying_pixels", "spikes",
            "ramp"]
 
@@ -54,28 +54,25 @@ def linear_sigma(z_m: np.ndarray, a_m: float, b: float) -> np.ndarray:
     return (a_m + b * z).astype(np.float32)
 
 
+def smooth_normal(rng: np.random.Generator, shape: tuple[int, int], sigma_px: float) -> np.ndarray:
+    """Zero-mean, unit-std Gaussian random field (H, W) float32 with correlation ``sigma_px``
+    (white noise blurred by a Gaussian of that sigma, pixels, and rescaled); below 0.3 px plain
+    white noise."""
+    g = rng.standard_normal(shape).astype(np.float32)
+    if sigma_px < 0.3:
+        return g
+    g = cv2.GaussianBlur(g, (0, 0), sigma_px, borderType=cv2.BORDER_REFLECT)
+    return g / max(float(g.std()), 1e-9)
+
+
 def unit_noise(rng: np.random.Generator, shape: tuple[int, int], correlation: float,
                scale_px: float) -> np.ndarray:
     """Zero-mean, unit-std noise (H, W) float32: white plus a share ``correlation`` of smooth."""
     white = rng.standard_normal(shape).astype(np.float32)
     if correlation <= 0 or scale_px < 0.3:
         return white
-    smooth = rng.standard_normal(shape).astype(np.float32)
-    smooth = cv2.GaussianBlur(smooth, (0, 0), scale_px, borderType=cv2.BORDER_REFLECT)
-    smooth /= max(float(smooth.std()), 1e-9)
+    smooth = smooth_normal(rng, shape, scale_px)
     return (np.sqrt(1.0 - correlation) * white + np.sqrt(correlation) * smooth).astype(np.float32)
-
-
-def ripple(rng: np.random.Generator, shape: tuple[int, int], scale_px: float) -> np.ndarray:
-    """Zero-mean, unit-std noise (H, W) float32, smooth over ``scale_px``: white noise blurred by
-    a Gaussian of that sigma (pixels). Real structured-light, coded-light and stereo cameras
-    filter their depth internally, so their error on a flat surface is such a ripple: on the
-    SR300 / F200 scenes measured here the 25 px plane residual is 2-5x the 7 px one, where
-    white noise gives 1 (``studio synth-stats``)."""
-    field = rng.standard_normal(shape).astype(np.float32)
-    if scale_px >= 0.3:
-        field = cv2.GaussianBlur(field, (0, 0), scale_px, borderType=cv2.BORDER_REFLECT)
-    return (field / max(float(field.std()), 1e-9)).astype(np.float32)
 
 
 def add_axial_noise(z_m: np.ndarray, sigma_m: np.ndarray, noise: np.ndarray) -> np.ndarray:

@@ -63,7 +63,8 @@ class ArtefactParams:
     spike_max_m: float = 6.0
     # ripple: depth error smooth over several pixels (what a camera's own filtering leaves of
     # its noise), drawn per scene with this probability: std = gain x the axial sigma, Gaussian
-    # correlation of scale_px (native pixels); see studio.synth.artefacts.ripple
+    # correlation of scale_px (native pixels); see studio.synth.sensors and
+    # studio.synth.artefacts.smooth_normal
     ripple_probability: float = 0.7
     ripple_gain: tuple[float, float] = (0.5, 6.0)
     ripple_scale_px: tuple[float, float] = (3.0, 12.0)

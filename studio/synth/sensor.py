@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from .artefacts import smooth_normal
 from .render import Render
 
 __all__ = ["SensorModel", "measure_depth", "correlated_uniform", "depth_edges"]
@@ -64,19 +65,10 @@ def _erf(x: np.ndarray) -> np.ndarray:
     return s * y
 
 
-def _smooth_normal(rng: np.random.Generator, shape: tuple[int, int], sigma_px: float) -> np.ndarray:
-    """Zero-mean, unit-std Gaussian random field (H, W) float32 with correlation ``sigma_px``."""
-    g = rng.standard_normal(shape).astype(np.float32)
-    if sigma_px < 0.3:
-        return g
-    g = cv2.GaussianBlur(g, (0, 0), sigma_px, borderType=cv2.BORDER_REFLECT)
-    return g / max(float(g.std()), 1e-9)
-
-
 def correlated_uniform(rng: np.random.Generator, shape: tuple[int, int], sigma_px: float,
                        correlation: float = 0.7) -> np.ndarray:
     """Uniform [0, 1) random field (H, W): a smooth field mixed with white noise."""
-    smooth = _smooth_normal(rng, shape, sigma_px)
+    smooth = smooth_normal(rng, shape, sigma_px)
     white = rng.standard_normal(shape).astype(np.float32)
     g = np.sqrt(correlation) * smooth + np.sqrt(1.0 - correlation) * white
     return (0.5 * (1.0 + _erf(g / np.sqrt(2.0)))).astype(np.float32)
@@ -161,7 +153,7 @@ def measure_depth(render: Render, albedo_gray: np.ndarray, specular: np.ndarray,
     sigma *= np.sqrt(np.clip(0.25 / np.maximum(signal, 1e-3), 1.0, 4.0))
     c = m.noise_correlation
     noise = np.sqrt(1 - c) * rng.standard_normal((H, W)).astype(np.float32) \
-        + np.sqrt(c) * _smooth_normal(rng, (H, W), m.noise_scale_px * px)
+        + np.sqrt(c) * smooth_normal(rng, (H, W), m.noise_scale_px * px)
     z = np.where(holes, 0.0, z + sigma * noise)
 
     # 5. Spikes.

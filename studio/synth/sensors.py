@@ -9,7 +9,9 @@ with their own parameters and baseline. The other families compose the artefacts
    projector / second imager (a second ray cast, :mod:`.render`), the stereo left band;
 3. flying pixels at depth edges (time of flight, coded light);
 4. grid jitter (Kinect v1), axial noise and, per scene at random, a ripple (noise smooth over
-   several pixels, :func:`.artefacts.ripple`), disparity quantisation, the dot-window test;
+   several pixels: what a camera's own depth filtering leaves of its noise; on the real
+   SR300 / F200 scenes the 25 px plane residual is 2-5x the 7 px one, where white noise gives
+   1, ``studio synth-stats``), disparity quantisation, the dot-window test;
 5. the working range, then spikes.
 
 Depth is camera-frame z in metres, 0 = no measurement.
@@ -128,8 +130,8 @@ def _measure_family(render: Render, albedo: np.ndarray, specular: np.ndarray,
     z = af.add_axial_noise(z, sigma, af.unit_noise(rng, (H, W), p.noise_correlation, 2.0 * px))
     gain = float(state.get("ripple_gain", 0.0))
     if gain > 0:
-        z = af.add_axial_noise(z, gain * sigma, af.ripple(rng, (H, W),
-                                                          state["ripple_scale_px"] * px))
+        z = af.add_axial_noise(z, gain * sigma, af.smooth_normal(rng, (H, W),
+                                                                 state["ripple_scale_px"] * px))
     if p.disparity_step_px > 0:
         z = af.quantise_disparity(z, preset.focal_px, preset.baseline_m, p.disparity_step_px)
     if p.dot_window_px > 1:
