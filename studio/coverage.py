@@ -27,7 +27,7 @@ import numpy as np
 
 from .evaluation import graspable_objects, judge_grasp
 from .footprints import Footprint, Gripper
-from .pipeline import DetectParams, Prepared, match_and_pose
+from .pipeline import DetectParams, Prepared, match_and_pose, match_params, pose_params
 from .poses import Grasp, cluster_graspable
 
 __all__ = ["GroupStats", "CoverageRow", "SceneObjects", "ALL_GROUPS", "scene_objects",
@@ -92,8 +92,8 @@ def scene_objects(prep: Prepared, params: DetectParams) -> SceneObjects:
             return SceneObjects("instances", graspable_objects(sc.quality_gt, inst), inst,
                                 sc.quality_gt)
         return SceneObjects("instances", int(len(np.unique(inst[inst > 0]))), inst, None)
-    labels, _, _ = cluster_graspable(prep.quality, prep.px_per_mm, params.poses,
-                                     prep.geometry.points_m[..., 2])
+    labels, _, _ = cluster_graspable(prep.quality, match_params(prep, params).px_per_mm,
+                                     pose_params(prep, params), prep.geometry.points_m[..., 2])
     return SceneObjects("clusters", int(len(np.unique(labels[labels > 0]))), labels, None)
 
 

@@ -39,7 +39,8 @@ from .errors import StudioError
 from .eval_methods import METHODS, UNCHECKED_METHODS
 from .footprints import Gripper, load_library
 from .gt_collision import GTMeshes, grasp_intersects, scene_meshes
-from .pipeline import DetectParams, Prepared, match_and_pose, prepare
+from .pipeline import (DetectParams, Prepared, match_and_pose, own_scale_focal, pose_params,
+                       prepare)
 from .poses import Grasp, grasps_from_matches, grasps_top_pixels
 from .quality import get_quality_source
 from .scene_io import Scene, find_scenes, load_scene
@@ -210,7 +211,8 @@ def _grasps_both(prep: Prepared, grippers: list[Gripper], params: DetectParams,
     if False in modes:
         t1 = time.perf_counter()
         g = grasps_from_matches(det.match, prep.quality, prep.geometry.points_m,
-                                prep.geometry.normals, prep.prep.measured, params.poses)
+                                prep.geometry.normals, prep.prep.measured,
+                                pose_params(prep, params), fx_px=own_scale_focal(prep, params))
         out[False] = (g, det.timings_ms["matching"] + (time.perf_counter() - t1) * 1e3)
     return {k: v for k, v in out.items() if k in modes}
 
@@ -232,7 +234,8 @@ def _run_method(method: str, prep: Prepared, prep_analytic: Prepared, grippers: 
         t0 = time.perf_counter()
         det = match_and_pose(prep, _single_cup(grippers), params.replace(collision_check=False))
         g = grasps_top_pixels(det.match, prep.quality, prep.geometry.points_m,
-                              prep.geometry.normals, prep.prep.measured, params.poses.top_k)
+                              prep.geometry.normals, prep.prep.measured, params.poses.top_k,
+                              own_scale_focal(prep, params))
         return {False: (g, (time.perf_counter() - t0) * 1e3)}
     raise StudioError("unknown method", field="methods", expected=", ".join(METHODS), actual=method)
 

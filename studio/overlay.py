@@ -58,15 +58,15 @@ def draw_grasps(
     for g in grasps:
         if g.footprint is not None:
             col = score_color(g.score)
-            for pc in place_cups(g.footprint.cups, px_per_mm, g.yaw_deg, g.pixel[1], g.pixel[0],
-                                 out.shape):
+            for pc in place_cups(g.footprint.cups, g.scale(px_per_mm), g.yaw_deg, g.pixel[1],
+                                 g.pixel[0], out.shape):
                 layer[pc.rows, pc.cols] = col
     out = cv2.addWeighted(layer, alpha, out, 1 - alpha, 0)
     for rank, g in enumerate(grasps, start=1):
         u, v = g.pixel
         col = score_color(g.score)
         yaw = math.radians(g.yaw_deg)
-        L = max(6, int(12 * px_per_mm))
+        L = max(6, int(12 * g.scale(px_per_mm)))
         end = (int(u + L * math.cos(yaw)), int(v + L * math.sin(yaw)))
         cv2.line(out, (u, v), end, (255, 255, 255), 2, cv2.LINE_AA)
         cv2.line(out, (u, v), end, col, 1, cv2.LINE_AA)

@@ -19,12 +19,12 @@ import numpy as np
 from .errors import StudioError
 from .fileio import atomic_write_text
 from .footprints import Footprint, Gripper, load_library
-from .geometry import Geometry, compute_geometry
+from .geometry import Geometry, compute_geometry, px_per_mm_at
 from .matching import MatchParams, MatchResult, match_footprints
 from .collision import (CLEARANCE_CAP_MM, CollisionParams, check_collisions, confirm_collision,
                         nearest_depth)
 from .frames import add_frames, scene_pose
-from .poses import CollisionCheck, CollisionConfirm, Grasp, grasps_from_matches
+from .poses import CollisionCheck, CollisionConfirm, Grasp, PoseParams, grasps_from_matches
 from .preprocessing import Preprocessed, coverage_note, preprocess_depth
 from .quality import QualityInputs, get_quality_source
 from .quality.analytic import transfer_note
@@ -35,7 +35,8 @@ from .params import DetectParams
 from .workspace import Workspace, resolve_workspace
 
 __all__ = ["DetectParams", "Prepared", "Detection", "prepare", "match_params", "match_and_pose", "detect",
-           "footprints_of", "collision_checker", "pose_grasps", "base_pose"]
+           "footprints_of", "collision_checker", "pose_grasps", "base_pose", "own_scale_focal",
+           "pose_params", "footprint_scale"]
 
 @dataclass
 class Prepared:
@@ -175,11 +176,30 @@ def footprints_of(grippers: Sequence[Gripper | Footprint]) -> list[Footprint]:
     return out
 
 
+#: Fewest graspable pixels whose depth sets the automatic footprint scale (else: all pixels).
+MIN_GRASPABLE_PX = 50
+
+
+def footprint_scale(prepared: Prepared, q_min: float) -> float:
+    """Automatic footprint scale (px per mm, working resolution): f / z at the median depth of
+    the graspable pixels (Q >= ``q_min``, measured), where the grasps land (object tops, not
+    the floor); with fewer than :data:`MIN_GRASPABLE_PX` of them, the working depth's scale
+    (median of all measured depth)."""
+    sel = (prepared.quality >= q_min) & prepared.prep.measured
+    if int(sel.sum()) < MIN_GRASPABLE_PX:
+        return prepared.px_per_mm
+    z = float(np.median(prepared.geometry.points_m[..., 2][sel]))
+    if not (np.isfinite(z) and z > 0):
+        return prepared.px_per_mm
+    return px_per_mm_at(prepared.scene.intrinsics, z)
+
+
 def match_params(prepared: Prepared, params: DetectParams) -> MatchParams:
-    """``params.match`` with the scale of a prepared scene (automatic unless overridden)."""
+    """``params.match`` with the scale of a prepared scene (:func:`footprint_scale` unless
+    overridden)."""
     mp = params.match
     if mp.px_per_mm is None:
-        scale = prepared.px_per_mm
+        scale = footprint_scale(prepared, params.poses.cluster_quality)
     else:  # the override is given at the captured resolution
         scale = mp.px_per_mm * prepared.resize_factor
     return dataclasses.replace(mp, px_per_mm=float(scale))
@@ -207,15 +227,32 @@ def pose_grasps(prepared: Prepared, match: MatchResult,
     rejected: list[Grasp] = []
     cp = params.collision
     check = collision_checker(prepared, cp) if cp.collision_check else None
-    poses = params.poses
-    if params.geometry.adapt_to_noise:
-        poses = noise_adapted_poses(poses, prepared.depth_noise_m)
+    poses = pose_params(prepared, params)
     confirm = collision_confirmer(prepared, cp) if cp.collision_check and cp.ray_check else None
     grasps = grasps_from_matches(match, prepared.quality, prepared.geometry.points_m,
                                  prepared.geometry.normals, prepared.prep.measured, poses,
-                                 check, cp.candidates_per_area, rejected, confirm)
+                                 check, cp.candidates_per_area, rejected, confirm,
+                                 own_scale_focal(prepared, params))
     add_frames(grasps + rejected, base_pose(prepared.scene, params), cp.approach_mm)
     return grasps, rejected
+
+
+def pose_params(prepared: Prepared, params: DetectParams) -> PoseParams:
+    """``params.poses`` for this scene: its depth step widened with the measured noise when
+    ``adapt_to_noise`` is on."""
+    if params.geometry.adapt_to_noise:
+        return noise_adapted_poses(params.poses, prepared.depth_noise_m)
+    return params.poses
+
+
+def own_scale_focal(prepared: Prepared, params: DetectParams) -> float | None:
+    """Focal length (px, working resolution; the mean of fx and fy, as the working scale) for
+    scoring each grasp at its own depth; None when ``own_depth_scale`` is off or an explicit
+    ``px_per_mm`` fixes the scale."""
+    if not params.poses.own_depth_scale or params.match.px_per_mm is not None:
+        return None
+    intr = prepared.scene.intrinsics
+    return 0.5 * (float(intr.fx) + float(intr.fy))
 
 
 def base_pose(scene: Scene, params: DetectParams) -> np.ndarray | None:

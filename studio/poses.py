@@ -1,6 +1,13 @@
 """Pixel to pose (paper Sec. V-B): cluster the graspable areas, pick one pixel per cluster near
 its centre with the highest O_Q, and build 6-DoF tool poses; sorted by score, top k.
 
+The matching places every footprint at one image scale, that of the working depth (the median
+measured depth, mostly the floor or the bin's bottom). A grasp lies nearer or farther than that
+(an object's top, a shelf board's front edge), where the same gripper spans more or fewer
+pixels. So with the focal length ``fx_px`` each candidate is scored once more with its footprint
+at its own depth (fx / z px per mm, :func:`own_scale`): its score, score terms and cup pixels are
+those of the gripper as it lands there, and ``min_score`` applies to that score.
+
 Camera frame = OpenCV (x right, y down, z forward), metres. Tool frame: z = approach direction
 (-normal, into the surface), x = the footprint's x axis after yaw, y = z cross x.
 """
@@ -8,7 +15,7 @@ Camera frame = OpenCV (x right, y down, z forward), metres. Tool frame: z = appr
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from typing import Any, Callable
 
 import cv2
@@ -32,6 +39,7 @@ __all__ = [
     "grasps_from_matches",
     "grasps_top_pixels",
     "grasp_at",
+    "own_scale",
 ]
 
 
@@ -51,7 +59,7 @@ class Grasp:
     """Ids of the active cups."""
     yaw_deg: float
     score: float
-    """O_Q at the pixel."""
+    """O_Q at the pixel, with the footprint at the grasp's own depth (module docstring)."""
     quality: float
     """Q at the pixel."""
     cluster: int = -1
@@ -77,6 +85,13 @@ class Grasp:
     """Index of the matching channel (footprint, yaw) that won at the pixel."""
     terms: ScoreTerms | None = field(default=None, repr=False, compare=False)
     """Every term of ``score`` (A, F_Std, penalty, weight, Q under each cup)."""
+    px_per_mm: float | None = field(default=None, repr=False, compare=False)
+    """Image scale (px per mm) the footprint was placed at for ``score`` and ``cup_pixels``
+    (its own depth, or the matching's scale); None for a grasp read from JSON."""
+
+    def scale(self, default: float) -> float:
+        """The footprint's image scale (px per mm), or ``default`` where it is unknown."""
+        return default if self.px_per_mm is None else self.px_per_mm
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready mapping: the documented grasp keys plus ``score_terms``."""
@@ -95,7 +110,7 @@ class Grasp:
 
 
 #: Grasp fields that only mean something inside one run (objects, indices into its tables).
-_NOT_IN_JSON = frozenset({"footprint", "footprint_index", "channel", "terms"})
+_NOT_IN_JSON = frozenset({"footprint", "footprint_index", "channel", "terms", "px_per_mm"})
 #: Grasp keys left out of the JSON when unset (no camera pose, no pre-grasp computed).
 _ONLY_WHEN_SET = frozenset({"position_base", "quaternion_base", "pre_grasp"})
 
@@ -285,20 +300,23 @@ def grasps_from_matches(
     per_area: int = 1,
     rejected: list["Grasp"] | None = None,
     confirm: CollisionConfirm | None = None,
+    fx_px: float | None = None,
 ) -> list[Grasp]:
     """Clustered, posed grasps sorted by score (best first), at most ``top_k``.
 
     With a collision ``check``, up to ``per_area`` candidates per graspable area are checked
     and the best collision-free one is kept (the colliding ones are appended to ``rejected``);
-    ``confirm``, a slower exact test, is asked only about the candidate about to be kept.
+    ``confirm``, a slower exact test, is asked only about the candidate about to be kept. With
+    ``fx_px`` (focal length, px) each candidate is scored at its own depth (module docstring).
     """
     params.validate()
     px_per_mm = match.params.px_per_mm
     labels, stats, dist = cluster_graspable(quality, px_per_mm, params, points_m[..., 2])
     areas = cluster_candidates(labels, stats, dist, match.o_q, measured, params,
                                per_area if check is not None else 1)
-    cands = [[grasp_at(match, quality, points_m, normals, v, u, k) for v, u, k in area
-              if float(match.o_q[v, u]) >= params.min_score] for area in areas]
+    cands = [[g for g in (grasp_at(match, quality, points_m, normals, v, u, k,
+                                   own_scale(fx_px, points_m[v, u, 2]))
+                          for v, u, k in area) if g.score >= params.min_score] for area in areas]
     if check is not None:
         flat = [g for area in cands for g in area]
         ok, clear = check(flat) if flat else (np.zeros(0, bool), np.zeros(0))
@@ -326,13 +344,25 @@ def _confirmed(g: Grasp, confirm: CollisionConfirm | None) -> bool:
     return g.collision_free
 
 
+def own_scale(fx_px: float | None, z_m: float) -> float | None:
+    """Footprint scale (px per mm) at depth ``z_m`` (m) for focal length ``fx_px`` (px); None
+    without a focal length or a positive finite depth (the matching's scale is used)."""
+    if fx_px is None or not (math.isfinite(z_m) and z_m > 0):
+        return None
+    return float(fx_px) / (1000.0 * float(z_m))
+
+
 def grasp_at(match: MatchResult, quality: np.ndarray, points_m: np.ndarray, normals: np.ndarray,
-              v: int, u: int, cluster: int) -> Grasp:
-    """The grasp of the best channel at pixel (v, u), with its footprint and score terms."""
+             v: int, u: int, cluster: int, px_per_mm: float | None = None) -> Grasp:
+    """The grasp of the best channel at pixel (v, u), with its footprint and score terms; with
+    ``px_per_mm`` the footprint is placed at that scale (the grasp's own depth) and the score is
+    its O_Q there, else the matching's O_Q at its own scale."""
     ch = match.channel_at(v, u)
     fp: Footprint = match.footprints[ch.footprint]
     yaw = ch.yaw_deg
-    terms = score_terms(quality, normals, fp, match.params, yaw, v, u, ch.weight)
+    mp = match.params if px_per_mm is None else replace(match.params, px_per_mm=px_per_mm)
+    terms = score_terms(quality, normals, fp, mp, yaw, v, u, ch.weight)
+    score = float(match.o_q[v, u]) if px_per_mm is None else terms.score
     return Grasp(
         position=[float(x) for x in points_m[v, u]],
         quaternion=[float(x) for x in rotation_to_quaternion(tool_rotation(normals[v, u], yaw))],
@@ -341,7 +371,7 @@ def grasp_at(match: MatchResult, quality: np.ndarray, points_m: np.ndarray, norm
         activation_group=fp.group,
         cups=[c.id for c in fp.cups],
         yaw_deg=float(yaw),
-        score=float(match.o_q[v, u]),
+        score=score,
         quality=float(quality[v, u]),
         cluster=int(cluster),
         cup_pixels=[list(c.pixel) for c in terms.cups],
@@ -349,14 +379,16 @@ def grasp_at(match: MatchResult, quality: np.ndarray, points_m: np.ndarray, norm
         footprint_index=int(ch.footprint),
         channel=int(ch.index),
         terms=terms,
+        px_per_mm=float(mp.px_per_mm),
     )
 
 
 def grasps_top_pixels(
     match: MatchResult, quality: np.ndarray, points_m: np.ndarray, normals: np.ndarray,
-    measured: np.ndarray, k: int,
+    measured: np.ndarray, k: int, fx_px: float | None = None,
 ) -> list[Grasp]:
-    """The baseline without clustering: the k measured pixels with the highest O_Q."""
+    """The baseline without clustering: the k measured pixels with the highest O_Q (ranked by
+    the matching's O_Q; with ``fx_px`` each grasp's terms and cup pixels at its own depth)."""
     o = np.where(measured, match.o_q, -1.0).ravel()
     k = int(min(k, int((o > 0).sum())))
     if k <= 0:
@@ -364,4 +396,5 @@ def grasps_top_pixels(
     idx = np.argpartition(-o, k - 1)[:k]
     idx = idx[np.argsort(-o[idx], kind="stable")]
     w = match.o_q.shape[1]
-    return [grasp_at(match, quality, points_m, normals, int(i // w), int(i % w), -1) for i in idx]
+    return [grasp_at(match, quality, points_m, normals, int(i // w), int(i % w), -1,
+                     own_scale(fx_px, points_m[i // w, i % w, 2])) for i in idx]

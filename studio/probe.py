@@ -3,7 +3,9 @@
 :func:`probe` takes a finished :class:`~studio.pipeline.Detection` and a pixel (u, v) of its
 working resolution and returns, by the matching's own formula (:func:`score_terms`):
 
-* the winning footprint and yaw there (O_Type / O_Rot) and its score O_Q;
+* the winning footprint and yaw there (O_Type / O_Rot) and its score O_Q (at the matching's
+  one image scale), and the score of the gripper placed at the pixel's own depth, which is the
+  grasp's score (:mod:`studio.poses`);
 * for every footprint its best yaw at that pixel with A, F_Std, the edge-wrapping penalty and
   the Q under each cup;
 * the reasons it is not a grasp, in the order the pipeline drops candidates: no depth, outside
@@ -24,8 +26,8 @@ import numpy as np
 
 from .errors import StudioError
 from .matching import ScoreTerms, score_terms
-from .pipeline import Detection, collision_checker
-from .poses import Grasp, cluster_graspable, grasp_at
+from .pipeline import Detection, collision_checker, own_scale_focal, pose_params
+from .poses import Grasp, cluster_graspable, grasp_at, own_scale
 
 __all__ = ["FootprintProbe", "Probe", "probe", "pixel_from_ray", "probe_markdown", "cluster_labels"]
 
@@ -74,7 +76,8 @@ class Probe:
     reasons: tuple[str, ...]
     """Why no grasp is returned here (empty when it is one)."""
     grasp: Grasp | None
-    """The gripper the winning footprint would place here (for drawing), None without depth."""
+    """The gripper the winning footprint would place here, at the pixel's own depth (for
+    drawing; its ``score`` is the grasp's), None without depth."""
 
 
 def pixel_from_ray(points_m: np.ndarray, measured: np.ndarray, fx: float,
@@ -124,8 +127,8 @@ def _footprint_probes(det: Detection, v: int, u: int) -> list[FootprintProbe]:
 def cluster_labels(det: Detection) -> np.ndarray:
     """Graspable-area labels of the detection (as :func:`grasps_from_matches` made them)."""
     prep = det.prepared
-    labels, _, _ = cluster_graspable(prep.quality, det.match.params.px_per_mm, det.params.poses,
-                                     prep.geometry.points_m[..., 2])
+    labels, _, _ = cluster_graspable(prep.quality, det.match.params.px_per_mm,
+                                     pose_params(prep, det.params), prep.geometry.points_m[..., 2])
     return labels
 
 
@@ -165,8 +168,10 @@ def _reasons(det: Detection, v: int, u: int, labels: np.ndarray, grasp: Grasp | 
                    if q < pp.cluster_quality else
                    "not in a graspable area: its area is smaller than min_cluster_area_mm2 "
                    f"({pp.min_cluster_area_mm2:g} mm^2) or cut off by a depth step")
-    if score < pp.min_score:
-        out.append(f"score {score:.3f} below min_score {pp.min_score:.2f}")
+    own = grasp.score if grasp is not None else score  # at the grasp's own depth
+    if own < pp.min_score:
+        out.append(f"score {own:.3f} below min_score {pp.min_score:.2f}" + (
+            " (footprint at its own depth)" if grasp is not None and own != score else ""))
     if label:
         out += _area_reasons(det, label, v, u, score)
     cp = det.params.collision
@@ -197,7 +202,9 @@ def probe(det: Detection, u: int, v: int, labels: np.ndarray | None = None) -> P
         best = FootprintProbe(ch.footprint, best.label, ch.yaw_deg, t)
     measured = bool(prep.prep.measured[v, u])
     g = grasp_at(det.match, prep.quality, prep.geometry.points_m, prep.geometry.normals, v, u,
-                 int(labels[v, u])) if measured else None
+                 int(labels[v, u]), own_scale(own_scale_focal(prep, det.params),
+                                              float(prep.geometry.points_m[v, u, 2]))
+                 ) if measured else None
     rank = next((r for r, x in enumerate(det.grasps) if tuple(x.pixel) == (u, v)), None)
     reasons = () if rank is not None else tuple(_reasons(det, v, u, labels, g, score))
     point = tuple(float(x) for x in prep.geometry.points_m[v, u]) if measured else (0.0,) * 3
@@ -220,7 +227,8 @@ def probe_markdown(p: Probe) -> str:
         verdict = "**Not a grasp:**\n" + "\n".join(f"- {r}" for r in p.reasons)
     lines = [head, "", verdict, ""]
     if p.best is not None:
-        lines += [f"**Best here:** {p.best.label} at yaw {p.best.yaw_deg:.1f} deg", ""]
+        own = "" if p.grasp is None else f" · score at its own depth {p.grasp.score:.3f}"
+        lines += [f"**Best here:** {p.best.label} at yaw {p.best.yaw_deg:.1f} deg{own}", ""]
     lines += ["| footprint | yaw | score | A | F_Std | penalty | Q under cups |",
               "|---|---:|---:|---:|---:|---:|---|"]
     for f in p.footprints:

@@ -106,10 +106,12 @@ def test_eval_cli_writes_report_and_chart(tmp_path):
     """`studio eval DIR` finds the scenes in DIR's subfolders (as `studio synth` lays them out)."""
     scene_with_gt(tmp_path / "set" / "simple")
     out = tmp_path / "r.md"
+    scene_with_gt(tmp_path / "set" / "other" / "simple")  # a second scene of the same name
     r = subprocess.run([sys.executable, "-m", "studio", "eval", str(tmp_path / "set"), "--quality",
                         "analytic", "--methods", "ours,top-k-pixels", "--out", str(out)],
                        capture_output=True, text=True, cwd=REPO, timeout=300)
     assert r.returncode == 0, r.stderr
     text = out.read_text()
     assert "| **Simple** |" in text and "| ours |" in text and "| top-k-pixels |" in text
+    assert "2 scenes, top 20 grasps" in text  # scenes of one name in two sets both count
     assert out.with_suffix(".png").is_file()

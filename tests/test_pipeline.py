@@ -114,6 +114,21 @@ def test_arc_grasps_lie_on_objects_not_on_the_tote(arc_detection, name):
     assert on_object >= 0.8 * len(det.grasps)
 
 
+@pytest.mark.slow
+def test_apc_shelf_grasps_lie_on_objects(real_scenes):
+    """Workspace issue: the analytic Q without an empty-bin image puts >= 90 % of its grasps on
+    the instances.png objects of every apc shelf view. The upper board's front edge, 0.3 m
+    nearer than the back wall, is no grasp: at its own depth the cup overhangs it."""
+    apc = [p for p in real_scenes if p.name.startswith("apc_")]
+    assert apc, "no apc_* scene with instances.png"
+    for d in apc:
+        det = detect(d, quality="analytic")
+        inst = det.prepared.scene.instances
+        assert inst is not None, d.name
+        on = sum(bool(inst[g.pixel[1], g.pixel[0]] > 0) for g in det.grasps)
+        assert det.grasps and on >= 0.9 * len(det.grasps), (d.name, on, len(det.grasps))
+
+
 #: Grasps the shipped network finds at least; on the other arc scenes it finds none (the xfail
 #: below), so those are checked through the gate instead.
 NETWORK_MIN_GRASPS = {"arc_test-image": 1}

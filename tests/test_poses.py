@@ -159,3 +159,55 @@ def test_place_cups_clips_to_the_image_and_reports_the_share_inside():
     assert inside.inside == 1.0 and inside.area_px == pytest.approx(math.pi * r * r, rel=0.05)
     assert 0.45 < edge.inside < 0.6 and edge.cols.min() == 0
     assert gone.inside == 0.0 and gone.centre == (-100, 50)
+
+
+def _near_strip(rows: tuple[int, int], h: int = 120, w: int = 200, z_near: float = 0.5):
+    """Q, normals, points: a horizontal strip (Q 0.9, facing the camera) at ``z_near`` m, in a
+    band of surfaces at that depth seen at a grazing 72 degrees (Q 0), in front of a floor at
+    1 m: a shelf board's front edge between its faces, 0.5 m nearer than the back wall."""
+    q = np.zeros((h, w), np.float32)
+    n = np.zeros((h, w, 3), np.float32)
+    n[...] = (0.0, -0.95, -0.31)
+    z = np.ones((h, w), np.float32)
+    q[rows[0]:rows[1], 20:180] = 0.9
+    n[rows[0]:rows[1], :] = (0.0, 0.0, -1.0)
+    z[30:90, :] = z_near
+    f = 200.0
+    u = (np.arange(w) - w / 2) / f
+    v = (np.arange(h) - h / 2) / f
+    pts = np.stack(np.broadcast_arrays(u[None] * z, v[:, None] * z, z), -1).astype(np.float32)
+    return q, n, pts, f
+
+
+def test_a_grasp_is_scored_with_its_footprint_at_its_own_depth():
+    """The matching runs at the working depth's scale (1 m: 0.2 px/mm); a grasp on a surface at
+    0.5 m gets the gripper as it lands there: cups 50 mm apart are 20 px apart, not 10."""
+    q, n, pts, f = _near_strip((45, 75))  # 30 px = 75 mm tall at 0.5 m
+    fps = load_gripper(REPO / "footprints" / "linear-3cup.yaml").footprints()
+    match = match_footprints(q, n, fps, MatchParams(px_per_mm=0.2, rotation_step_deg=15))
+    fixed = grasps_from_matches(match, q, pts, n, np.ones(q.shape, bool), PoseParams())
+    own = grasps_from_matches(match, q, pts, n, np.ones(q.shape, bool), PoseParams(), fx_px=f)
+    assert len(fixed) == len(own) == 1 and own[0].pixel == fixed[0].pixel
+
+    def pitch(g) -> float:
+        c = np.asarray(g.cup_pixels, float)
+        return float(np.linalg.norm(np.diff(c, axis=0), axis=1).mean())
+
+    assert len(own[0].cups) >= 2
+    assert pitch(fixed[0]) == pytest.approx(50 * 0.2, abs=1.0)
+    assert pitch(own[0]) == pytest.approx(50 * f / 500.0, abs=1.0)
+    assert own[0].terms.cups[0].radius_px > fixed[0].terms.cups[0].radius_px
+    assert own[0].score == pytest.approx(own[0].terms.score, abs=1e-9)
+
+
+def test_a_near_strip_that_only_the_working_scale_fits_is_no_grasp():
+    """A 10 mm strip 0.33 m from the camera (a board's front edge): the 20 mm cup fits it at the
+    working depth's scale (1 m), but at the strip's own depth it hangs over the tilted faces
+    beside it, so the edge-wrapping penalty drops the score below min_score: no grasp."""
+    q, n, pts, f = _near_strip((57, 63), z_near=0.33)
+    fps = load_gripper(REPO / "footprints" / "single-cup.yaml").footprints()
+    match = match_footprints(q, n, fps, MatchParams(px_per_mm=0.2, rotation_step_deg=30))
+    fixed = grasps_from_matches(match, q, pts, n, np.ones(q.shape, bool), PoseParams())
+    assert len(fixed) == 1 and fixed[0].score > 0.5
+    own = grasps_from_matches(match, q, pts, n, np.ones(q.shape, bool), PoseParams(), fx_px=f)
+    assert own == [], [(g.score, g.terms.f_std, g.terms.a) for g in own]

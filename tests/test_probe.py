@@ -27,9 +27,11 @@ def test_probe_at_a_grasp_reports_it_and_its_terms(det: Detection) -> None:
     assert p.grasp_rank == 0 and p.reasons == ()
     assert p.best.label == f"{g.gripper}/{g.activation_group}"
     assert p.best.yaw_deg == pytest.approx(g.yaw_deg)
-    assert p.best.score == pytest.approx(g.score, abs=1e-4)
+    assert p.best.score == pytest.approx(float(det.match.o_q[g.pixel[1], g.pixel[0]]), abs=1e-4)
+    assert p.grasp.score == pytest.approx(g.score, abs=1e-6)  # the gripper at its own depth
     assert [c.id for c in p.best.terms.cups] == g.cups
-    assert "This is grasp #1." in probe_markdown(p)
+    text = probe_markdown(p)
+    assert "This is grasp #1." in text and f"score at its own depth {g.score:.3f}" in text
 
 
 def test_every_footprint_is_listed_and_none_beats_o_q(det: Detection) -> None:

@@ -77,7 +77,8 @@ class EditorPanel:
                 initial_value=p.rotation_step_deg, hint="Yaw resolution of the footprint search.")
             self.auto_scale = gui.add_checkbox(
                 "Automatic scale", initial_value=p.px_per_mm is None,
-                hint="px/mm = fx / median measured depth; untick to set it by hand.")
+                hint="px/mm = f / median depth of the graspable pixels; untick to "
+                     "set it by hand.")
             self.scale = gui.add_number(
                 "Scale (px/mm)", initial_value=1.0, min=0.01, max=100.0, step=0.01,
                 disabled=p.px_per_mm is None,
@@ -193,6 +194,7 @@ class EditorPanel:
     def show_auto_scale(self, px_per_mm_captured: float, auto: bool) -> None:
         """Show the automatic scale (captured resolution) while 'Automatic scale' is ticked."""
         self.scale.hint = (f"Footprint scale at the captured resolution; automatic value "
-                           f"{px_per_mm_captured:.3f} px/mm (fx / median depth).")
+                           f"{px_per_mm_captured:.3f} px/mm (f / median depth of the graspable "
+                           "pixels).")
         if auto:
             self.scale.value = round(px_per_mm_captured, 3)

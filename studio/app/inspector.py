@@ -52,7 +52,7 @@ def inspect_grasp(outcome: Outcome, rank: int) -> dict[str, Any]:
     u, v = g.pixel
     prep = outcome.prepared
     params = outcome.detection.match.params
-    placed = place_cups(fp.cups, params.px_per_mm, g.yaw_deg, v, u, prep.quality.shape)
+    placed = place_cups(fp.cups, g.scale(params.px_per_mm), g.yaw_deg, v, u, prep.quality.shape)
     return {
         "rank": rank + 1, "gripper": g.gripper, "group": g.activation_group, "cups": g.cups,
         "yaw_deg": g.yaw_deg, "score": g.score, "pixel": g.pixel, "quality": g.quality,

@@ -136,7 +136,7 @@ def overlay_image(prepared: "Prepared", outcome: Outcome,
         for cup, (u, v) in zip(g.footprint.cups, g.cup_pixels):
             r = cup.radius_mm if cup.shape == "circle" else 0.5 * math.hypot(cup.width_mm,
                                                                                cup.height_mm)
-            cv2.circle(img, (int(u), int(v)), max(2, int(round(r * scale))), ALT_COLOR, 2,
+            cv2.circle(img, (int(u), int(v)), max(2, int(round(r * g.scale(scale)))), ALT_COLOR, 2,
                        cv2.LINE_AA)
         if len(g.cup_pixels) > 1:
             cv2.polylines(img, [np.array(g.cup_pixels, np.int32)], False, ALT_COLOR, 1, cv2.LINE_AA)

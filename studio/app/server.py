@@ -324,8 +324,8 @@ class StudioApp(EditorActions, WorkspaceActions):
             self._changes = changes
             self.inspector.show(out, st.selected, changes if st.debug_edge else None,
                                 st.debug_edge)
-            self.editor.show_auto_scale(out.prepared.px_per_mm / out.prepared.resize_factor,
-                                        st.params.px_per_mm is None)
+            self.editor.show_auto_scale(out.detection.match.params.px_per_mm
+                                        / out.prepared.resize_factor, st.params.px_per_mm is None)
             st.good = out
             st.error = None
             self.updates += 1

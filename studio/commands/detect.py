@@ -18,7 +18,8 @@ from ._flags import add_param_flags, param_values
 #: DetectParams fields that are flags of ``studio detect`` (declared in studio.params).
 PARAM_FLAGS = ("top_k", "quality", "checkpoint", "adapt_norm", "px_per_mm", "rotation_step_deg",
                "edge_sigma", "footprint_preference", "per_cup", "max_side_px", "workspace",
-               "workspace_file", "approach_mm", "collision_check", "ray_check", "adapt_to_noise")
+               "workspace_file", "approach_mm", "collision_check", "ray_check", "adapt_to_noise",
+               "own_depth_scale")
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections import Counter
 from pathlib import Path
 
 from ..params import DetectParams
@@ -90,7 +91,8 @@ def run(args: argparse.Namespace) -> int:
     finally:
         bar.close()
     table = aggregate(results)
-    n_scenes = len({(r.scene, r.category) for r in results})
+    # one result per scene and (method, check mode); scene names repeat across sets
+    n_scenes = max(Counter((r.method, r.collision_check) for r in results).values(), default=0)
     report = markdown_report(table, title="Grasp evaluation", notes=[
         f"{n_scenes} scenes, top {args.top_k} grasps per scene, {msg}, workspace {args.workspace}"
         + (", background images ignored" if args.no_background else "") + ".",

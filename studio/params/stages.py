@@ -74,7 +74,8 @@ class MatchParams(Params):
 
     px_per_mm: float | None = param(
         None, "footprint scale override (pixels per mm at the captured resolution); unset = "
-              "fx / median measured depth", lo=0.01, hi=100.0, unit="px/mm", flag="--px-per-mm")
+              "f / median depth of the graspable pixels, each grasp then scored at its own "
+              "depth", lo=0.01, hi=100.0, unit="px/mm", flag="--px-per-mm")
     rotation_step_deg: float = param(
         5.0, "yaw resolution of the footprint search (degrees); yaws 0, step, ... below the "
              "gripper's symmetry are searched", lo=0.1, hi=360.0, unit="deg",
@@ -120,6 +121,10 @@ class PoseParams(Params):
     centre_fraction: float = param(0.35, "candidates lie within this fraction of the cluster's "
                                          "equivalent radius of its centre", lo=0.0, hi=1.0)
     min_score: float = param(0.05, "grasps with O_Q below this are dropped", lo=0.0, hi=1.0)
+    own_depth_scale: bool = param(True, "score each candidate with its footprint at its own depth "
+                                        "(fx / z px per mm) rather than at the working depth's "
+                                        "scale that the matching uses (unless px_per_mm is "
+                                        "given)", flag="--fixed-footprint-scale")
     split_mm: float = param(1.5, "radius of the opening that cuts thin bridges between clusters "
                                  "(mm; 0 = none)", lo=0.0, hi=100.0, unit="mm")
     depth_step_mm: float = param(4.0, "depth steps above this split clusters: cuts between "
