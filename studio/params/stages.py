@@ -122,9 +122,10 @@ class PoseParams(Params):
                                          "equivalent radius of its centre", lo=0.0, hi=1.0)
     min_score: float = param(0.05, "grasps with O_Q below this are dropped", lo=0.0, hi=1.0)
     own_depth_scale: bool = param(True, "score each candidate with its footprint at its own depth "
-                                        "(fx / z px per mm) rather than at the working depth's "
-                                        "scale that the matching uses (unless px_per_mm is "
-                                        "given)", flag="--fixed-footprint-scale")
+                                        "(f / z px per mm) rather than at the matching's one "
+                                        "scale (f / median depth of the graspable pixels); an "
+                                        "explicit px_per_mm keeps that scale",
+                                  flag="--fixed-footprint-scale")
     split_mm: float = param(1.5, "radius of the opening that cuts thin bridges between clusters "
                                  "(mm; 0 = none)", lo=0.0, hi=100.0, unit="mm")
     depth_step_mm: float = param(4.0, "depth steps above this split clusters: cuts between "
