@@ -42,6 +42,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads per process")
     p.add_argument("--label-workers", type=int, default=None,
                    help="processes that label scenes before training")
+    p.add_argument("--label-cache", metavar="DIR", default=None,
+                   help="keep the labelled scenes in DIR and reuse them in later runs with the "
+                        "same scenes and settings (a changed scene, setting or labelling code is "
+                        "labelled again); about 0.5-1 MB per 640x480 scene")
     p.add_argument("--max-steps", type=int, default=None,
                    help="stop after this many optimiser steps (smoke runs)")
     p.add_argument("--no-resume", action="store_true",
@@ -99,7 +103,7 @@ def build_config(args: argparse.Namespace):
         "label_workers": args.label_workers, "max_steps": args.max_steps, "notes": args.notes,
         "px_per_mm": args.px_per_mm, "precision": args.precision, "norm": args.norm,
         "instance_balance": args.instance_balance, "height_scale": args.height_scale,
-        "loss_region": args.loss_region,
+        "loss_region": args.loss_region, "label_cache": args.label_cache,
     }
     kw.update({k: v for k, v in overrides.items() if v is not None})
     if args.size is not None:

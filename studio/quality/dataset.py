@@ -127,25 +127,40 @@ def _load_one(args: tuple) -> Sample | StudioError:
 
 
 def _load_one_or_raise(args: tuple) -> Sample:
-    """:func:`_load_one`, raising."""
-    path, size, params, scale, min_hw, loss_region = args
+    """:func:`_load_one`, raising; with a cache folder, read from and written to it."""
+    path, size, params, scale, min_hw, loss_region, cache_dir = args
+    key = None
+    if cache_dir is not None:
+        from . import label_cache
+
+        key = label_cache.sample_key(path, {"size": size, "labels": params, "px_per_mm": scale,
+                                            "min_hw": min_hw, "loss_region": loss_region})
+        cached = label_cache.load_cached(cache_dir, key)
+        if cached is not None:
+            return cached
     scene = load_scene(path)
     if size is not None:
         scene = scene.resized(*size)
     sample = make_sample(scene, params, loss_region=loss_region)
-    return sample if scale is None else rescale_sample(sample, scale, min_hw)
+    sample = sample if scale is None else rescale_sample(sample, scale, min_hw)
+    if key is not None:
+        label_cache.store(cache_dir, key, sample)
+    return sample
 
 
 def load_samples(paths: Sequence[str | os.PathLike[str]], size: tuple[int, int] | None = None,
                  params: LabelParams = LabelParams(), workers: int = 1,
                  progress: bool = False, px_per_mm: float | None = None,
                  min_hw: tuple[int, int] = (0, 0), skip_bad: bool = False,
-                 loss_region: str = "all") -> list[Sample]:
+                 loss_region: str = "all",
+                 cache_dir: str | os.PathLike[str] | None = None) -> list[Sample]:
     """Samples for scene folders (in order), resampled to ``size`` = (W, H) when given, then
     to ``px_per_mm`` (one metric scale for every camera) when given. With ``skip_bad``, scenes
     that cannot be used (e.g. no valid depth) are left out with a warning, up to 5 % of them.
-    ``loss_region`` as in :func:`make_sample`."""
-    jobs = [(str(p), size, params, px_per_mm, min_hw, loss_region) for p in paths]
+    ``loss_region`` as in :func:`make_sample`; ``cache_dir``: a folder of labelled samples to
+    reuse and fill (:mod:`studio.quality.label_cache`)."""
+    cache = None if cache_dir is None else str(cache_dir)
+    jobs = [(str(p), size, params, px_per_mm, min_hw, loss_region, cache) for p in paths]
     if workers > 1 and len(jobs) > 1:
         from multiprocessing import get_context
 

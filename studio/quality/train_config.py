@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from ..errors import StudioError
@@ -85,6 +86,9 @@ class TrainConfig:
     """Use the channels-last memory layout (faster convolutions on CPU and recent GPUs)."""
     label_workers: int = 1
     """Processes that label the scenes before training."""
+    label_cache: str | None = None
+    """Folder of labelled samples reused by later runs on the same scenes and settings
+    (:mod:`studio.quality.label_cache`); None = label every run afresh."""
     max_steps: int | None = None
     """Stop after this many optimiser steps (smoke tests); None = all epochs."""
     resume: bool = True
@@ -136,6 +140,8 @@ class TrainConfig:
             ("px_per_mm", self.px_per_mm is None or (math.isfinite(self.px_per_mm)
                                                      and 0.05 <= self.px_per_mm <= 20),
              "None or 0.05..20"),
+            ("label_cache", self.label_cache is None or not Path(self.label_cache).exists()
+             or Path(self.label_cache).is_dir(), "a folder"),
         ]
         for name, ok, expected in checks:
             if not ok:

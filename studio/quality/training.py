@@ -411,11 +411,11 @@ def train(cfg: TrainConfig, log: Callable[[str], None] | None = None) -> dict[st
     train_samples = load_samples(train_paths, cfg.size, cfg.labels, cfg.label_workers,
                                  progress=cfg.progress and info.is_main, px_per_mm=cfg.px_per_mm,
                                  min_hw=(int(min_hw[0]), int(min_hw[1])), skip_bad=True,
-                                 loss_region=cfg.loss_region)
+                                 loss_region=cfg.loss_region, cache_dir=cfg.label_cache)
     val_samples = load_samples(val_paths, cfg.size, cfg.labels, cfg.label_workers,
                                progress=cfg.progress and info.is_main, px_per_mm=cfg.px_per_mm,
                                min_hw=(int(min_hw[0]), int(min_hw[1])), skip_bad=True,
-                               loss_region=cfg.loss_region)
+                               loss_region=cfg.loss_region, cache_dir=cfg.label_cache)
     if info.is_main:
         skipped = len(train_paths) + len(val_paths) - len(train_samples) - len(val_samples)
         log(f"labelled {len(train_samples) + len(val_samples)} scenes in "
