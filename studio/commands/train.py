@@ -45,7 +45,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--label-cache", metavar="DIR", default=None,
                    help="keep the labelled scenes in DIR and reuse them in later runs with the "
                         "same scenes and settings (a changed scene, setting or labelling code is "
-                        "labelled again); about 0.5-1 MB per 640x480 scene")
+                        "labelled again); about 1.7 MB per 640x480 scene")
     p.add_argument("--max-steps", type=int, default=None,
                    help="stop after this many optimiser steps (smoke runs)")
     p.add_argument("--no-resume", action="store_true",

@@ -11,7 +11,8 @@ The key is a SHA-256 over everything the sample depends on: each file of the sce
 scale, minimum size, loss region) and the source text of the modules that compute a sample, so
 a changed scene, setting or labelling code gives a new key and is labelled afresh. An entry
 that cannot be read (truncated, foreign) counts as missing and is written again. Entries are
-never deleted: remove the folder to reclaim the space (about 0.5-1 MB per 640x480 scene).
+never deleted: remove the folder to reclaim the space (1,260 scenes of 640x480 at the
+``cameras`` preset took 2.2 GB, 1.7 MB each).
 """
 
 from __future__ import annotations
