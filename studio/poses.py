@@ -1,12 +1,12 @@
 """Pixel to pose (paper Sec. V-B): cluster the graspable areas, pick one pixel per cluster near
 its centre with the highest O_Q, and build 6-DoF tool poses; sorted by score, top k.
 
-The matching places every footprint at one image scale, that of the working depth (the median
-measured depth, mostly the floor or the bin's bottom). A grasp lies nearer or farther than that
-(an object's top, a shelf board's front edge), where the same gripper spans more or fewer
-pixels. So with the focal length ``fx_px`` each candidate is scored once more with its footprint
-at its own depth (fx / z px per mm, :func:`own_scale`): its score, score terms and cup pixels are
-those of the gripper as it lands there, and ``min_score`` applies to that score.
+The matching places every footprint at one image scale (in a detection, f / the median depth of
+the graspable pixels: :func:`studio.pipeline.footprint_scale`). A grasp lies nearer or farther
+than that (a tall object's top, a shelf board's front edge), where the same gripper spans more
+or fewer pixels. So with the focal length ``fx_px`` each candidate is scored once more with its
+footprint at its own depth (f / z px per mm, :func:`own_scale`): its score, score terms and cup
+pixels are those of the gripper as it lands there, and ``min_score`` applies to that score.
 
 Camera frame = OpenCV (x right, y down, z forward), metres. Tool frame: z = approach direction
 (-normal, into the surface), x = the footprint's x axis after yaw, y = z cross x.

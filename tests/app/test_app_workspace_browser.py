@@ -59,9 +59,27 @@ def _settled_screenshot(page, tmp_path: Path, name: str) -> bytes:
     return last
 
 
+#: A fixed footprint scale at which the generated bin has several colliding candidates beside
+#: the kept grasps (at the automatic scale its only one lies under the grasp that replaced it).
+GHOST_SCALE_PX_PER_MM = 0.3
+
+
 def test_ghost_toggle_draws_red_ghosts(app, page, tmp_path: Path) -> None:
+    n = update_number(page)
+    app.set_params(px_per_mm=GHOST_SCALE_PX_PER_MM)
+    wait_update(page, n)
+    try:
+        _ghosts_turn_red(app, page, tmp_path)
+    finally:
+        n = update_number(page)
+        app.set_params(px_per_mm=None)
+        wait_update(page, n)
+
+
+def _ghosts_turn_red(app, page, tmp_path: Path) -> None:
+    """The colliding candidates are counted, drawn in red on the toggle, and hidden again."""
     rejected = app.state.good.detection.rejected
-    assert rejected, "the generated bin should have colliding candidates"
+    assert len(rejected) >= 3, "the generated bin should have colliding candidates"
     page.get_by_text(f"{len(rejected)} colliding candidate(s).").wait_for(timeout=10_000)
     before = _settled_screenshot(page, tmp_path, "before.png")
     page.get_by_label("Show colliding candidates").check()

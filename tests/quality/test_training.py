@@ -11,7 +11,7 @@ import torch
 
 from studio.errors import StudioError
 from studio.quality.dataset import QualityDataset, make_sample
-from studio.quality.network import NetworkQuality
+from studio.quality.network import InferenceParams, NetworkQuality
 from studio.quality.training import (TrainConfig, split_scenes, train_on_samples, weighted_mse)
 from studio.quality.unet import QualityUNet, UNetConfig
 
@@ -145,7 +145,8 @@ class TestSteps:
                           norm="image")
         res = train_on_samples(samples[:4], samples[4:], cfg)
         assert res["history"][-1]["train_loss"] < res["history"][0]["train_loss"]
-        net = NetworkQuality.load(tmp_path / "run" / "model_last.pt")
+        # fp32: on a CPU with bf16 (AMX, AVX512-BF16) "auto" would run in bf16 (0.004 apart)
+        net = NetworkQuality.load(tmp_path / "run" / "model_last.pt", InferenceParams(precision="fp32"))
         assert net.meta["norm"] == "image"
         assert sum(isinstance(m, ImageBatchNorm2d) for m in net.model.modules()) == 46
         x = samples[4].image.astype(np.float32)[:, :64, :96]
