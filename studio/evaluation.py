@@ -39,9 +39,9 @@ from .errors import StudioError
 from .eval_methods import METHODS, UNCHECKED_METHODS
 from .footprints import Gripper, load_library
 from .gt_collision import GTMeshes, grasp_intersects, scene_meshes
-from .pipeline import (DetectParams, Prepared, match_and_pose, own_scale_focal, pose_params,
+from .pipeline import (DetectParams, Prepared, match_and_pose, own_scale_focal, pose_grasps,
                        prepare)
-from .poses import Grasp, grasps_from_matches, grasps_top_pixels
+from .poses import Grasp, grasps_top_pixels
 from .quality import get_quality_source
 from .scene_io import Scene, find_scenes, load_scene
 
@@ -210,9 +210,7 @@ def _grasps_both(prep: Prepared, grippers: list[Gripper], params: DetectParams,
     out = {True: (det.grasps, (time.perf_counter() - t0) * 1e3)}
     if False in modes:
         t1 = time.perf_counter()
-        g = grasps_from_matches(det.match, prep.quality, prep.geometry.points_m,
-                                prep.geometry.normals, prep.prep.measured,
-                                pose_params(prep, params), fx_px=own_scale_focal(prep, params))
+        g, _ = pose_grasps(prep, det.match, params.replace(collision_check=False))
         out[False] = (g, det.timings_ms["matching"] + (time.perf_counter() - t1) * 1e3)
     return {k: v for k, v in out.items() if k in modes}
 
