@@ -82,6 +82,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="weight object pixels by (object area / mean area) ** -A in the loss: "
                         "0 = every pixel alike (the paper's, default), 1 = every object alike; "
                         "small and thin objects are otherwise under-fitted")
+    p.add_argument("--peak-weight", type=float, default=None, metavar="P",
+                   help="weight object pixels by 1 + P * label in the loss (default 0, the "
+                        "paper's): the centres of graspable areas count more than their flanks, "
+                        "so the narrow peaks of thin objects are not flattened")
     p.add_argument("--loss-region", choices=["all", "workspace"], default=None,
                    help="pixels that count in the loss: all (the paper's, default) or workspace: "
                         "only those the automatic workspace estimate keeps, the pixels where "
@@ -103,7 +107,8 @@ def build_config(args: argparse.Namespace):
         "label_workers": args.label_workers, "max_steps": args.max_steps, "notes": args.notes,
         "px_per_mm": args.px_per_mm, "precision": args.precision, "norm": args.norm,
         "instance_balance": args.instance_balance, "height_scale": args.height_scale,
-        "loss_region": args.loss_region, "label_cache": args.label_cache,
+        "loss_region": args.loss_region, "peak_weight": args.peak_weight,
+        "label_cache": args.label_cache,
     }
     kw.update({k: v for k, v in overrides.items() if v is not None})
     if args.size is not None:

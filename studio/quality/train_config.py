@@ -73,6 +73,9 @@ class TrainConfig:
     """Object pixels are weighted in the loss by (area of their object / mean area) ** -a: 0 =
     the paper's loss (every pixel alike), 1 = every object alike. Small and thin objects (tools,
     cans seen from the side) are otherwise outweighed by large boxes and under-fitted."""
+    peak_weight: float = 0.0
+    """Object pixels are weighted in the loss by 1 + p * label: the centres of graspable areas
+    (label near 1) count up to 1 + p times their flanks; 0 = the paper's loss."""
     loss_region: str = "all"
     """Pixels that count in the loss: "all" (the paper), or "workspace": only those that the
     automatic workspace estimate keeps (above the support, inside the bin or region). Inference
@@ -134,6 +137,8 @@ class TrainConfig:
             ("depth_ramp", 0 <= self.depth_ramp <= DEPTH_CLIP, f"0..{DEPTH_CLIP}"),
             ("height_scale", 0 < self.height_scale <= 1, "0 < h <= 1"),
             ("instance_balance", 0 <= self.instance_balance <= 1, "0..1"),
+            ("peak_weight", math.isfinite(self.peak_weight) and 0 <= self.peak_weight <= 10,
+             "0..10"),
             ("loss_region", self.loss_region in LOSS_REGIONS, " | ".join(LOSS_REGIONS)),
             ("precision", self.precision in PRECISIONS, " | ".join(PRECISIONS)),
             ("norm", self.norm in NORMS, " | ".join(NORMS)),

@@ -56,9 +56,14 @@ __all__ = ["TrainConfig", "PRESETS", "weighted_mse", "split_scenes", "DistInfo",
 STATE_FORMAT = "studio-quality-train-state"
 
 
-def weighted_mse(q: Tensor, label: Tensor, mask: Tensor, fg_share: float = 0.5) -> Tensor:
+def weighted_mse(q: Tensor, label: Tensor, mask: Tensor, fg_share: float = 0.5,
+                 peak_weight: float = 0.0) -> Tensor:
     """Paper's loss for Q, L, M (B, 1, H, W): per image fg_share * MSE over object pixels +
     (1 - fg_share) * MSE over the background, batch mean.
+
+    ``peak_weight`` p > 0 weights each object pixel's squared error by (1 + p L) within the
+    object mean, so the high-label centres of graspable areas count more than their flanks
+    (an MSE regressor otherwise flattens the narrow peaks of thin objects); 0 = the paper's.
 
     M may hold weights instead of 0/1: object pixels are those with M > 0, their squared
     errors averaged with weights M (``instance_balance``); the background is M = 0; pixels with
@@ -74,6 +79,8 @@ def weighted_mse(q: Tensor, label: Tensor, mask: Tensor, fg_share: float = 0.5) 
     e2 = (label - q) ** 2
     m = mask.to(q.dtype)
     w = m.clamp(min=0)
+    if peak_weight > 0:
+        w = w * (1.0 + peak_weight * label.to(q.dtype))
     bg = (m == 0).to(q.dtype)
     obj = (w * e2).flatten(1).sum(1) / w.flatten(1).sum(1).clamp(min=1.0)
     n_bg = (m <= 0).to(q.dtype).flatten(1).sum(1)
@@ -178,7 +185,8 @@ def _evaluate(model: nn.Module, ds: QualityDataset, cfg: TrainConfig, info: Dist
             with autocast(precision, info.device):
                 q = model(x).float()
             for b in range(q.shape[0]):
-                total += float(weighted_mse(q[b:b + 1], lab[b:b + 1], msk[b:b + 1], cfg.fg_share))
+                total += float(weighted_mse(q[b:b + 1], lab[b:b + 1], msk[b:b + 1], cfg.fg_share,
+                                             cfg.peak_weight))
                 count += 1
     total, count = _all_reduce_sum([total, float(count)], info)
     model.train()
@@ -319,7 +327,7 @@ def train_on_samples(train_samples: Sequence[Sample], val_samples: Sequence[Samp
         for x, lab, msk in _batches(train_ds, order, per_rank, info, step_in_epoch):
             with autocast(precision, info.device):
                 q = ddp(x.contiguous(memory_format=layout))
-            loss = weighted_mse(q.float(), lab, msk, cfg.fg_share)
+            loss = weighted_mse(q.float(), lab, msk, cfg.fg_share, cfg.peak_weight)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()

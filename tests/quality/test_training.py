@@ -62,6 +62,18 @@ class TestWeightedMSE:
         q2[..., 2:] = torch.tensor([0.9, 0.1])
         assert float(weighted_mse(q2, lab, m)) == pytest.approx(float(weighted_mse(q, lab, m)))
 
+    def test_peak_weight_counts_high_labels_more(self):
+        # object pixels L = [1, 0.5], E^2 = [.25, .04]; peak weight 2 -> weights 3 : 2
+        q = torch.tensor([[[[0.5, 0.3, 0.0, 0.4]]]])
+        lab = torch.tensor([[[[1.0, 0.5, 0.0, 0.0]]]])
+        m = torch.tensor([[[[1.0, 1.0, 0.0, 0.0]]]])
+        obj = (3 * 0.25 + 2 * 0.04) / 5
+        assert float(weighted_mse(q, lab, m, peak_weight=2.0)) == pytest.approx(
+            0.5 * obj + 0.5 * 0.16 / 2, abs=1e-6)
+        # 0 is the paper's loss; the background is never re-weighted
+        assert float(weighted_mse(q, lab, m, peak_weight=0.0)) == pytest.approx(
+            0.5 * (0.25 + 0.04) / 2 + 0.5 * 0.08, abs=1e-6)
+
     def test_shape_mismatch(self):
         with pytest.raises(StudioError, match="shape"):
             weighted_mse(torch.zeros(1, 1, 2, 2), torch.zeros(1, 1, 2, 3), torch.zeros(1, 1, 2, 2))
