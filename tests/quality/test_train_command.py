@@ -37,12 +37,13 @@ def test_cli_overrides_preset():
     assert cfg.optimizer == PRESETS["cpu"]["optimizer"] and cfg.batch_size == PRESETS["cpu"]["batch_size"]
     paper = build_config(build_parser().parse_args(["train", "x"]))
     assert (paper.optimizer, paper.lr, paper.batch_size, paper.epochs) == ("sgd", 1e-4, 16, 30)
-    assert (paper.instance_balance, paper.height_scale) == (0.0, 0.3)
+    assert (paper.instance_balance, paper.height_scale, paper.peak_weight) == (0.0, 0.3, 0.0)
     tuned = build_config(build_parser().parse_args(
-        ["train", "x", "--instance-balance", "0.5", "--height-scale", "0.1"]))
-    assert (tuned.instance_balance, tuned.height_scale) == (0.5, 0.1)
-    with pytest.raises(StudioError, match="invalid training setting"):
-        build_config(build_parser().parse_args(["train", "x", "--instance-balance", "2"]))
+        ["train", "x", "--instance-balance", "0.5", "--height-scale", "0.1", "--peak-weight", "2"]))
+    assert (tuned.instance_balance, tuned.height_scale, tuned.peak_weight) == (0.5, 0.1, 2.0)
+    for bad in (["--instance-balance", "2"], ["--peak-weight", "-1"], ["--peak-weight", "nan"]):
+        with pytest.raises(StudioError, match="invalid training setting"):
+            build_config(build_parser().parse_args(["train", "x", *bad]))
 
 
 @pytest.mark.slow
