@@ -3,7 +3,7 @@ scenes, and how many of them land on objects.
 
 Object truth per scene: ``instances.png`` (> 0) where present, else depth background
 subtraction against ``background_depth.png`` (15 mm, as the labels); scenes with neither count
-grasps only. The full default pipeline runs (shipped gripper library, collision check), so the
+grasps only. With ``instances.png`` the report also counts the objects that hold a grasp. The full default pipeline runs (shipped gripper library, collision check), so the
 figures are those a user sees. These scenes are never trained on.
 """
 
@@ -49,8 +49,19 @@ def real_scene_report(source: Any, scenes: Sequence[str | Path]) -> dict[str, di
         on = None
         if truth is not None:
             on = int(sum(bool(truth[g.pixel[1], g.pixel[0]]) for g in det.grasps))
-        out[path.name] = {"grasps": len(det.grasps), "on_objects": on, "truth": kind}
+        out[path.name] = {"grasps": len(det.grasps), "on_objects": on, "truth": kind,
+                          **_objects_reached(prepared.scene.instances, det.grasps)}
     return out
+
+
+def _objects_reached(instances: np.ndarray | None, grasps) -> dict[str, int | None]:
+    """With an instance mask: its objects (ids > 0) and how many of them hold at least one grasp
+    (the share of objects a detection reaches); None for both without one."""
+    if instances is None:
+        return {"objects": None, "objects_reached": None}
+    ids = {int(instances[g.pixel[1], g.pixel[0]]) for g in grasps} - {0}
+    return {"objects": int(np.count_nonzero(np.unique(instances))),
+            "objects_reached": len(ids)}
 
 
 def real_score(report: dict[str, dict[str, Any]], baseline: dict[str, dict[str, Any]]) -> float:
