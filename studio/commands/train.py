@@ -82,6 +82,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="weight object pixels by (object area / mean area) ** -A in the loss: "
                         "0 = every pixel alike (the paper's, default), 1 = every object alike; "
                         "small and thin objects are otherwise under-fitted")
+    p.add_argument("--gray-dropout", type=float, default=None, metavar="P",
+                   help="augmentation: probability that a training sample's gray channel is "
+                        "blanked (default 0.25), so Q also stands on the geometry alone")
     p.add_argument("--peak-weight", type=float, default=None, metavar="P",
                    help="weight object pixels by 1 + P * label in the loss (default 0, the "
                         "paper's): the centres of graspable areas count more than their flanks, "
@@ -108,6 +111,7 @@ def build_config(args: argparse.Namespace):
         "px_per_mm": args.px_per_mm, "precision": args.precision, "norm": args.norm,
         "instance_balance": args.instance_balance, "height_scale": args.height_scale,
         "loss_region": args.loss_region, "peak_weight": args.peak_weight,
+        "gray_dropout": args.gray_dropout,
         "label_cache": args.label_cache,
     }
     kw.update({k: v for k, v in overrides.items() if v is not None})
