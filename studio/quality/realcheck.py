@@ -3,8 +3,9 @@ scenes, and how many of them land on objects.
 
 Object truth per scene: ``instances.png`` (> 0) where present, else depth background
 subtraction against ``background_depth.png`` (15 mm, as the labels); scenes with neither count
-grasps only. With ``instances.png`` the report also counts the objects that hold a grasp. The full default pipeline runs (shipped gripper library, collision check), so the
-figures are those a user sees. These scenes are never trained on.
+grasps only. With ``instances.png`` the report also counts the objects that hold a grasp. The
+full default pipeline runs (shipped gripper library, collision check), so the figures are those
+a user sees. These scenes are never trained on.
 """
 
 from __future__ import annotations
@@ -54,7 +55,7 @@ def real_scene_report(source: Any, scenes: Sequence[str | Path]) -> dict[str, di
     return out
 
 
-def _objects_reached(instances: np.ndarray | None, grasps) -> dict[str, int | None]:
+def _objects_reached(instances: np.ndarray | None, grasps: Sequence[Any]) -> dict[str, int | None]:
     """With an instance mask: its objects (ids > 0) and how many of them hold at least one grasp
     (the share of objects a detection reaches); None for both without one."""
     if instances is None:
