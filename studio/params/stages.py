@@ -194,6 +194,14 @@ class EstimateParams(Params):
         0.1, "a nearer parallel plane is not the support if more than this share of the pixels "
              "inside its outline (convex hull) are the farther plane's: that plane is seen "
              "through it", lo=0.0, hi=1.0)
+    min_nearer_share: float = param(
+        0.25, "a nearer parallel plane is the support only if at least this share of what rests "
+              "on the farther plane rests on it (a table holds its objects; the top of a box "
+              "in a heap holds a few)", lo=0.0, hi=1.0)
+    min_bin_share: float = param(
+        0.5, "estimated bin walls are kept only if at least this share of the points resting "
+             "on the support lies between them; else the region of the resting points is used",
+        lo=0.0, hi=1.0)
 
 
 @dataclass(frozen=True)

@@ -31,6 +31,9 @@ from .model import Box, Plane, Workspace, outline_points, smooth_normals
 
 __all__ = ["EstimateParams", "fit_planes", "estimate_workspace"]
 
+#: Narrowest inner side of an estimated bin (m); walls closer than this are not a bin's.
+MIN_BIN_SIDE_M = 0.05
+
 
 def _inlier_distance(points: np.ndarray, params: EstimateParams) -> float:
     """RANSAC distance for this cloud: plane_distance_m * max(1, median z^2) (m)."""
@@ -233,6 +236,13 @@ def _heights_inside(c: _Candidate, points_m: np.ndarray, trusted: np.ndarray) ->
     return c.plane.height(points_m[inside]) if inside.any() else np.zeros(0)
 
 
+def _gaps(c: _Candidate, points_m: np.ndarray, trusted: np.ndarray, tol: float) -> float:
+    """Share of the trusted pixels inside the candidate's outline that lie below its plane
+    (more than 3 inlier distances): the gaps of a packed layer or heap seen through it."""
+    inside = _heights_inside(c, points_m, trusted)
+    return float((inside < -3 * tol).mean()) if len(inside) else 0.0
+
+
 def _choose_support(cands: list[_Candidate], pts: np.ndarray, towards_camera: np.ndarray,
                     tol: float, params: EstimateParams, points_m: np.ndarray,
                     trusted: np.ndarray) -> tuple[_Candidate, list[str]]:
@@ -249,6 +259,9 @@ def _choose_support(cands: list[_Candidate], pts: np.ndarray, towards_camera: np
     def facing(c: _Candidate) -> float:
         return float(np.asarray(c.plane.normal) @ towards_camera)
 
+    def holds(c: _Candidate) -> bool:
+        return len(c.supported) >= params.min_supported_fraction * len(pts)
+
     best = max(cands, key=lambda c: inliers(c) * facing(c) ** 2)
     # a nearer parallel plane that holds things is the support, the farther one lies beyond
     # it (a table over the room's floor, a bin's floor over the ground around the bin); one
@@ -257,19 +270,21 @@ def _choose_support(cands: list[_Candidate], pts: np.ndarray, towards_camera: np
     # ... and when nothing rests on the farther one either, the nearer is the support all the
     # same (an empty table over the room's floor, an empty tote's floor over the ground):
     # otherwise the whole empty table would stand above the support, as an object
-    best_holds = len(best.supported) >= params.min_supported_fraction * len(pts)
+    # ... but only one that holds a share of what rests on the farther one: the top of a box
+    # in a heap holds a few of the objects, a table all of its own
+    best_holds = holds(best)
     nearer = [c for c in cands if c is not best
               and float(np.asarray(c.plane.normal) @ n_b) > math.cos(math.radians(10))
               and c.plane.d < best.plane.d - 0.03
-              and (len(c.supported) >= params.min_supported_fraction * len(pts)
-                   or not best_holds)
+              and ((holds(c) and len(c.supported) >= params.min_nearer_share
+                    * len(best.supported)) or not best_holds)
               and inliers(c) >= 0.25 * inliers(best)
               and seen_through(c, best) <= params.max_seen_through]
     if nearer:
         best = min(nearer, key=lambda c: c.plane.d)
     resting = len(best.supported) / len(pts)
     inside = _heights_inside(best, points_m, trusted)
-    gaps = float((inside < -3 * tol).mean()) if len(inside) else 0.0
+    gaps = _gaps(best, points_m, trusted, tol)
     if resting < params.min_supported_fraction and gaps >= params.min_layer_gaps:
         low = float(np.percentile(inside, 1.0))
         pl = Plane.make(np.asarray(best.plane.normal), best.plane.d - low + 2 * tol)
@@ -330,4 +345,21 @@ def estimate_workspace(points_m: np.ndarray, normals: np.ndarray, trusted: np.nd
             "nothing rests on the support and no walls stand on it: no bin or region, only "
             "the support plane"]))
     box, more = _fit_box(support, walls, pts, params)
+    if walls:
+        share = _share_in_box(box, pts[support.supported])
+        if share < params.min_bin_share or min(box.size_m[:2]) < MIN_BIN_SIDE_M:
+            why = (f"the {len(walls)} wall(s) found bound only {100 * share:.0f} % of the points "
+                   "resting on the support" if share < params.min_bin_share else
+                   f"the {len(walls)} wall(s) found leave {100 * min(box.size_m[:2]):.0f} cm "
+                   "between them")
+            if len(support.supported) < params.min_supported_fraction * len(pts):
+                return Workspace(support.plane, None, None, "auto", tuple(notes + [
+                    why + ", and nothing rests on the support: only the support plane"]))
+            box, more = _fit_box(support, [], pts, params)
+            more = [why + ": walls ignored"] + more
     return Workspace(support.plane, box, None, "auto", tuple(notes + more))
+
+
+def _share_in_box(box: Box, points: np.ndarray) -> float:
+    """Share of points (N, 3; camera frame, m) inside the box's footprint (1 without points)."""
+    return float(box.contains(points).mean()) if len(points) else 1.0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -294,3 +295,41 @@ def test_scene_file_wins_then_cell_file_then_mode(tmp_path):
 def test_parse_accepts_an_empty_workspace():
     ws = parse_workspace({"format": "studio-workspace", "version": 1})
     assert ws.empty
+
+
+def _object_coverage(seed: int) -> tuple[float, Workspace]:
+    """Share of a synthetic random-camera tote's object pixels that the estimated workspace
+    keeps (no empty-bin image), and the workspace."""
+    from studio.params import DetectParams
+    from studio.preprocessing import preprocess_depth
+    from studio.synth.generate import generate_scene
+    from studio.synth.viewpoint import PoseSpec
+    from studio.workspace import resolve_workspace
+
+    scene = generate_scene("complex", seed, (640, 480), camera="random", scene_type="tote",
+                           pose=PoseSpec("random"))
+    scene = dataclasses.replace(scene, background_depth_m=None)
+    params = DetectParams()
+    prep = preprocess_depth(scene.depth_m, params.preprocess)
+    geo = compute_geometry(prep.depth_m, scene.intrinsics, prep.working_depth_m, params.geometry)
+    ws = resolve_workspace(scene, geo.points_m, geo.normals, prep.trusted, "auto", None)
+    mask = ws.mask(geo.points_m, geo.normals, prep.trusted, params.region)
+    objects = (scene.instances > 0) & prep.trusted
+    return float(mask[objects].mean()), ws
+
+
+@pytest.mark.parametrize("seed,words", [
+    # the top of a large box in the heap is nearer than the ground and parallel to it, with
+    # one object standing on it: it holds 16 % of what rests on the ground, no table
+    (920, "support plane: 41 %"),
+    # the one wall found stands beyond the objects: the bin between it and the resting points'
+    # far side held none of them
+    (929, "walls ignored"),
+])
+def test_estimated_workspace_keeps_the_objects_of_a_heap_seen_at_a_tilt(seed, words):
+    """Two held-out random-camera heaps (`studio synth --seed S --category complex --scene
+    tote --camera random --pose random --size 640x480`) whose estimated workspace kept none
+    of their objects before, so that no quality source could grasp them."""
+    kept, ws = _object_coverage(seed)
+    assert kept > 0.4, ws.notes
+    assert words in " ".join(ws.notes), ws.notes
