@@ -52,6 +52,57 @@ def px_per_mm_at(intrinsics: Intrinsics, depth_m: float) -> float:
     return 0.5 * (intrinsics.fx + intrinsics.fy) / (depth_m * 1000.0)
 
 
+def _plane_counts(p: np.ndarray, normals: np.ndarray, d: np.ndarray, tol_m: float) -> np.ndarray:
+    """Points of ``p`` (N, 3) within ``tol_m`` of each plane (normals (K, 3), offsets (K,)),
+    by element-wise products (no BLAS: the same counts on any number of threads)."""
+    dist = p[:, 0:1] * normals[:, 0] + p[:, 1:2] * normals[:, 1] + p[:, 2:3] * normals[:, 2] + d
+    return np.count_nonzero(np.abs(dist) < tol_m, axis=0)
+
+
+def _plane_inliers(p: np.ndarray, n: np.ndarray, d: float, tol_m: float) -> np.ndarray:
+    """Indices of the points of ``p`` (N, 3) within ``tol_m`` of the plane n . p + d = 0."""
+    return np.flatnonzero(np.abs(p[:, 0] * n[0] + p[:, 1] * n[1] + p[:, 2] * n[2] + d) < tol_m)
+
+
+def ransac_plane(points_m: np.ndarray, tol_m: float, iterations: int, rng: np.random.Generator,
+                 score_points: int = 4096) -> tuple[np.ndarray, float, np.ndarray] | None:
+    """The plane n . p + d = 0 holding the most points of an (N, 3) cloud (m) within ``tol_m``.
+
+    RANSAC over ``iterations`` random point triples, each scored on the same random subset
+    of at most ``score_points`` points, then a least-squares refit on the best triple's inliers
+    among all points (kept when it holds at least as many). Returns (unit n, d >= 0, inlier
+    indices), or None when no triple spans a plane. The result depends only on the points and
+    the generator's state, not on the machine's thread count.
+    """
+    p = np.asarray(points_m, np.float64)
+    if len(p) < 3:
+        return None
+    tri = p[rng.integers(0, len(p), size=(iterations, 3))]
+    probe = p if len(p) <= score_points else p[rng.choice(len(p), score_points, replace=False)]
+    nrm = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    length = np.sqrt((nrm * nrm).sum(1))
+    ok = length > 1e-12
+    if not ok.any():
+        return None
+    nrm = nrm[ok] / length[ok, None]
+    d = -(nrm * tri[ok, 0]).sum(1)
+    counts = np.concatenate([_plane_counts(probe, nrm[i:i + 64], d[i:i + 64], tol_m)
+                             for i in range(0, len(nrm), 64)])
+    k = int(np.argmax(counts))
+    n_best, d_best = nrm[k], float(d[k])
+    inl = _plane_inliers(p, n_best, d_best, tol_m)
+    centre = p[inl].mean(0)
+    q = p[inl] - centre
+    n_fit = np.linalg.eigh(np.einsum("ij,ik->jk", q, q, optimize=False))[1][:, 0]
+    d_fit = -float((n_fit * centre).sum())
+    refit = _plane_inliers(p, n_fit, d_fit, tol_m)
+    if len(refit) >= len(inl):
+        n_best, d_best, inl = n_fit, d_fit, refit
+    if d_best < 0:
+        n_best, d_best = -n_best, -d_best
+    return n_best, d_best, inl
+
+
 def depth_to_points(depth_m: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
     """Back-project depth (H, W) metres to points K^-1 (z [u, v, 1]) of shape (H, W, 3)."""
     if depth_m.ndim != 2:

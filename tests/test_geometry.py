@@ -146,3 +146,50 @@ def test_vectorised_normals_equal_reference_on_rough_small_images(shape, step):
     np.testing.assert_allclose(estimate_normals(flat, K, smooth_px=0, step_px=step),
                                ref.estimate_normals(flat, K, smooth_px=0, step_px=step),
                                rtol=0, atol=REFERENCE_ATOL)
+
+
+def _noisy_plane_cloud(seed: int = 3) -> tuple[np.ndarray, np.ndarray, float]:
+    """A tilted plane (n . p + d = 0, 2 mm noise, 6,000 points) among 4,000 outliers (m)."""
+    rng = np.random.default_rng(seed)
+    n = np.array([0.2, -0.5, -1.0])
+    n /= np.linalg.norm(n)
+    d = 0.9
+    a = np.cross(n, [1.0, 0.0, 0.0])
+    a /= np.linalg.norm(a)
+    b = np.cross(n, a)
+    uv = rng.uniform(-0.4, 0.4, size=(6000, 2))
+    on = -d * n + uv[:, :1] * a + uv[:, 1:] * b + rng.normal(0, 0.002, (6000, 1)) * n
+    off = rng.uniform([-0.5, -0.5, 0.3], [0.5, 0.5, 1.5], size=(4000, 3))
+    return np.concatenate([on, off]), n, d
+
+
+def test_ransac_plane_recovers_a_plane_among_outliers():
+    from studio.geometry import ransac_plane
+
+    pts, n, d = _noisy_plane_cloud()
+    found = ransac_plane(pts, 0.006, 200, np.random.default_rng(0))
+    assert found is not None
+    n_fit, d_fit, inl = found
+    assert float(n_fit @ n) > math.cos(math.radians(0.5)) and abs(d_fit - d) < 0.002
+    assert d_fit > 0  # oriented towards the camera
+    assert (inl < 6000).mean() > 0.97 and len(inl) > 0.97 * 6000
+    assert ransac_plane(pts[:2], 0.006, 10, np.random.default_rng(0)) is None
+
+
+def test_ransac_plane_is_the_same_on_any_number_of_threads(tmp_path):
+    """The workspace estimate's planes used to depend on the thread count (open3d's RANSAC):
+    the same scene chose another support on 1 and 2 cores. The result must not."""
+    import os
+    import subprocess
+    import sys
+
+    np.save(tmp_path / "cloud.npy", _noisy_plane_cloud()[0])
+    code = ("import sys, numpy as np; from studio.geometry import ransac_plane; "
+            "n, d, i = ransac_plane(np.load(sys.argv[1]), 0.006, 300, np.random.default_rng(1)); "
+            "print(repr((n.tolist(), d, int(i.sum()))))")
+    out = {t: subprocess.run([sys.executable, "-c", code, str(tmp_path / "cloud.npy")],
+                             capture_output=True, text=True, check=True,
+                             env={**os.environ, "OMP_NUM_THREADS": t,
+                                  "OPENBLAS_NUM_THREADS": t, "MKL_NUM_THREADS": t}).stdout
+           for t in ("1", "2")}
+    assert out["1"] == out["2"] and out["1"].strip()

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from ..geometry import ransac_plane
 from ..params.spec import Params, param
 from ..preprocessing import fill_holes, large_hole_mask, valid_depth_mask
 from .base import QualityInputs
@@ -100,26 +101,18 @@ def _prepared_background(background_m: np.ndarray, margin_px: int
 
 
 def _fit_planes(points: np.ndarray, params: ForegroundParams, rng_seed: int = 0):
-    """Up to four dominant planes of an (N, 3) cloud by sequential RANSAC: (n, d, inlier idx)."""
-    import open3d as o3d
-
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points.astype(np.float64)))
+    """Up to four dominant planes of an (N, 3) cloud by sequential RANSAC (1,000 triples each,
+    :func:`~studio.geometry.ransac_plane`): [(n towards the camera, d > 0, inlier idx)]."""
+    rng = np.random.default_rng(rng_seed)
     remaining = np.arange(len(points))
     planes = []
-    o3d.utility.random.seed(rng_seed)
     for _ in range(4):
         if len(remaining) < 100:
             break
-        sub = pcd.select_by_index(remaining)
-        model, inl = sub.segment_plane(params.plane_distance_m, 3, 200)
-        inl = np.asarray(inl)
-        if len(inl) < params.min_plane_fraction * len(points):
+        found = ransac_plane(points[remaining], params.plane_distance_m, 1000, rng)
+        if found is None or len(found[2]) < params.min_plane_fraction * len(points):
             break
-        n = np.asarray(model[:3], np.float64)
-        norm = np.linalg.norm(n)
-        n, d = n / norm, model[3] / norm
-        if d < 0:  # orient the normal towards the camera: n . p + d = 0 with d > 0
-            n, d = -n, -d
+        n, d, inl = found
         planes.append((n, d, remaining[inl]))
         remaining = np.delete(remaining, inl)
     return planes

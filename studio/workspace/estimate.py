@@ -1,6 +1,6 @@
 """Automatic workspace estimate from one ordered point cloud (camera frame, metres).
 
-1. Up to six dominant planes by sequential RANSAC (open3d), inlier distance growing with depth.
+1. Up to six dominant planes by sequential RANSAC, inlier distance growing with depth.
 2. The **support plane** is the plane facing the camera (within ``max_facing_angle_deg``) with
    the largest share of inliers x cos^2(angle to the camera): a bin's floor, a tabletop, or the
    back of a shelf bin seen from the front (not one of its side walls, which can fill more of
@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from ..geometry import ransac_plane
 from ..params.stages import EstimateParams
 from ..scene_io import Intrinsics
 from .model import Box, Plane, Workspace, outline_points, smooth_normals
@@ -43,25 +44,19 @@ def _inlier_distance(points: np.ndarray, params: EstimateParams) -> float:
 
 def fit_planes(points: np.ndarray, params: EstimateParams, tol_m: float,
                seed: int = 0) -> list[Plane]:
-    """Up to ``max_planes`` dominant planes of an (N, 3) cloud by sequential RANSAC."""
-    import open3d as o3d
-
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points.astype(np.float64)))
+    """Up to ``max_planes`` dominant planes of an (N, 3) cloud by sequential RANSAC (1,000
+    triples each, :func:`~studio.geometry.ransac_plane`: the same planes on any machine)."""
+    rng = np.random.default_rng(seed)
     remaining = np.arange(len(points))
     planes: list[Plane] = []
-    o3d.utility.random.seed(seed)
     for _ in range(params.max_planes):
         if len(remaining) < 100:
             break
-        model, inl = pcd.select_by_index(remaining).segment_plane(tol_m, 3, 300)
-        inl = np.asarray(inl)
-        if len(inl) < params.min_plane_fraction * len(points):
+        found = ransac_plane(points[remaining], tol_m, 1000, rng)
+        if found is None or len(found[2]) < params.min_plane_fraction * len(points):
             break
-        try:
-            planes.append(Plane.make(np.asarray(model[:3]), float(model[3])))
-        except ValueError:
-            break
-        remaining = np.delete(remaining, inl)
+        planes.append(Plane.make(found[0], found[1]))
+        remaining = np.delete(remaining, found[2])
     return planes
 
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 
@@ -29,10 +28,11 @@ BOXES = ((-0.1, 0.0, 0.08, 0.06, 0.05), (0.12, 0.05, 0.06, 0.06, 0.1))
 
 
 def tabletop_cloud(tilt_deg: float = 30.0, table_dist_m: float = 0.8, boxes=BOXES,
-                   table_half=(0.3, 0.2)):
+                   table_half=(0.3, 0.2), panels=()):
     """Ray-cast depth (H, W) of a table (0.6 x 0.4 m) with two boxes (cx, cy, sx, sy, height),
     the floor 0.7 m below it and beyond its edges, seen from a camera tilted by ``tilt_deg``;
-    and the table frame."""
+    and the table frame. ``panels`` are walls (x, height) standing on the table across its
+    width at x (table frame, m)."""
     R = _rot_x(-tilt_deg)  # table frame -> camera: table normal tilted towards the camera
     n = R @ np.array([0.0, 0.0, -1.0])  # table 'up' in the camera frame (towards the camera)
     o = np.array([0.0, 0.0, table_dist_m])  # table centre
@@ -66,6 +66,10 @@ def tabletop_cloud(tilt_deg: float = 30.0, table_dist_m: float = 0.8, boxes=BOXE
                 hit_plane(face, ax, lambda p, c=c, other=other, oh=oh, hz=hz:
                           (np.abs((p - c) @ other) <= oh) & ((p - c) @ n >= 0)
                           & ((p - c) @ n <= hz))
+    for px, ph in panels:
+        c = o + px * e1
+        hit_plane(c, e1, lambda p, c=c, ph=ph: (np.abs((p - c) @ e2) <= table_half[1])
+                  & ((p - c) @ n >= 0) & ((p - c) @ n <= ph))
     depth = np.where(np.isfinite(best), best, 0.0).astype(np.float32)
     return depth, n, o
 
@@ -297,39 +301,34 @@ def test_parse_accepts_an_empty_workspace():
     assert ws.empty
 
 
-def _object_coverage(seed: int) -> tuple[float, Workspace]:
-    """Share of a synthetic random-camera tote's object pixels that the estimated workspace
-    keeps (no empty-bin image), and the workspace."""
-    from studio.params import DetectParams
-    from studio.preprocessing import preprocess_depth
-    from studio.synth.generate import generate_scene
-    from studio.synth.viewpoint import PoseSpec
-    from studio.workspace import resolve_workspace
 
-    scene = generate_scene("complex", seed, (640, 480), camera="random", scene_type="tote",
-                           pose=PoseSpec("random"))
-    scene = dataclasses.replace(scene, background_depth_m=None)
-    params = DetectParams()
-    prep = preprocess_depth(scene.depth_m, params.preprocess)
-    geo = compute_geometry(prep.depth_m, scene.intrinsics, prep.working_depth_m, params.geometry)
-    ws = resolve_workspace(scene, geo.points_m, geo.normals, prep.trusted, "auto", None)
-    mask = ws.mask(geo.points_m, geo.normals, prep.trusted, params.region)
-    objects = (scene.instances > 0) & prep.trusted
-    return float(mask[objects].mean()), ws
+def test_a_large_box_top_with_one_object_on_it_is_not_the_support():
+    """A big flat box on the table with one small box standing on it, eight objects around it:
+    the box top is a nearer plane parallel to the table that holds something, as a table over
+    the floor does, but only a small share of what rests on the table (``min_nearer_share``),
+    so the table stays the support and the big box is an object (before, the box top was the
+    support and only the small box on it was kept)."""
+    spots = [(-0.4, -0.3), (-0.4, 0.0), (-0.4, 0.3), (0.4, -0.3), (0.4, 0.0), (0.4, 0.3),
+             (0.0, -0.33), (0.0, 0.33)]
+    objs = [(x, y, 0.08, 0.08, hz) for (x, y), hz in
+            zip(spots, (0.06, 0.09, 0.08, 0.05, 0.07, 0.06, 0.08, 0.05))]
+    big, small = (0.0, 0.0, 0.36, 0.24, 0.04), (0.1, 0.0, 0.05, 0.05, 0.08)
+    off, mask, trusted, h, ws = _support_offset(objs + [big, small], table_half=(0.6, 0.45),
+                                                table_dist_m=0.6)
+    assert abs(off) < 0.01, ws.notes  # the table, not the box top 4 cm above it
+    assert mask[_tops(h, [big], trusted)].mean() > 0.8  # the big box is graspable
 
 
-@pytest.mark.parametrize("seed,words", [
-    # the top of a large box in the heap is nearer than the ground and parallel to it, with
-    # one object standing on it: it holds 16 % of what rests on the ground, no table
-    (920, "support plane: 41 %"),
-    # the one wall found stands beyond the objects: the bin between it and the resting points'
-    # far side held none of them
-    (929, "walls ignored"),
-])
-def test_estimated_workspace_keeps_the_objects_of_a_heap_seen_at_a_tilt(seed, words):
-    """Two held-out random-camera heaps (`studio synth --seed S --category complex --scene
-    tote --camera random --pose random --size 640x480`) whose estimated workspace kept none
-    of their objects before, so that no quality source could grasp them."""
-    kept, ws = _object_coverage(seed)
-    assert kept > 0.4, ws.notes
-    assert words in " ".join(ws.notes), ws.notes
+def test_a_wall_that_bounds_few_of_the_objects_is_not_a_bin_wall():
+    """A panel standing across the table, three of the four objects on one side of it and the
+    fourth far out on the other, so that the panel lies on the three's side of the middle: as a
+    bin wall it would cut the region down to the fourth object; it bounds less than half of
+    what rests on the table (``min_bin_share``), so it is ignored and every object is kept."""
+    objs = [(-0.22, -0.12, 0.07, 0.07, 0.06), (-0.22, 0.0, 0.07, 0.07, 0.05),
+            (-0.22, 0.12, 0.07, 0.07, 0.08), (0.25, 0.0, 0.07, 0.07, 0.07)]
+    off, mask, trusted, h, ws = _support_offset(objs, panels=[(-0.1, 0.25)],
+                                                table_half=(0.35, 0.25))
+    assert abs(off) < 0.01, ws.notes
+    assert "walls ignored" in " ".join(ws.notes), ws.notes
+    for b in objs:  # (the panel hides part of the tops next to it)
+        assert mask[_tops(h, [b], trusted)].mean() > 0.6, (b, ws.notes)
