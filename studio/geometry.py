@@ -103,6 +103,26 @@ def ransac_plane(points_m: np.ndarray, tol_m: float, iterations: int, rng: np.ra
     return n_best, d_best, inl
 
 
+def sequential_planes(points_m: np.ndarray, tol_m: float, max_planes: int, min_fraction: float,
+                      iterations: int = 1000, seed: int = 0
+                      ) -> list[tuple[np.ndarray, float, np.ndarray]]:
+    """Up to ``max_planes`` dominant planes of an (N, 3) cloud (m), largest first: each
+    :func:`ransac_plane` on the points the earlier ones left, until one holds fewer than
+    ``min_fraction`` of all points. Returns [(unit n, d >= 0, inlier indices into points_m)]."""
+    rng = np.random.default_rng(seed)
+    remaining = np.arange(len(points_m))
+    planes: list[tuple[np.ndarray, float, np.ndarray]] = []
+    for _ in range(max_planes):
+        if len(remaining) < 100:
+            break
+        found = ransac_plane(points_m[remaining], tol_m, iterations, rng)
+        if found is None or len(found[2]) < min_fraction * len(points_m):
+            break
+        planes.append((found[0], found[1], remaining[found[2]]))
+        remaining = np.delete(remaining, found[2])
+    return planes
+
+
 def depth_to_points(depth_m: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
     """Back-project depth (H, W) metres to points K^-1 (z [u, v, 1]) of shape (H, W, 3)."""
     if depth_m.ndim != 2:

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from ..geometry import ransac_plane
+from ..geometry import sequential_planes
 from ..params.spec import Params, param
 from ..preprocessing import fill_holes, large_hole_mask, valid_depth_mask
 from .base import QualityInputs
@@ -101,21 +101,10 @@ def _prepared_background(background_m: np.ndarray, margin_px: int
 
 
 def _fit_planes(points: np.ndarray, params: ForegroundParams, rng_seed: int = 0):
-    """Up to four dominant planes of an (N, 3) cloud by sequential RANSAC (1,000 triples each,
-    :func:`~studio.geometry.ransac_plane`): [(n towards the camera, d > 0, inlier idx)]."""
-    rng = np.random.default_rng(rng_seed)
-    remaining = np.arange(len(points))
-    planes = []
-    for _ in range(4):
-        if len(remaining) < 100:
-            break
-        found = ransac_plane(points[remaining], params.plane_distance_m, 1000, rng)
-        if found is None or len(found[2]) < params.min_plane_fraction * len(points):
-            break
-        n, d, inl = found
-        planes.append((n, d, remaining[inl]))
-        remaining = np.delete(remaining, inl)
-    return planes
+    """Up to four dominant planes of an (N, 3) cloud by sequential RANSAC
+    (:func:`~studio.geometry.sequential_planes`): [(n towards the camera, d > 0, inlier idx)]."""
+    return sequential_planes(points, params.plane_distance_m, 4, params.min_plane_fraction,
+                             seed=rng_seed)
 
 
 def _plane_pixels(points_m: np.ndarray, normals: np.ndarray, n: np.ndarray, d: float,

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from ..geometry import ransac_plane
+from ..geometry import sequential_planes
 from ..params.stages import EstimateParams
 from ..scene_io import Intrinsics
 from .model import Box, Plane, Workspace, outline_points, smooth_normals
@@ -44,20 +44,10 @@ def _inlier_distance(points: np.ndarray, params: EstimateParams) -> float:
 
 def fit_planes(points: np.ndarray, params: EstimateParams, tol_m: float,
                seed: int = 0) -> list[Plane]:
-    """Up to ``max_planes`` dominant planes of an (N, 3) cloud by sequential RANSAC (1,000
-    triples each, :func:`~studio.geometry.ransac_plane`: the same planes on any machine)."""
-    rng = np.random.default_rng(seed)
-    remaining = np.arange(len(points))
-    planes: list[Plane] = []
-    for _ in range(params.max_planes):
-        if len(remaining) < 100:
-            break
-        found = ransac_plane(points[remaining], tol_m, 1000, rng)
-        if found is None or len(found[2]) < params.min_plane_fraction * len(points):
-            break
-        planes.append(Plane.make(found[0], found[1]))
-        remaining = np.delete(remaining, found[2])
-    return planes
+    """Up to ``max_planes`` dominant planes of an (N, 3) cloud by sequential RANSAC
+    (:func:`~studio.geometry.sequential_planes`: the same planes on any machine)."""
+    return [Plane.make(n, d) for n, d, _ in sequential_planes(
+        points, tol_m, params.max_planes, params.min_plane_fraction, seed=seed)]
 
 
 def _region(points_m: np.ndarray, normals: np.ndarray, trusted: np.ndarray, plane: Plane,
