@@ -64,6 +64,10 @@ def test_editing_the_box_reruns_the_scene_and_drops_grasps_outside(make_app, sce
     assert app.ws_view.gizmo is not None and app.state.workspace_edit.box is not None
     box = app.state.workspace_edit.box
     assert _inside(box, before).all()  # the default box holds the whole scene
+    # the default box's re-run snaps the gizmo to the box when it lands: let it land first (a
+    # client's drag moves the gizmo only while dragging, when no snap applies; here the
+    # position is set before the gesture's start)
+    _wait(app, app.state.generation)
     # a narrow box over the left third of the bin, moved there through the gizmo callback
     left = box.T_camera_box[:3, 3] + (-0.18, 0.0, 0.0)  # on the floor, left of the centre
     gizmo = app.ws_view.gizmo
