@@ -91,13 +91,14 @@ def ransac_plane(points_m: np.ndarray, tol_m: float, iterations: int, rng: np.ra
     k = int(np.argmax(counts))
     n_best, d_best = nrm[k], float(d[k])
     inl = _plane_inliers(p, n_best, d_best, tol_m)
-    centre = p[inl].mean(0)
-    q = p[inl] - centre
-    n_fit = np.linalg.eigh(np.einsum("ij,ik->jk", q, q, optimize=False))[1][:, 0]
-    d_fit = -float((n_fit * centre).sum())
-    refit = _plane_inliers(p, n_fit, d_fit, tol_m)
-    if len(refit) >= len(inl):
-        n_best, d_best, inl = n_fit, d_fit, refit
+    if len(inl) >= 3:  # least-squares refit: the normal of least spread of the inliers
+        centre = p[inl].mean(0)
+        q = p[inl] - centre
+        n_fit = np.linalg.eigh(np.einsum("ij,ik->jk", q, q, optimize=False))[1][:, 0]
+        d_fit = -float((n_fit * centre).sum())
+        refit = _plane_inliers(p, n_fit, d_fit, tol_m)
+        if len(refit) >= len(inl):
+            n_best, d_best, inl = n_fit, d_fit, refit
     if d_best < 0:
         n_best, d_best = -n_best, -d_best
     return n_best, d_best, inl

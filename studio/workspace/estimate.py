@@ -7,14 +7,16 @@
    the image at 55-65 degrees to the view); a nearer parallel plane that holds things wins over
    it (a table over the room's floor, a bin's floor over the ground), unless the farther
    plane is seen through it (inside the outline of its pixels: then it only joins the tops of
-   objects standing on the farther plane); when nothing rests on the farther plane either,
+   objects standing on the farther plane) or it holds less than ``min_nearer_share`` of what
+   rests on the farther one (the top of a large box in a heap); when nothing rests on the farther plane either,
    the nearer one wins all the same (an empty table). If the support covers most of the view with almost
    nothing above it and nothing standing inside its outline (a packed layer of boxes hides the
    floor), the support is moved parallel to it below the lowest points.
 3. **Bin walls**: planes standing on the support plane (tilted by more than 60 degrees from it)
    bound a rectangle; their inner faces give its sides and their tops its height. Sides without
    a wall take the extent of the supported points. Without any wall the region of interest is
-   the minimum-area rectangle of the supported points (a tabletop).
+   the minimum-area rectangle of the supported points (a tabletop). Walls whose rectangle holds
+   less than ``min_bin_share`` of the supported points, or stand closer than 5 cm, are ignored.
 """
 
 from __future__ import annotations
@@ -330,21 +332,25 @@ def estimate_workspace(points_m: np.ndarray, normals: np.ndarray, trusted: np.nd
             "nothing rests on the support and no walls stand on it: no bin or region, only "
             "the support plane"]))
     box, more = _fit_box(support, walls, pts, params)
-    if walls:
-        share = _share_in_box(box, pts[support.supported])
-        if share < params.min_bin_share or min(box.size_m[:2]) < MIN_BIN_SIDE_M:
-            why = (f"the {len(walls)} wall(s) found bound only {100 * share:.0f} % of the points "
-                   "resting on the support" if share < params.min_bin_share else
-                   f"the {len(walls)} wall(s) found leave {100 * min(box.size_m[:2]):.0f} cm "
-                   "between them")
-            if len(support.supported) < params.min_supported_fraction * len(pts):
-                return Workspace(support.plane, None, None, "auto", tuple(notes + [
-                    why + ", and nothing rests on the support: only the support plane"]))
-            box, more = _fit_box(support, [], pts, params)
-            more = [why + ": walls ignored"] + more
+    why = _walls_rejected(box, pts[support.supported], len(walls), params) if walls else None
+    if why is not None:
+        if len(support.supported) < params.min_supported_fraction * len(pts):
+            return Workspace(support.plane, None, None, "auto", tuple(notes + [
+                why + ", and nothing rests on the support: only the support plane"]))
+        box, more = _fit_box(support, [], pts, params)
+        more = [why + ": walls ignored"] + more
     return Workspace(support.plane, box, None, "auto", tuple(notes + more))
 
 
-def _share_in_box(box: Box, points: np.ndarray) -> float:
-    """Share of points (N, 3; camera frame, m) inside the box's footprint (1 without points)."""
-    return float(box.contains(points).mean()) if len(points) else 1.0
+def _walls_rejected(box: Box, resting: np.ndarray, n_walls: int,
+                    params: EstimateParams) -> str | None:
+    """Why the bin the walls bound is not the workspace (None: it is): it holds less than
+    ``min_bin_share`` of the points resting on the support (N, 3; camera frame, m), or its
+    walls stand less than :data:`MIN_BIN_SIDE_M` apart."""
+    share = float(box.contains(resting).mean()) if len(resting) else 1.0
+    if share < params.min_bin_share:
+        return (f"the {n_walls} wall(s) found bound only {100 * share:.0f} % of the points "
+                "resting on the support")
+    if min(box.size_m[:2]) < MIN_BIN_SIDE_M:
+        return f"the {n_walls} wall(s) found leave {100 * min(box.size_m[:2]):.0f} cm between them"
+    return None
