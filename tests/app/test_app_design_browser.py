@@ -149,7 +149,11 @@ def test_compare_view_png_and_presentation_layout(app, page, tmp_path) -> None:
     assert img is not None and img.shape[:2] == (cam.image_height, cam.image_width)
     assert float(img[..., :3].std()) > 10, "the exported view is blank"
     width = page.locator("canvas").first.bounding_box()["width"]
-    page.get_by_label("Presentation layout").check()
+    box = page.get_by_label("Presentation layout")
+    assert not box.is_checked()
+    # a click, not check(): check() then waits to see the box checked, but the layout folds
+    # the panel that holds it at once (seen once in the full suite); the canvas tells
+    box.click()
     page.wait_for_function(
         f"() => document.querySelector('canvas').getBoundingClientRect().width > {width + 100}",
         timeout=20_000)
