@@ -301,7 +301,6 @@ def test_parse_accepts_an_empty_workspace():
     assert ws.empty
 
 
-
 def test_a_large_box_top_with_one_object_on_it_is_not_the_support():
     """A big flat box on the table with one small box standing on it, eight objects around it:
     the box top is a nearer plane parallel to the table that holds something, as a table over
