@@ -52,16 +52,16 @@ def px_per_mm_at(intrinsics: Intrinsics, depth_m: float) -> float:
     return 0.5 * (intrinsics.fx + intrinsics.fy) / (depth_m * 1000.0)
 
 
-def _plane_counts(p: np.ndarray, normals: np.ndarray, d: np.ndarray, tol_m: float) -> np.ndarray:
-    """Points of ``p`` (N, 3) within ``tol_m`` of each plane (normals (K, 3), offsets (K,)),
-    by element-wise products (no BLAS: the same counts on any number of threads)."""
+def _near_planes(p: np.ndarray, normals: np.ndarray, d: np.ndarray, tol_m: float) -> np.ndarray:
+    """(N, K) bool: point of ``p`` (N, 3) within ``tol_m`` of plane k (normals (K, 3), offsets
+    (K,)), by element-wise products (no BLAS: the same result on any number of threads)."""
     dist = p[:, 0:1] * normals[:, 0] + p[:, 1:2] * normals[:, 1] + p[:, 2:3] * normals[:, 2] + d
-    return np.count_nonzero(np.abs(dist) < tol_m, axis=0)
+    return np.abs(dist) < tol_m
 
 
 def _plane_inliers(p: np.ndarray, n: np.ndarray, d: float, tol_m: float) -> np.ndarray:
     """Indices of the points of ``p`` (N, 3) within ``tol_m`` of the plane n . p + d = 0."""
-    return np.flatnonzero(np.abs(p[:, 0] * n[0] + p[:, 1] * n[1] + p[:, 2] * n[2] + d) < tol_m)
+    return np.flatnonzero(_near_planes(p, n[None], np.array([d]), tol_m)[:, 0])
 
 
 def ransac_plane(points_m: np.ndarray, tol_m: float, iterations: int, rng: np.random.Generator,
@@ -86,7 +86,8 @@ def ransac_plane(points_m: np.ndarray, tol_m: float, iterations: int, rng: np.ra
         return None
     nrm = nrm[ok] / length[ok, None]
     d = -(nrm * tri[ok, 0]).sum(1)
-    counts = np.concatenate([_plane_counts(probe, nrm[i:i + 64], d[i:i + 64], tol_m)
+    counts = np.concatenate([np.count_nonzero(_near_planes(probe, nrm[i:i + 64], d[i:i + 64],
+                                                           tol_m), axis=0)
                              for i in range(0, len(nrm), 64)])
     k = int(np.argmax(counts))
     n_best, d_best = nrm[k], float(d[k])

@@ -8,10 +8,11 @@
    it (a table over the room's floor, a bin's floor over the ground), unless the farther
    plane is seen through it (inside the outline of its pixels: then it only joins the tops of
    objects standing on the farther plane) or it holds less than ``min_nearer_share`` of what
-   rests on the farther one (the top of a large box in a heap); when nothing rests on the farther plane either,
-   the nearer one wins all the same (an empty table). If the support covers most of the view with almost
-   nothing above it and nothing standing inside its outline (a packed layer of boxes hides the
-   floor), the support is moved parallel to it below the lowest points.
+   rests on the farther one (the top of a large box in a heap); when nothing rests on the
+   farther plane either, the nearer one wins all the same (an empty table). If the support
+   covers most of the view with almost nothing above it and nothing standing inside its
+   outline (a packed layer of boxes hides the floor), the support is moved parallel to it
+   below the lowest points.
 3. **Bin walls**: planes standing on the support plane (tilted by more than 60 degrees from it)
    bound a rectangle; their inner faces give its sides and their tops its height. Sides without
    a wall take the extent of the supported points. Without any wall the region of interest is
@@ -223,11 +224,10 @@ def _heights_inside(c: _Candidate, points_m: np.ndarray, trusted: np.ndarray) ->
     return c.plane.height(points_m[inside]) if inside.any() else np.zeros(0)
 
 
-def _gaps(c: _Candidate, points_m: np.ndarray, trusted: np.ndarray, tol: float) -> float:
-    """Share of the trusted pixels inside the candidate's outline that lie below its plane
-    (more than 3 inlier distances): the gaps of a packed layer or heap seen through it."""
-    inside = _heights_inside(c, points_m, trusted)
-    return float((inside < -3 * tol).mean()) if len(inside) else 0.0
+def _holds(c: _Candidate, n_points: int, params: EstimateParams) -> bool:
+    """Does something rest on the candidate: at least ``min_supported_fraction`` of the
+    ``n_points`` sampled points?"""
+    return len(c.supported) >= params.min_supported_fraction * n_points
 
 
 def _choose_support(cands: list[_Candidate], pts: np.ndarray, towards_camera: np.ndarray,
@@ -246,9 +246,6 @@ def _choose_support(cands: list[_Candidate], pts: np.ndarray, towards_camera: np
     def facing(c: _Candidate) -> float:
         return float(np.asarray(c.plane.normal) @ towards_camera)
 
-    def holds(c: _Candidate) -> bool:
-        return len(c.supported) >= params.min_supported_fraction * len(pts)
-
     best = max(cands, key=lambda c: inliers(c) * facing(c) ** 2)
     # a nearer parallel plane that holds things is the support, the farther one lies beyond
     # it (a table over the room's floor, a bin's floor over the ground around the bin); one
@@ -259,19 +256,20 @@ def _choose_support(cands: list[_Candidate], pts: np.ndarray, towards_camera: np
     # otherwise the whole empty table would stand above the support, as an object
     # ... but only one that holds a share of what rests on the farther one: the top of a box
     # in a heap holds a few of the objects, a table all of its own
-    best_holds = holds(best)
+    best_holds = _holds(best, len(pts), params)
     nearer = [c for c in cands if c is not best
               and float(np.asarray(c.plane.normal) @ n_b) > math.cos(math.radians(10))
               and c.plane.d < best.plane.d - 0.03
-              and ((holds(c) and len(c.supported) >= params.min_nearer_share
-                    * len(best.supported)) or not best_holds)
+              and ((_holds(c, len(pts), params)
+                    and len(c.supported) >= params.min_nearer_share * len(best.supported))
+                   or not best_holds)
               and inliers(c) >= 0.25 * inliers(best)
               and seen_through(c, best) <= params.max_seen_through]
     if nearer:
         best = min(nearer, key=lambda c: c.plane.d)
     resting = len(best.supported) / len(pts)
     inside = _heights_inside(best, points_m, trusted)
-    gaps = _gaps(best, points_m, trusted, tol)
+    gaps = float((inside < -3 * tol).mean()) if len(inside) else 0.0
     if resting < params.min_supported_fraction and gaps >= params.min_layer_gaps:
         low = float(np.percentile(inside, 1.0))
         pl = Plane.make(np.asarray(best.plane.normal), best.plane.d - low + 2 * tol)
@@ -327,14 +325,14 @@ def estimate_workspace(points_m: np.ndarray, normals: np.ndarray, trusted: np.nd
         inl = inl[(h > -tol) & (h < params.max_object_height_m)]
         if len(inl) >= 0.5 * params.min_plane_fraction * len(pts):
             walls.append((pl, inl))
-    if len(support.supported) < params.min_supported_fraction * len(pts) and not walls:
+    if not _holds(support, len(pts), params) and not walls:
         return Workspace(support.plane, None, None, "auto", tuple(notes + [
             "nothing rests on the support and no walls stand on it: no bin or region, only "
             "the support plane"]))
     box, more = _fit_box(support, walls, pts, params)
     why = _walls_rejected(box, pts[support.supported], len(walls), params) if walls else None
     if why is not None:
-        if len(support.supported) < params.min_supported_fraction * len(pts):
+        if not _holds(support, len(pts), params):
             return Workspace(support.plane, None, None, "auto", tuple(notes + [
                 why + ", and nothing rests on the support: only the support plane"]))
         box, more = _fit_box(support, [], pts, params)
