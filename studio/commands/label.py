@@ -11,7 +11,7 @@ from ..params.labels import LabelParams
 from ._flags import add_param_flags, param_values
 
 #: LabelParams fields that are flags of ``studio label``.
-PARAM_FLAGS = ("w_std", "w_dist", "graspable_l_std")
+PARAM_FLAGS = ("w_std", "w_dist", "graspable_l_std", "truth_weight")
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 import sys
 
@@ -93,12 +94,18 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="pixels that count in the loss: all (the paper's, default) or workspace: "
                         "only those the automatic workspace estimate keeps, the pixels where "
                         "inference uses Q")
+    p.add_argument("--truth-weight", type=float, default=None, metavar="W",
+                   help="weight W of the synthetic ground truth (quality_gt.png, exact geometry) "
+                        "in the labels: L = max(L_Eq1, W * GT) on the objects (default 0, the "
+                        "paper's automatic labels): surfaces that the sensor's noise hides from "
+                        "S_Std are still labelled graspable; synthetic scenes only")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
 def build_config(args: argparse.Namespace):
     """The :class:`TrainConfig` of a preset with the command-line overrides applied."""
+    from ..params.labels import LabelParams
     from ..quality.training import PRESETS, TrainConfig
     from .label import parse_size
 
@@ -115,6 +122,9 @@ def build_config(args: argparse.Namespace):
         "label_cache": args.label_cache,
     }
     kw.update({k: v for k, v in overrides.items() if v is not None})
+    if args.truth_weight is not None:
+        kw["labels"] = dataclasses.replace(kw.get("labels", LabelParams()),
+                                           truth_weight=args.truth_weight)
     if args.size is not None:
         kw["size"] = parse_size(args.size)
     if args.crop is not None:

@@ -51,6 +51,12 @@ class LabelParams(Params):
         0.3, "with instances: objects with more unmeasured pixels than this (transparent, black) "
              "are not pickable; 1 disables the test. Beyond the paper", lo=0.0, hi=1.0)
 
+    truth_weight: float = param(
+        0.0, "weight w of the synthetic ground truth (quality_gt.png, from exact geometry) in "
+             "the label: L = max(L_Eq1, w * GT) on M; 0 = the paper's automatic labels. Beyond "
+             "the paper: the truth does not see the sensor's noise, so where noise hid a flat "
+             "surface from S_Std the network still learns it as flat", lo=0.0, hi=1.0)
+
     def check(self) -> None:
         """The two label weights must not both be zero."""
         if self.w_std + self.w_dist <= 0:

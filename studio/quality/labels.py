@@ -214,4 +214,18 @@ def make_labels(scene: Scene, prep: Preprocessed, geometry: Geometry,
     clusters = graspable_clusters(graspable, cut, params.min_cluster_px)
     l_dist = distance_score(clusters, geometry.points_m)
     label = np.where(m, params.w_std * l_std + params.w_dist * l_dist, 0.0).astype(np.float32)
+    if params.truth_weight > 0:
+        label = _with_truth(label, m, scene, params.truth_weight)
     return Labels(label, m, l_std, l_dist, clusters, source)
+
+
+def _with_truth(label: np.ndarray, m: np.ndarray, scene: Scene, w: float) -> np.ndarray:
+    """max(L, w * GT) on the object mask ``m`` (0 elsewhere); GT is the scene's
+    ``quality_gt.png`` (exact-geometry quality in [0, 1], synthetic scenes only)."""
+    if scene.quality_gt is None:
+        raise StudioError("labels with truth_weight > 0 need the scene's quality_gt.png "
+                          "(synthetic scenes from `studio synth`)",
+                          file=None if scene.path is None else scene.path / "quality_gt.png",
+                          field="truth_weight", actual=w)
+    gt = np.clip(np.nan_to_num(scene.quality_gt.astype(np.float32)), 0.0, 1.0)
+    return np.where(m, np.maximum(label, w * gt), 0.0).astype(np.float32)

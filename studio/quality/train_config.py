@@ -152,6 +152,11 @@ class TrainConfig:
             if not ok:
                 raise StudioError("invalid training setting", field=name, expected=expected,
                                   actual=getattr(self, name))
+        try:
+            self.labels.validate()
+        except StudioError as exc:
+            raise StudioError("invalid training setting", field=f"labels.{exc.field}",
+                              expected=exc.expected, actual=exc.actual) from exc
         if self.crop_hw is not None and (self.crop_hw[0] % 32 or self.crop_hw[1] % 32):
             raise StudioError("invalid training setting", field="crop_hw",
                               expected="multiples of 32", actual=self.crop_hw)

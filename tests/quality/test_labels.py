@@ -120,6 +120,29 @@ class TestMakeLabels:
         assert lab_bg.clusters.max() == 1
         assert lab_bg.label[65, 45] < 0.85
 
+    def test_truth_lifts_the_label_where_noise_hid_a_flat_surface(self, one_box):
+        # Noise on the box top raises S_Std, so Eq. 1 rates it low; the exact-geometry truth
+        # (quality_gt) knows the top is flat. L = max(L_Eq1, w * GT) on M, 0 elsewhere.
+        rng = np.random.default_rng(3)
+        noisy = replace(one_box, depth_m=(one_box.depth_m + rng.normal(0, 0.004, one_box.shape)
+                                          * (one_box.depth_m > 0)).astype(np.float32))
+        prep, geo = _inputs(noisy)
+        gt = np.zeros(one_box.shape, np.float32)
+        gt[45:75, 35:85] = 0.9
+        gt[0:10, 0:10] = 1.0  # truth off the object mask must not leak into the label
+        truthful = replace(noisy, quality_gt=gt)
+        plain = make_labels(truthful, prep, geo)
+        lifted = make_labels(truthful, prep, geo, LabelParams(truth_weight=0.8))
+        m = plain.object_mask
+        np.testing.assert_allclose(lifted.label[m], np.maximum(plain.label[m], 0.8 * gt[m]),
+                                   atol=1e-6)
+        assert np.all(lifted.label[~m] == 0)
+        top = np.zeros_like(m)
+        top[45:75, 35:85] = True
+        assert plain.label[top].mean() < 0.7 < lifted.label[top].mean()
+        with pytest.raises(StudioError, match="quality_gt"):
+            make_labels(noisy, prep, geo, LabelParams(truth_weight=0.8))
+
     def test_depth_step_splits_clusters_without_instances(self):
         sc = boxes_scene(boxes=((20, 40, 70, 90, 0.9), (70, 40, 130, 90, 0.85)), instances=False)
         prep, geo = _inputs(sc)

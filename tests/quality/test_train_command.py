@@ -40,11 +40,12 @@ def test_cli_overrides_preset():
     assert (paper.instance_balance, paper.height_scale, paper.peak_weight) == (0.0, 0.3, 0.0)
     tuned = build_config(build_parser().parse_args(
         ["train", "x", "--instance-balance", "0.5", "--height-scale", "0.1", "--peak-weight", "2",
-         "--gray-dropout", "0.6"]))
+         "--gray-dropout", "0.6", "--truth-weight", "0.8"]))
+    assert (paper.labels.truth_weight, tuned.labels.truth_weight) == (0.0, 0.8)
     assert (tuned.instance_balance, tuned.height_scale, tuned.peak_weight) == (0.5, 0.1, 2.0)
     assert (paper.gray_dropout, tuned.gray_dropout) == (0.25, 0.6)
     for bad in (["--instance-balance", "2"], ["--peak-weight", "-1"], ["--peak-weight", "nan"],
-                ["--gray-dropout", "1.5"]):
+                ["--gray-dropout", "1.5"], ["--truth-weight", "1.5"]):
         with pytest.raises(StudioError, match="invalid training setting"):
             build_config(build_parser().parse_args(["train", "x", *bad]))
 
