@@ -14,6 +14,10 @@
              cluster's mean point, d_max(k) the largest such distance in the cluster; 0 elsewhere
     L      = w_Std * L_Std + w_Dist * L_Dist  on M,  0 elsewhere           (Eq. 1)
 
+Optionally (``truth_weight`` w > 0, synthetic scenes, beyond the paper) L = max(L, w * GT) on
+M, GT the scene's exact-geometry quality_gt.png: a flat surface that the sensor's noise
+roughens in S_Std keeps a high label.
+
 The paper calls its L_Dist "unnormalised" in contrast to the plane-fitting residual of Jiang et
 al.; it leaves open how a distance becomes a score. Here it is scaled per cluster so that every
 cluster scores 1 at its centre and 0 at its farthest pixel (an object's size does not change the
