@@ -267,10 +267,9 @@ def _choose_support(cands: list[_Candidate], pts: np.ndarray, towards_camera: np
               and seen_through(c, best) <= params.max_seen_through]
     if nearer:
         best = min(nearer, key=lambda c: c.plane.d)
-    resting = len(best.supported) / len(pts)
     inside = _heights_inside(best, points_m, trusted)
     gaps = float((inside < -3 * tol).mean()) if len(inside) else 0.0
-    if resting < params.min_supported_fraction and gaps >= params.min_layer_gaps:
+    if not _holds(best, len(pts), params) and gaps >= params.min_layer_gaps:
         low = float(np.percentile(inside, 1.0))
         pl = Plane.make(np.asarray(best.plane.normal), best.plane.d - low + 2 * tol)
         hh = pl.height(pts)
