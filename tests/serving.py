@@ -21,6 +21,10 @@ CHROMIUM = Path(os.environ.get("STUDIO_CHROMIUM", "/usr/bin/chromium"))
 CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
                  "--disable-component-update", "--disable-sync", "--no-first-run"]
 URL_RE = re.compile(r"Suction Studio dashboard: (http://\S+)")
+#: How long a browser test waits for any one page action or element (ms). Software WebGL keeps a
+#: tab's renderer busy: a frame of a 43k-point cloud takes about 1 s of SwiftShader on 2 cores,
+#: and input waits behind it (clicks took up to 12 s here); a slower CI machine doubles that.
+UI_TIMEOUT_MS = 120_000
 
 
 def free_port() -> int:
@@ -94,6 +98,18 @@ def chromium(extra_args: Sequence[str] = ()) -> Iterator[object]:
                               args=[*CHROMIUM_ARGS, *extra_args])
         yield b
         b.close()
+
+
+def new_page(browser, viewport: dict[str, int]):
+    """A new Chromium tab whose actions and waits time out after ``UI_TIMEOUT_MS``."""
+    page = browser.new_page(viewport=viewport)
+    page.set_default_timeout(UI_TIMEOUT_MS)
+    return page
+
+
+def wait_first_update(page) -> None:
+    """Wait until the tab shows the dashboard's first result (its status line's update #N)."""
+    page.wait_for_function("() => /update #\\d+/.test(document.body.innerText)")
 
 
 @contextlib.contextmanager

@@ -19,9 +19,10 @@ UPDATE_RE = re.compile(r"update #(\d+)")
 
 
 @contextlib.contextmanager
-def app_on_bin(root: Path) -> Iterator[object]:
+def app_on_bin(root: Path, max_points: int = 300_000) -> Iterator[object]:
     """A started StudioApp on a generated 240x180 bin (analytic Q, 240 px) and a copy of the
-    shipped library, first result published; stopped afterwards."""
+    shipped library, first result published, at most ``max_points`` of its 43k points drawn;
+    stopped afterwards."""
     import viser
 
     from studio.app.server import StudioApp
@@ -32,7 +33,7 @@ def app_on_bin(root: Path) -> Iterator[object]:
     lib = write_library(root / "footprints")
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     app = StudioApp(server, AppConfig((scene,), lib, root / "uploads", max_side_px=240,
-                                      quality="analytic")).start()
+                                      quality="analytic", max_points=max_points)).start()
     assert app.wait_ready(120.0, warm=False)
     try:
         yield app
@@ -45,10 +46,9 @@ def app_on_bin(root: Path) -> Iterator[object]:
 def tab_on(app) -> Iterator[object]:
     """One Chromium tab on the app, showing the first result (shaders compile once per tab)."""
     with serving.chromium() as browser:
-        pg = browser.new_page(viewport=VIEWPORT)
+        pg = serving.new_page(browser, VIEWPORT)
         pg.goto(f"http://127.0.0.1:{app.server.get_port()}")
-        pg.wait_for_function("() => /update #\\d+/.test(document.body.innerText)",
-                             timeout=45_000)
+        serving.wait_first_update(pg)
         try:
             yield pg
         finally:
@@ -64,7 +64,7 @@ def wait_update(page, after: int) -> None:
     """Wait until the page shows an update newer than ``after``."""
     page.wait_for_function(
         f"() => {{ const m = /update #(\\d+)/.exec(document.body.innerText);"
-        f" return m && Number(m[1]) > {after}; }}", timeout=60_000)
+        f" return m && Number(m[1]) > {after}; }}")
 
 
 def screen_point(app, page, p_world: np.ndarray) -> tuple[float, float]:

@@ -53,11 +53,11 @@ def page(served, browser):
 
 def open_dashboard(browser, url: str):
     """A new tab on the dashboard, connected and showing the first matching result."""
-    page = browser.new_page(viewport=VIEWPORT)
+    page = serving.new_page(browser, VIEWPORT)
     page.goto(url)
     page.wait_for_function("() => document.body && document.body.innerText.length > 0 && "
-                           "!document.body.innerText.includes('Connecting...')", timeout=30_000)
-    page.wait_for_function("() => /update #\\d+/.test(document.body.innerText)", timeout=45_000)
+                           "!document.body.innerText.includes('Connecting...')")
+    serving.wait_first_update(page)
     return page
 
 
@@ -90,7 +90,7 @@ def test_page_connects_and_panels_are_there(served, page) -> None:
         assert page.get_by_text(text, exact=True).count() >= 1, text
     page.get_by_role("tab", name="Grasps").click()
     assert page.get_by_label("Selected grasp").count() == 1
-    page.get_by_text("Grasp #1", exact=True).wait_for(timeout=10_000)
+    page.get_by_text("Grasp #1", exact=True).wait_for()
 
 
 def _viewport_spread(png: bytes) -> tuple[float, int]:
@@ -106,9 +106,9 @@ def test_screenshot_is_not_blank(page, tmp_path: Path) -> None:
     notice = page.locator("#webgl-software-rendering .mantine-Notification-closeButton")
     if notice.count():  # viser's "software WebGL" notice: not part of the dashboard
         notice.first.click()
-        notice.first.wait_for(state="detached", timeout=5_000)
+        notice.first.wait_for(state="detached")
     std, distinct, png = 0.0, 0, b""
-    deadline = time.monotonic() + 30
+    deadline = time.monotonic() + 90
     while time.monotonic() < deadline:  # the scene fades in after it arrives
         png = page.screenshot()
         std, distinct = _viewport_spread(png)
@@ -124,7 +124,7 @@ def test_screenshot_is_not_blank(page, tmp_path: Path) -> None:
 
 def test_editing_a_cup_radius_changes_the_grasps(page) -> None:
     page.get_by_role("tab", name="Grasps").click()
-    page.get_by_text("Grasp #1", exact=True).wait_for(timeout=10_000)
+    page.get_by_text("Grasp #1", exact=True).wait_for()
     inspector_before = page.locator("table").first.inner_text()
     status_before, n_before = status_line(page), update_number(page)
     page.get_by_role("tab", name="Gripper").click()
@@ -134,8 +134,8 @@ def test_editing_a_cup_radius_changes_the_grasps(page) -> None:
     radius.press("Enter")
     page.wait_for_function(
         f"() => {{ const m = /update #(\\d+)/.exec(document.body.innerText);"
-        f" return m && Number(m[1]) > {n_before}; }}", timeout=30_000)
+        f" return m && Number(m[1]) > {n_before}; }}")
     assert status_line(page) != status_before
     page.get_by_role("tab", name="Grasps").click()
-    page.get_by_text("Grasp #1", exact=True).wait_for(timeout=10_000)
+    page.get_by_text("Grasp #1", exact=True).wait_for()
     assert page.locator("table").first.inner_text() != inspector_before

@@ -26,9 +26,9 @@ pytestmark = [pytest.mark.browser, pytest.mark.slow]
 FIELD = "Cup radius (mm)"
 
 
-def _shown_after(page, expected: str, timeout_s: float = 20.0) -> str:
+def _shown_after(page, expected: str, timeout_s: float = 60.0) -> str:
     """The field's value in the tab, once it shows ``expected`` or ``timeout_s`` passed (a
-    liveness bound: 5 s was once too short in the full suite on 2 cores)."""
+    liveness bound: 5 s was once too short in the full suite on 2 cores, 20 s on a slow CI)."""
     t_end = time.monotonic() + timeout_s
     while True:
         value = page.get_by_label(FIELD).input_value()

@@ -60,7 +60,7 @@ def test_dragging_a_cup_handle_changes_the_grasps(app, page) -> None:
     assert moved.x_mm > cup.x_mm + 5, f"cup c moved {moved.x_mm - cup.x_mm:.1f} mm"
     assert moved.x_mm == round(moved.x_mm)  # on the 1 mm grid
     assert _grasp_keys(app) != before
-    page.get_by_label("Cup x (mm)").wait_for(timeout=5_000)
+    page.get_by_label("Cup x (mm)").wait_for()
 
 
 def test_a_probe_click_shows_the_breakdown(app, page) -> None:
@@ -81,7 +81,7 @@ def test_a_probe_click_shows_the_breakdown(app, page) -> None:
             time.sleep(0.2)
         if app.probe_panel.last is not None:
             break
-    page.get_by_text("Q under cups").wait_for(timeout=20_000)
+    page.get_by_text("Q under cups").wait_for()
     p = app.probe_panel.last
     assert p is not None and np.hypot(p.pixel[0] - g.pixel[0], p.pixel[1] - g.pixel[1]) < 12
     body = page.inner_text("body")
@@ -96,7 +96,7 @@ def test_a_probe_click_shows_the_breakdown(app, page) -> None:
 def test_the_coverage_table_updates_after_an_edit(app, page) -> None:
     assert app.coverage.wait(app.state.generation, 60.0)
     page.get_by_role("tab", name="Coverage").click()
-    page.get_by_text("refreshed").first.wait_for(timeout=20_000)
+    page.get_by_text("refreshed").first.wait_for()
     table = page.locator("table", has_text="Objects %").first.inner_text()
     assert "linear-3cup" in table and "single-cup" in table
     done = app.coverage.done_generation
@@ -109,7 +109,7 @@ def test_the_coverage_table_updates_after_an_edit(app, page) -> None:
     page.wait_for_function(
         "(before) => { const t = Array.from(document.querySelectorAll('table'))"
         ".find(x => x.innerText.includes('Objects %'));"
-        " return t && t.innerText !== before; }", arg=table, timeout=60_000)
+        " return t && t.innerText !== before; }", arg=table)
     assert app.coverage.done_generation > done
     after = page.locator("table", has_text="Objects %").first.inner_text()
     assert "linear-3cup (file)" in after  # the file beside the edit
@@ -128,7 +128,7 @@ def test_undo_restores_the_files_layout(app, page) -> None:
         wait_update(page, n)
     assert app.state.edited.same_as(saved)
     assert not app.history.can_undo
-    page.get_by_label("Cup radius (mm)").wait_for(timeout=5_000)
+    page.get_by_label("Cup radius (mm)").wait_for()
     assert float(page.get_by_label("Cup radius (mm)").input_value()) == \
         saved.cup(app.editor.cup.value).radius_mm
     np.testing.assert_allclose(app.design.view.controls["c"].position[:2],
@@ -139,8 +139,8 @@ def test_compare_view_png_and_presentation_layout(app, page, tmp_path) -> None:
     import cv2
 
     page.get_by_role("tab", name="Compare").click()
-    page.get_by_text("Objects reached %").first.wait_for(timeout=20_000)
-    with page.expect_download(timeout=60_000) as dl:
+    page.get_by_text("Objects reached %").first.wait_for()
+    with page.expect_download() as dl:
         page.get_by_role("button", name="Save view as PNG").click()
     png = tmp_path / "view.png"
     dl.value.save_as(png)
@@ -155,10 +155,8 @@ def test_compare_view_png_and_presentation_layout(app, page, tmp_path) -> None:
     # the panel that holds it at once (seen once in the full suite); the canvas tells
     box.click()
     page.wait_for_function(
-        f"() => document.querySelector('canvas').getBoundingClientRect().width > {width + 100}",
-        timeout=20_000)
+        f"() => document.querySelector('canvas').getBoundingClientRect().width > {width + 100}")
     assert app.design.view.visible is False
     app.compare.present.value = False  # the panel is folded: restore it from here
     page.wait_for_function(
-        f"() => document.querySelector('canvas').getBoundingClientRect().width < {width + 20}",
-        timeout=20_000)
+        f"() => document.querySelector('canvas').getBoundingClientRect().width < {width + 20}")

@@ -3,7 +3,8 @@
 Four pages connect to one server; an edit in one shows up in all of them; two pages editing
 the same field at once end in one consistent state, in every page and in the saved file; the
 server stays responsive. Times are printed per client. The scene is a small generated bin
-(160x120, 19k points) so that four software-WebGL pages fit on a 2-core machine.
+(128x96, 12k points) so that four software-WebGL pages fit on a 2-core machine: one GPU process
+draws all four, about 1 s per frame of 43k points.
 """
 
 from __future__ import annotations
@@ -27,8 +28,8 @@ UPDATE_JS = "() => { const m = /update #(\\d+)/.exec(document.body.innerText); "
 
 @pytest.fixture(scope="module")
 def served_small(tmp_path_factory: pytest.TempPathFactory):
-    """``studio serve`` on a free port with a 160x120 bin; yields (url, footprint folder)."""
-    with serving.served_demo(tmp_path_factory.mktemp("load"), "small-bin", (160, 120),
+    """``studio serve`` on a free port with a 128x96 bin; yields (url, footprint folder)."""
+    with serving.served_demo(tmp_path_factory.mktemp("load"), "small-bin", (128, 96),
                              ["--quality", "analytic"]) as served:
         yield served
 
@@ -44,9 +45,9 @@ def browser():
 
 def _open(browser, url: str):
     """A new page on the dashboard, connected and showing a first result."""
-    page = browser.new_page(viewport=VIEWPORT)
+    page = serving.new_page(browser, VIEWPORT)
     page.goto(url)
-    page.wait_for_function("() => /update #\\d+/.test(document.body.innerText)", timeout=60_000)
+    serving.wait_first_update(page)
     return page
 
 
@@ -55,7 +56,7 @@ def _updates(pages) -> list[int]:
     return [p.evaluate(UPDATE_JS) for p in pages]
 
 
-def _time_to_update(pages, before: int, timeout_s: float = 30.0) -> list[float]:
+def _time_to_update(pages, before: int, timeout_s: float = 120.0) -> list[float]:
     """Seconds until each page shows an update number above ``before`` (polled round-robin)."""
     t0 = time.perf_counter()
     done: dict[int, float] = {}
@@ -69,7 +70,7 @@ def _time_to_update(pages, before: int, timeout_s: float = 30.0) -> list[float]:
     return [done[i] for i in range(len(pages))]
 
 
-def _settled(pages, timeout_s: float = 30.0) -> int:
+def _settled(pages, timeout_s: float = 120.0) -> int:
     """Wait until every page shows the same update number for a second; return it."""
     t_end = time.monotonic() + timeout_s
     last, since = None, time.monotonic()
@@ -114,7 +115,7 @@ def test_four_clients_at_once(served_small, browser, capsys) -> None:
         assert len(radii) == 1 and radii <= {"17", "19"} and xs == {"-55"}, (radii, xs)
         pages[3].get_by_text("Save to library", exact=True).click(force=True)
         saved, bak = lib / "linear-3cup.yaml", lib / "linear-3cup.yaml.bak"
-        deadline = time.monotonic() + 15
+        deadline = time.monotonic() + 60
         # the backup lands first, the new file after it: wait until the file differs from it
         while time.monotonic() < deadline and not (
                 bak.exists() and saved.read_bytes() != bak.read_bytes()):

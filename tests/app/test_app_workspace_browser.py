@@ -3,7 +3,8 @@
 The app runs in this process (so the tests can read its state and the workspace file), the
 browser drives the real GUI: the collision-ghost checkbox, the box size fields, the transform
 controls' arrow (dragged with the mouse), Save and Reload.
-The scene is a generated 240x180 bin (43k points: software WebGL is slow).
+The scene is a generated 240x180 bin, 11k of its 43k points drawn: software WebGL draws a frame of
+the whole cloud in about a second, and the tab's input waits behind it.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ pytestmark = [pytest.mark.browser, pytest.mark.slow]
 @pytest.fixture(scope="module")
 def app(tmp_path_factory: pytest.TempPathFactory):
     """The dashboard on one generated bin (analytic Q, 240 px), first result published."""
-    with app_on_bin(tmp_path_factory.mktemp("ws-browser")) as a:
+    with app_on_bin(tmp_path_factory.mktemp("ws-browser"), max_points=12_000) as a:
         yield a
 
 
@@ -80,25 +81,23 @@ def _ghosts_turn_red(app, page, tmp_path: Path) -> None:
     """The colliding candidates are counted, drawn in red on the toggle, and hidden again."""
     rejected = app.state.good.detection.rejected
     assert len(rejected) >= 3, "the generated bin should have colliding candidates"
-    page.get_by_text(f"{len(rejected)} colliding candidate(s).").wait_for(timeout=10_000)
+    page.get_by_text(f"{len(rejected)} colliding candidate(s).").wait_for()
     before = _settled_screenshot(page, tmp_path, "before.png")
     page.get_by_label("Show colliding candidates").check()
-    page.get_by_text(f"{len(rejected)} colliding candidate(s) shown in red.").wait_for(
-        timeout=10_000)
+    page.get_by_text(f"{len(rejected)} colliding candidate(s) shown in red.").wait_for()
     assert app.state.show_ghosts and app.view.instance_owners("/ghosts/cups").size > 0
     after = _settled_screenshot(page, tmp_path, "after.png")
     n_red = _reddened(before, after)
     assert n_red > 300, f"only {n_red} pixels turned red (screenshots in {tmp_path})"
     page.get_by_label("Show colliding candidates").uncheck()
-    page.get_by_text(f"{len(rejected)} colliding candidate(s).").wait_for(timeout=10_000)
+    page.get_by_text(f"{len(rejected)} colliding candidate(s).").wait_for()
 
 
 def test_shrinking_the_box_in_the_size_fields_drops_the_grasps_outside(app, page,
                                                                        tmp_path: Path) -> None:
     before = list(app.state.good.grasps)
     page.get_by_label("Edit box").check()
-    page.wait_for_function("() => !document.body.innerText.includes('(auto): none')",
-                           timeout=30_000)
+    page.wait_for_function("() => !document.body.innerText.includes('(auto): none')")
     for _ in range(100):  # the gizmo appears with the default box
         if app.ws_view.gizmo is not None:
             break
@@ -111,7 +110,7 @@ def test_shrinking_the_box_in_the_size_fields_drops_the_grasps_outside(app, page
     length.fill("120")
     length.press("Enter")
     wait_update(page, n)
-    page.wait_for_function("() => document.body.innerText.includes('120 x')", timeout=30_000)
+    page.wait_for_function("() => document.body.innerText.includes('120 x')")
     for _ in range(200):  # the latest edit is published
         if app.state.good.prepared.workspace.box.size_m[0] == pytest.approx(0.12):
             break
@@ -164,7 +163,7 @@ def test_save_then_reload_round_trips_the_file(app, page) -> None:
         time.sleep(0.1)
     saved = read_workspace(path)
     assert saved.box.size_m[0] == pytest.approx(0.12)
-    page.get_by_text(str(path)).first.wait_for(timeout=10_000)  # the source is the file now
+    page.get_by_text(str(path)).first.wait_for()  # the source is the file now
     data = json.loads(path.read_text())
     data["roi_box"]["size_m"][1] = 0.2  # another width, written by someone else
     path.write_text(json.dumps(data))
@@ -172,8 +171,7 @@ def test_save_then_reload_round_trips_the_file(app, page) -> None:
     page.get_by_role("button", name="Reload").click()
     wait_update(page, n)
     width = page.get_by_label("Box width (mm)")
-    page.wait_for_function("() => document.body.innerText.includes('120 x 200')",
-                           timeout=30_000)
+    page.wait_for_function("() => document.body.innerText.includes('120 x 200')")
     assert float(width.input_value()) == pytest.approx(200.0)
     page.get_by_role("button", name="Save workspace").click()  # saving again keeps a .bak
     for _ in range(100):
@@ -195,12 +193,11 @@ def test_workspace_mode_dropdown_reprepares_the_scene(app, page) -> None:
     n = update_number(page)
     _choose(page, "Workspace mode", "off")
     wait_update(page, n)
-    page.wait_for_function("() => document.body.innerText.includes('(off): off')",
-                           timeout=30_000)
+    page.wait_for_function("() => document.body.innerText.includes('(off): off')")
     assert app.state.params.workspace == "off" and app.state.workspace_edit is None
     assert app.state.good.prepared.workspace.empty and app.ws_view.gizmo is None
     n = update_number(page)
     _choose(page, "Workspace mode", "auto")  # the saved file again
     wait_update(page, n)
-    page.get_by_text(str(path)).first.wait_for(timeout=30_000)
+    page.get_by_text(str(path)).first.wait_for()
     assert app.state.good.prepared.workspace.source == str(path)
