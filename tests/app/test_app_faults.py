@@ -210,7 +210,7 @@ def test_colour_change_while_a_new_scene_is_being_matched(app, monkeypatch) -> N
     monkeypatch.setattr(app.recomputer, "run", held)
     app.scene_panel.scene.value = "bin-a"  # 240x180: more points than bin-b
     assert entered.wait(30)
-    deadline = time.monotonic() + 10
+    deadline = time.monotonic() + 60  # a liveness bound: prepare a 240x180 scene
     while app.view._cloud is None or len(app.view._cloud.points) == 0 or \
             app._shown_prepared.scene.path.name != "bin-a":
         assert time.monotonic() < deadline

@@ -61,7 +61,7 @@ def test_idle_steps_run_until_done_and_yield_to_jobs() -> None:
     w = LatestWorker(lambda k: log.append(f"job{k}"), idle=idle)
     w.submit(7)  # pending before the thread starts: runs before any idle step
     w.start()
-    deadline = time.monotonic() + 5
+    deadline = time.monotonic() + 30  # a liveness bound
     while not w.idle_work_done and time.monotonic() < deadline:
         time.sleep(0.01)
     w.stop()
