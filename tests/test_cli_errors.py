@@ -111,6 +111,7 @@ def test_bench_matching_arguments(capsys, args: list[str], words: list[str]) -> 
     (["--host", "no-such-host.invalid", "--port", "0"], ["--host", "cannot listen"]),
     (["--max-side", "5"], ["--max-side"]),
     (["--threads", "0"], ["--threads"]),
+    (["--max-points", "500"], ["--max-points", ">= 10000", "500"]),
 ])
 def test_serve_arguments(capsys, scene_dir: Path, args: list[str], words: list[str]) -> None:
     # an address of another machine made viser retry 1000 ports and then hang forever

@@ -12,7 +12,7 @@ from typing import Sequence, TextIO
 
 from ..errors import StudioError
 from ..footprints import default_library_dir
-from ..params import WORKING_SIDE_PX
+from ..params import VIEW_MAX_POINTS, WORKING_SIDE_PX
 from ..scene_io import find_scenes
 from .state import AppConfig
 
@@ -21,6 +21,8 @@ __all__ = ["sample_scenes_dir", "resolve_scenes", "is_loopback", "check_bindable
            "start_dashboard", "serve"]
 
 LOOPBACK_NAMES = {"localhost", "localhost.localdomain", "ip6-localhost"}
+#: Fewest points ``--max-points`` accepts (a 100x100 view of the scene).
+MIN_POINTS = 10_000
 
 
 def sample_scenes_dir() -> Path:
@@ -99,7 +101,8 @@ def start_dashboard(scenes: Sequence[str | Path] = (), *, footprints: str | Path
                     host: str = "127.0.0.1", port: int = 8080, max_side_px: int = WORKING_SIDE_PX,
                     quality: str = "auto", adapt_norm: bool = False,
                     upload_dir: str | Path | None = None,
-                    threads: int | None = None, out: TextIO = sys.stdout):
+                    threads: int | None = None, max_points: int = VIEW_MAX_POINTS,
+                    out: TextIO = sys.stdout):
     """Create the viser server and the app, start the worker; returns (server, app, url)."""
     import viser
 
@@ -114,8 +117,11 @@ def start_dashboard(scenes: Sequence[str | Path] = (), *, footprints: str | Path
     if max_side_px < 32:
         raise StudioError("working resolution too small", field="--max-side", expected=">= 32",
                           actual=max_side_px)
+    if max_points < MIN_POINTS:
+        raise StudioError("too few points to show a scene", field="--max-points",
+                          expected=f">= {MIN_POINTS}", actual=max_points)
     config = AppConfig(tuple(scene_paths), fp_dir, uploads, max_side_px=max_side_px,
-                       quality=quality, adapt_norm=adapt_norm)
+                       quality=quality, adapt_norm=adapt_norm, max_points=max_points)
     if not 0 <= port <= 65535:
         raise StudioError("port out of range", field="--port", expected="0..65535 (0 = any free)",
                           actual=port)

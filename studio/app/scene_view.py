@@ -23,6 +23,7 @@ import viser
 from ..footprints import Gripper
 from ..overlay import heatmap, base_image, score_color
 from ..collision import CUP_HEIGHT_MM, INACTIVE_CUP_HEIGHT_MM
+from ..params import VIEW_MAX_POINTS
 from ..pipeline import Prepared
 from ..poses import Grasp
 from .recompute import Outcome
@@ -151,7 +152,7 @@ def _gripper_instances(grasps: Sequence[Grasp], grippers: dict[str, Gripper],
 class SceneView:
     """Owns the 3D scene nodes of the dashboard (see the module docstring for the frame)."""
 
-    def __init__(self, server: viser.ViserServer, *, max_points: int = 300_000,
+    def __init__(self, server: viser.ViserServer, *, max_points: int = VIEW_MAX_POINTS,
                  on_pick: Callable[[int], None] | None = None) -> None:
         self.server = server
         self.max_points = max_points

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from ..errors import StudioError
 from ..footprints import Gripper
-from ..params import WORKING_SIDE_PX
+from ..params import VIEW_MAX_POINTS, WORKING_SIDE_PX
 from ..pipeline import DetectParams
 from ..workspace import Workspace
 from .recompute import Outcome, Request
@@ -49,8 +49,8 @@ class AppConfig:
     """Where uploaded scenes are extracted."""
     max_side_px: int = WORKING_SIDE_PX
     """Working resolution of the dashboard (longer image side, pixels)."""
-    max_points: int = 300_000
-    """Largest point cloud sent to the browser (points)."""
+    max_points: int = VIEW_MAX_POINTS
+    """Largest point cloud sent to the browser (points; every k-th measured pixel kept)."""
     quality: str = "auto"
     """Initial Q source."""
     adapt_norm: bool = False

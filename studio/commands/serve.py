@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from ..params import WORKING_SIDE_PX, DetectParams
+from ..params import VIEW_MAX_POINTS, WORKING_SIDE_PX, DetectParams
 from ._flags import add_param_flags
 
 
@@ -33,6 +33,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="where uploaded scenes are extracted (default: a new temporary folder)")
     p.add_argument("--threads", type=int, default=None,
                    help="torch threads for the matching (default: half the CPU cores)")
+    p.add_argument("--max-points", type=int, default=VIEW_MAX_POINTS, metavar="N",
+                   help="most points of the cloud sent to the browser, every k-th pixel kept "
+                        f"(default {VIEW_MAX_POINTS:,}, about a whole 640x480 working image); "
+                        "a browser without a GPU (software WebGL) spends about 0.5 s of a core on a "
+                        "frame of 40,000 points: use 20000-50000 there")
     p.set_defaults(func=run)
 
 
@@ -47,4 +52,4 @@ def run(args: argparse.Namespace) -> int:
                  port=args.port,
                  max_side_px=args.max_side_px, quality=args.quality, adapt_norm=args.adapt_norm,
                  upload_dir=args.upload_dir,
-                 threads=args.threads)
+                 threads=args.threads, max_points=args.max_points)

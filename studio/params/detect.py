@@ -23,6 +23,9 @@ WORKSPACE_MODES = ("auto", "estimate", "file", "off")
 MIN_SIDE_PX, MAX_SIDE_PX = 32, 8192
 #: Working resolution of the dashboard and its benchmarks (longer image side, pixels).
 WORKING_SIDE_PX = 640
+#: Most points of the cloud the dashboard sends to the browser by default (every k-th measured
+#: pixel kept; a 640x480 working image has 307,200).
+VIEW_MAX_POINTS = 300_000
 
 
 @dataclass(frozen=True)

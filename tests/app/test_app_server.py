@@ -317,6 +317,29 @@ def test_serve_command_is_registered() -> None:
     assert build_parser().parse_args(["serve"]).host == "127.0.0.1"
 
 
+def test_max_points_thins_the_cloud_sent_to_the_browser(tmp_path: Path, scenes_root: Path,
+                                                       library_dir: Path) -> None:
+    import torch
+
+    from studio.app.launch import start_dashboard
+    from studio.cli import build_parser
+
+    assert build_parser().parse_args(["serve", "--max-points", "12000"]).max_points == 12_000
+    threads = torch.get_num_threads()  # start_dashboard sets the matching threads
+    server, app, url = start_dashboard([scenes_root / "bin-a"], footprints=library_dir, port=0,
+                                       max_side_px=240, quality="analytic", max_points=12_000,
+                                       upload_dir=tmp_path / "uploads", out=io.StringIO())
+    try:
+        assert app.wait_ready(120.0, warm=False) and url.startswith("http://127.0.0.1:")
+        measured = int(app._shown_prepared.prep.measured.sum())
+        sent = len(app.view._cloud.points)
+        assert measured > 30_000 and 6_000 < sent <= 12_000, (measured, sent)  # every 4th pixel
+    finally:
+        app.stop()
+        server.stop()
+        torch.set_num_threads(threads)
+
+
 def test_oversized_upload_is_dropped_when_it_starts(make_app) -> None:
     """viser buffers an upload's parts before on_upload fires: the app drops big ones early."""
     import asyncio
