@@ -36,8 +36,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-points", type=int, default=VIEW_MAX_POINTS, metavar="N",
                    help="most points of the cloud sent to the browser, every k-th pixel kept "
                         f"(default {VIEW_MAX_POINTS:,}, about a whole 640x480 working image); "
-                        "a browser without a GPU (software WebGL) spends about 0.5 s of a core "
-                        "on a frame of 40,000 points: use 20000-50000 there")
+                        "a browser without a GPU (software WebGL) spent 0.9 s of a core per frame "
+                        "on 136,512 points, 0.3 s on 27,303: use 20000-50000 there")
     p.set_defaults(func=run)
 
 
