@@ -51,6 +51,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="stop after this many optimiser steps (smoke runs)")
     p.add_argument("--no-resume", action="store_true",
                    help="start afresh even if the run folder holds a training state")
+    p.add_argument("--keep-epochs", action="store_true",
+                   help="also write OUT/epochNN.pt after every finished epoch, to evaluate the "
+                        "run epoch by epoch (about 49 MB each for the shipped architecture)")
     p.add_argument("--notes", default=None, help="free text stored in the checkpoint metadata")
     p.add_argument("--export", metavar="PT", default=None,
                    help="copy the best checkpoint here at the end (e.g. studio/data/quality_unet.pt)")
@@ -141,6 +144,7 @@ def build_config(args: argparse.Namespace):
         kw["init"] = args.init
     kw["out_dir"] = args.out or f"runs/quality-{args.preset}"
     kw["resume"] = not args.no_resume
+    kw["keep_epochs"] = bool(args.keep_epochs)
     kw["progress"] = not args.quiet
     cfg = TrainConfig(**kw)
     cfg.validate()

@@ -96,6 +96,9 @@ class TrainConfig:
     """Stop after this many optimiser steps (smoke tests); None = all epochs."""
     resume: bool = True
     """Continue from ``<out_dir>/train_state.pt`` when it exists."""
+    keep_epochs: bool = False
+    """Also write ``<out_dir>/epochNN.pt`` after every finished epoch (weights to evaluate
+    epoch by epoch; one checkpoint's size each)."""
     progress: bool = True
     """Show a progress bar (rank 0 only)."""
     model: UNetConfig = field(default_factory=UNetConfig)

@@ -18,7 +18,8 @@ to ``<out_dir>/log.jsonl`` and ``<out_dir>/train_state.pt`` (for resuming) is wr
 the inference format of :mod:`studio.quality.network`). With ``real_scenes`` every epoch also
 runs the whole pipeline on those real camera scenes (never trained on) and logs the grasps and
 the share on objects; ``model_real_best.pt`` keeps the epoch with the best figure
-(:func:`studio.quality.realcheck.real_score`). ``precision`` "auto" trains in bf16 autocast
+(:func:`studio.quality.realcheck.real_score`); ``keep_epochs`` also writes ``epochNN.pt`` after
+every finished epoch. ``precision`` "auto" trains in bf16 autocast
 where the hardware has native bf16; ``px_per_mm`` resamples every sample to one metric scale.
 """
 
@@ -383,6 +384,8 @@ def train_on_samples(train_samples: Sequence[Sample], val_samples: Sequence[Samp
                 best_real = rec["real_score"]
                 save_checkpoint(out / "model_real_best.pt", model,
                                 dict(meta, real=rec["real"], real_score=rec["real_score"]))
+            if cfg.keep_epochs and epoch_complete:
+                save_checkpoint(out / f"epoch{epoch + 1:02d}.pt", model, meta)
         if epoch_complete:
             epoch += 1
             step_in_epoch = 0

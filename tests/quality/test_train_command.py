@@ -65,6 +65,22 @@ def test_every_preset_runs_a_step(preset, scenes, tmp_path):
     cfg = net.meta["training"]["config"]
     assert cfg["optimizer"] == (PRESETS[preset].get("optimizer", "sgd"))
     assert net.meta["training"]["n_train"] == 4 and net.meta["training"]["n_val"] == 1
+    assert not list(out.glob("epoch*.pt"))  # only with --keep-epochs
+
+
+@pytest.mark.slow
+def test_keep_epochs_writes_one_checkpoint_per_finished_epoch(scenes, tmp_path):
+    out = tmp_path / "run"
+    argv = ["train", str(scenes), "--preset", "cpu", "--size", "96x64", "--crop", "96x64",
+            "--batch-size", "2", "--epochs", "2", "--quiet", "--out", str(out), "--keep-epochs"]
+    assert main(argv) == 0
+    assert sorted(p.name for p in out.glob("epoch*.pt")) == ["epoch01.pt", "epoch02.pt"]
+    (m1, meta1), (m2, meta2) = (model_from_checkpoint(out / f"epoch0{i}.pt") for i in (1, 2))
+    assert (meta1["epoch"], meta2["epoch"]) == (1, 2) and meta1["step"] < meta2["step"]
+    last, _ = model_from_checkpoint(out / "model_last.pt")
+    w2, wl = dict(m2.named_parameters()), dict(last.named_parameters())
+    assert all(bool((w2[k] == p).all()) for k, p in wl.items())  # epoch 2 is the last epoch
+    assert any(bool((p != w2[k]).any()) for k, p in m1.named_parameters())
 
 
 @pytest.mark.slow
