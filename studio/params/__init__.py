@@ -16,5 +16,5 @@ from .stages import (CUP_HEIGHT_MM, CollisionParams, GeometryParams, MatchParams
 
 __all__ = ["DetectParams", "QUALITY_SOURCES", "WORKSPACE_MODES", "WORKING_SIDE_PX", "MIN_SIDE_PX",
            "MAX_SIDE_PX", "VIEW_MAX_POINTS", "Params", "Spec", "param", "nested", "spec_of",
-           "check_field", "find_field", "leaf_fields", "CUP_HEIGHT_MM", "PreprocessParams", "GeometryParams",
-           "MatchParams", "PoseParams", "WorkspaceParams", "CollisionParams"]
+           "check_field", "find_field", "leaf_fields", "CUP_HEIGHT_MM", "PreprocessParams",
+           "GeometryParams", "MatchParams", "PoseParams", "WorkspaceParams", "CollisionParams"]

@@ -12,6 +12,7 @@ from typing import Iterator
 import numpy as np
 
 from studio.app.demo_scene import write_demo_scene
+from studio.params import VIEW_MAX_POINTS
 from tests import serving
 
 VIEWPORT = {"width": 1100, "height": 720}
@@ -19,7 +20,7 @@ UPDATE_RE = re.compile(r"update #(\d+)")
 
 
 @contextlib.contextmanager
-def app_on_bin(root: Path, max_points: int = 300_000) -> Iterator[object]:
+def app_on_bin(root: Path, max_points: int = VIEW_MAX_POINTS) -> Iterator[object]:
     """A started StudioApp on a generated 240x180 bin (analytic Q, 240 px) and a copy of the
     shipped library, first result published, at most ``max_points`` of its 43k points drawn;
     stopped afterwards."""
