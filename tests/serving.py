@@ -100,16 +100,14 @@ def chromium(extra_args: Sequence[str] = ()) -> Iterator[object]:
         b.close()
 
 
-def new_page(browser, viewport: dict[str, int]):
-    """A new Chromium tab whose actions and waits time out after ``UI_TIMEOUT_MS``."""
+def open_dashboard(browser, url: str, viewport: dict[str, int]):
+    """A new Chromium tab on the dashboard at ``url``, showing its first result (the status
+    line's update #N); its actions and waits time out after ``UI_TIMEOUT_MS``."""
     page = browser.new_page(viewport=viewport)
     page.set_default_timeout(UI_TIMEOUT_MS)
-    return page
-
-
-def wait_first_update(page) -> None:
-    """Wait until the tab shows the dashboard's first result (its status line's update #N)."""
+    page.goto(url)
     page.wait_for_function("() => /update #\\d+/.test(document.body.innerText)")
+    return page
 
 
 @contextlib.contextmanager

@@ -47,9 +47,7 @@ def app_on_bin(root: Path, max_points: int = VIEW_MAX_POINTS) -> Iterator[object
 def tab_on(app) -> Iterator[object]:
     """One Chromium tab on the app, showing the first result (shaders compile once per tab)."""
     with serving.chromium() as browser:
-        pg = serving.new_page(browser, VIEWPORT)
-        pg.goto(f"http://127.0.0.1:{app.server.get_port()}")
-        serving.wait_first_update(pg)
+        pg = serving.open_dashboard(browser, f"http://127.0.0.1:{app.server.get_port()}", VIEWPORT)
         try:
             yield pg
         finally:

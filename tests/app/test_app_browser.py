@@ -53,11 +53,8 @@ def page(served, browser):
 
 def open_dashboard(browser, url: str):
     """A new tab on the dashboard, connected and showing the first matching result."""
-    page = serving.new_page(browser, VIEWPORT)
-    page.goto(url)
-    page.wait_for_function("() => document.body && document.body.innerText.length > 0 && "
-                           "!document.body.innerText.includes('Connecting...')")
-    serving.wait_first_update(page)
+    page = serving.open_dashboard(browser, url, VIEWPORT)
+    page.wait_for_function("() => !document.body.innerText.includes('Connecting...')")
     return page
 
 

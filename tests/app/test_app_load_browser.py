@@ -43,14 +43,6 @@ def browser():
         yield b
 
 
-def _open(browser, url: str):
-    """A new page on the dashboard, connected and showing a first result."""
-    page = serving.new_page(browser, VIEWPORT)
-    page.goto(url)
-    serving.wait_first_update(page)
-    return page
-
-
 def _updates(pages) -> list[int]:
     """The update counter shown by each page."""
     return [p.evaluate(UPDATE_JS) for p in pages]
@@ -90,7 +82,7 @@ def test_four_clients_at_once(served_small, browser, capsys) -> None:
     pages, connect_s = [], []
     for _ in range(CLIENTS):
         t = time.perf_counter()
-        pages.append(_open(browser, url))
+        pages.append(serving.open_dashboard(browser, url, VIEWPORT))
         connect_s.append(time.perf_counter() - t)
     try:
         for p in pages:
