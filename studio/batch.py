@@ -20,14 +20,14 @@ from typing import Any, Callable, Iterable
 
 from .errors import StudioError
 from .fileio import atomic_write_text
-from .scene_io import find_scenes, is_scene_dir
+from .scene_io import find_scenes
 
-__all__ = ["expand_scenes", "output_names", "SceneOutcome", "Summary", "run_scenes"]
+__all__ = ["expand_scenes", "has_glob", "output_names", "SceneOutcome", "Summary", "run_scenes"]
 
 SUMMARY_NAME = "summary.json"
 
 
-def _has_glob(text: str) -> bool:
+def has_glob(text: str) -> bool:
     """Whether ``text`` contains glob wildcards (* ? [)."""
     return any(ch in text for ch in "*?[")
 
@@ -39,7 +39,7 @@ def expand_scenes(args: Iterable[str]) -> list[Path]:
     """
     found: list[Path] = []
     for a in args:
-        if _has_glob(a) and not Path(a).exists():
+        if has_glob(a) and not Path(a).exists():
             hits = sorted(Path(p) for p in glob.glob(a) if Path(p).is_dir())
             if not hits:
                 raise StudioError("no folders match the pattern", field="scene", actual=a)
@@ -189,72 +189,3 @@ def detect_scene(scene: Path, out_json: Path, detect_one: Callable[[Path, Path],
     return SceneOutcome(str(scene), str(out_json), len(det.grasps),
                         {k: round(float(v), 2) for k, v in det.timings_ms.items()},
                         det.match.backend)
-
-
-def _is_single(args: list[str]) -> bool:
-    """One argument naming one scene folder (or a missing path: the single-scene error)."""
-    if len(args) != 1:
-        return False
-    p = Path(args[0])
-    return is_scene_dir(p) or not (p.is_dir() or (_has_glob(args[0]) and not p.exists()))
-
-
-def _per_scene(args: Any, detect_one: Callable[[Any], Any]) -> Callable[[Path, Path], Any]:
-    """``detect_one`` on a copy of the CLI arguments naming one scene and its output files."""
-    import argparse
-
-    def one(scene: Path, out_json: Path) -> Any:
-        ns = argparse.Namespace(**vars(args))
-        ns.scene, ns.out, ns.quiet = str(scene), str(out_json), True
-        ns.overlay = str(Path(args.overlay) / f"{out_json.stem}.png") if args.overlay else None
-        return detect_one(ns)
-
-    return one
-
-
-def _out_dir(args: Any, what: str) -> Path:
-    """The --out folder of a many-scene run (required; must not be a file)."""
-    if not args.out:
-        raise StudioError(f"{what} needs --out DIR (one JSON per scene + summary.json)",
-                          field="--out")
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise StudioError(f"--out must be a folder with {what}", file=out)
-    return out
-
-
-def run_detect_command(args: Any, detect_one: Callable[[Any], Any]) -> int:
-    """``studio detect``: one scene (as before), several / a folder / a glob, or --watch."""
-    from .matching.kernels import set_long_running
-
-    def say(msg: str) -> None:
-        print(msg, file=sys.stderr, flush=True)
-
-    if args.watch:
-        if args.scene:
-            raise StudioError("--watch takes no scene arguments", field="scene",
-                              actual=" ".join(args.scene))
-        from .watch import Watcher
-
-        set_long_running()
-        Watcher(Path(args.watch), _out_dir(args, "--watch"), _per_scene(args, detect_one),
-                args.settle_s, args.require_done, say=say).run()
-        return 0
-    if not args.scene:
-        raise StudioError("no scene given (a scene folder, several, a folder of scenes, a glob, "
-                          "or --watch IN)", field="scene")
-    if _is_single(args.scene):
-        args.scene = args.scene[0]
-        detect_one(args)
-        return 0
-    scenes = expand_scenes(args.scene)
-    out = _out_dir(args, "several scenes")
-    if len(scenes) > 1:
-        set_long_running()
-    summary = run_scenes(scenes, out, _per_scene(args, detect_one),
-                         progress=not args.quiet)
-    if not args.quiet:
-        info = summary.to_json()
-        say(f"{info['count']} scenes, {info['failed']} failed, {info['grasps']} grasps, "
-            f"{info['wall_s']:.1f} s -> {summary.path}")
-    return 1 if summary.failed else 0

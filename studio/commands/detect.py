@@ -11,7 +11,9 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import Any, Callable
 
+from ..errors import StudioError
 from ..params import DetectParams
 from ._flags import add_param_flags, param_values
 
@@ -66,11 +68,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Execute ``studio detect``: one scene, several, or --watch (optionally into a bag)."""
-    from ..batch import run_detect_command
-
     if not args.out_bag:
         return run_detect_command(args, detect_one)
-    from ..errors import StudioError
     from ..grasp_bag import write_grasp_bag
 
     if args.watch:
@@ -118,8 +117,6 @@ def detect_one(args: argparse.Namespace):
                           det.match.params.px_per_mm)
         Path(args.overlay).parent.mkdir(parents=True, exist_ok=True)
         if not cv2.imwrite(str(args.overlay), cv2.cvtColor(img, cv2.COLOR_RGB2BGR)):
-            from ..errors import StudioError
-
             raise StudioError("cannot write overlay image", file=args.overlay)
     if not args.quiet:
         for m in det.messages:
@@ -129,3 +126,75 @@ def detect_one(args: argparse.Namespace):
               f"(matching {t['matching']:.0f} ms, {det.match.backend}), "
               f"{det.match.params.px_per_mm:.2f} px/mm", file=sys.stderr)
     return det
+
+
+def _is_single(args: list[str]) -> bool:
+    """One argument naming one scene folder (or a missing path: the single-scene error)."""
+    from ..batch import has_glob
+    from ..scene_io import is_scene_dir
+
+    if len(args) != 1:
+        return False
+    p = Path(args[0])
+    return is_scene_dir(p) or not (p.is_dir() or (has_glob(args[0]) and not p.exists()))
+
+
+def _per_scene(args: Any, detect_one: Callable[[Any], Any]) -> Callable[[Path, Path], Any]:
+    """``detect_one`` on a copy of the CLI arguments naming one scene and its output files."""
+
+    def one(scene: Path, out_json: Path) -> Any:
+        ns = argparse.Namespace(**vars(args))
+        ns.scene, ns.out, ns.quiet = str(scene), str(out_json), True
+        ns.overlay = str(Path(args.overlay) / f"{out_json.stem}.png") if args.overlay else None
+        return detect_one(ns)
+
+    return one
+
+
+def _out_dir(args: Any, what: str) -> Path:
+    """The --out folder of a many-scene run (required; must not be a file)."""
+    if not args.out:
+        raise StudioError(f"{what} needs --out DIR (one JSON per scene + summary.json)",
+                          field="--out")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise StudioError(f"--out must be a folder with {what}", file=out)
+    return out
+
+
+def run_detect_command(args: Any, detect_one: Callable[[Any], Any]) -> int:
+    """``studio detect``: one scene (as before), several / a folder / a glob, or --watch."""
+    from ..batch import expand_scenes, run_scenes
+    from ..matching.kernels import set_long_running
+
+    def say(msg: str) -> None:
+        print(msg, file=sys.stderr, flush=True)
+
+    if args.watch:
+        if args.scene:
+            raise StudioError("--watch takes no scene arguments", field="scene",
+                              actual=" ".join(args.scene))
+        from ..watch import Watcher
+
+        set_long_running()
+        Watcher(Path(args.watch), _out_dir(args, "--watch"), _per_scene(args, detect_one),
+                args.settle_s, args.require_done, say=say).run()
+        return 0
+    if not args.scene:
+        raise StudioError("no scene given (a scene folder, several, a folder of scenes, a glob, "
+                          "or --watch IN)", field="scene")
+    if _is_single(args.scene):
+        args.scene = args.scene[0]
+        detect_one(args)
+        return 0
+    scenes = expand_scenes(args.scene)
+    out = _out_dir(args, "several scenes")
+    if len(scenes) > 1:
+        set_long_running()
+    summary = run_scenes(scenes, out, _per_scene(args, detect_one),
+                         progress=not args.quiet)
+    if not args.quiet:
+        info = summary.to_json()
+        say(f"{info['count']} scenes, {info['failed']} failed, {info['grasps']} grasps, "
+            f"{info['wall_s']:.1f} s -> {summary.path}")
+    return 1 if summary.failed else 0
