@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import logging
 import os
-from dataclasses import dataclass
 from typing import Sequence
 
 import cv2
@@ -22,9 +21,11 @@ from ..scene_io import Scene, load_scene
 from ..sensor_noise import depth_noise_m, noise_adapted
 from ..workspace import Workspace
 from ..workspace.estimate import estimate_workspace
+from . import label_cache
 from .inputs import (DEPTH_CLIP, DEPTH_SCALE_M, INPUT_VERSION, network_input, reference_plane_depth,
                      support_reference_depth)
 from .labels import LabelParams, make_labels
+from .sample import Sample
 from .train_config import LOSS_REGIONS
 
 __all__ = ["DEPTH_SCALE_M", "DEPTH_CLIP", "INPUT_VERSION", "reference_plane_depth",
@@ -33,29 +34,6 @@ __all__ = ["DEPTH_SCALE_M", "DEPTH_CLIP", "INPUT_VERSION", "reference_plane_dept
            "instance_weights", "QualityDataset"]
 
 log = logging.getLogger(__name__)
-
-
-@dataclass
-class Sample:
-    """One labelled scene: input I (3, H, W), label L (H, W), object mask M (H, W), float16/bool;
-    optionally the pixels that count in the loss (H, W) bool (None = all)."""
-
-    name: str
-    image: np.ndarray
-    label: np.ndarray
-    mask: np.ndarray
-    px_per_mm: float
-    has_color: bool
-    loss_mask: np.ndarray | None = None
-
-    def __post_init__(self) -> None:
-        h, w = self.label.shape
-        if self.image.shape != (3, h, w) or self.mask.shape != (h, w) or (
-                self.loss_mask is not None and self.loss_mask.shape != (h, w)):
-            raise StudioError("sample arrays disagree in shape", field=self.name,
-                              expected=f"(3, {h}, {w}), ({h}, {w})",
-                              actual=(self.image.shape, self.mask.shape,
-                                      None if self.loss_mask is None else self.loss_mask.shape))
 
 
 def training_workspace(scene: Scene, prep: Preprocessed, geo: Geometry) -> Workspace:
@@ -131,8 +109,6 @@ def _load_one_or_raise(args: tuple) -> Sample:
     path, size, params, scale, min_hw, loss_region, cache_dir = args
     key = None
     if cache_dir is not None:
-        from . import label_cache
-
         key = label_cache.sample_key(path, {"size": size, "labels": params, "px_per_mm": scale,
                                             "min_hw": min_hw, "loss_region": loss_region})
         cached = label_cache.load_cached(cache_dir, key)

@@ -24,14 +24,12 @@ import io
 import json
 import zipfile
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from ..fileio import atomic_write_bytes
-
-if TYPE_CHECKING:
-    from .dataset import Sample
+from .sample import Sample
 
 __all__ = ["CODE_SOURCES", "code_fingerprint", "sample_key", "load_cached", "store"]
 
@@ -39,8 +37,8 @@ _PKG = Path(__file__).resolve().parents[1]
 
 #: Sources (relative to the ``studio`` package) whose code decides what a sample holds.
 CODE_SOURCES = ("quality/labels.py", "quality/inputs.py", "quality/dataset.py",
-                "quality/analytic.py", "preprocessing.py", "geometry.py", "sensor_noise.py",
-                "scene_io.py", "workspace", "params")
+                "quality/sample.py", "quality/analytic.py", "preprocessing.py", "geometry.py",
+                "sensor_noise.py", "scene_io.py", "workspace", "params")
 
 
 @functools.lru_cache(maxsize=1)
@@ -74,10 +72,8 @@ def sample_key(scene_dir: str | Path, settings: dict[str, Any]) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()
 
 
-def load_cached(cache_dir: str | Path, key: str) -> "Sample | None":
+def load_cached(cache_dir: str | Path, key: str) -> Sample | None:
     """The cached sample of ``key``, or None when it is missing or cannot be read."""
-    from .dataset import Sample
-
     path = Path(cache_dir) / f"{key}.npz"
     if not path.is_file():
         return None
@@ -90,7 +86,7 @@ def load_cached(cache_dir: str | Path, key: str) -> "Sample | None":
         return None
 
 
-def store(cache_dir: str | Path, key: str, sample: "Sample") -> Path:
+def store(cache_dir: str | Path, key: str, sample: Sample) -> Path:
     """Write ``sample`` as the entry of ``key`` (atomically: a reader never sees half a file)."""
     buf = io.BytesIO()
     loss = sample.loss_mask
