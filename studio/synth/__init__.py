@@ -15,10 +15,11 @@ Stages, in data-flow order (one module each):
 - :mod:`.sensor`: structured-light depth sensor model (holes, flying pixels, noise, spikes);
 - :mod:`.artefacts` / :mod:`.sensors`: the artefacts of each sensor family, composed per preset;
 - :mod:`.options` / :mod:`.parallel`: what to generate (preset, scene type, pose, slices such
-  as ``closerange``) and writing many scenes with worker processes and resume;
+  as ``closerange``) and writing many scenes with worker processes and resume
+  (:func:`generate_dataset`);
 - :mod:`.ground_truth`: pixel-wise suction grasp quality from the exact geometry;
 - :mod:`.statistics`: sensor statistics of synthetic and real depth, side by side;
-- :mod:`.generate`: :func:`generate_scene`, :func:`generate_dataset`;
+- :mod:`.generate`: :func:`generate_scene`;
 - :mod:`.samples`: the bundled ``sample_scenes/``.
 
 Names are imported lazily so that importing the package does not load open3d.
@@ -31,7 +32,7 @@ from typing import Any
 
 _EXPORTS = {
     "generate_scene": "studio.synth.generate",
-    "generate_dataset": "studio.synth.generate",
+    "generate_dataset": "studio.synth.parallel",
     "synthesize": "studio.synth.generate",
     "exact_quality": "studio.synth.generate",
     "SynthResult": "studio.synth.generate",

@@ -11,11 +11,9 @@ only, so the same scene can be made at any resolution.
 from __future__ import annotations
 
 import dataclasses
-import os
 import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -42,7 +40,6 @@ __all__ = [
     "CATEGORY_NAMES",
     "SynthResult",
     "generate_scene",
-    "generate_dataset",
     "synthesize",
     "exact_quality",
     "object_truths",
@@ -353,27 +350,3 @@ def generate_scene(category: str, seed: int, size: tuple[int, int] = ZIVID_TWO_S
     if changes:
         opts = dataclasses.replace(opts, **changes)
     return synthesize(category, seed, size, sensor=sensor, quality=quality, options=opts).scene
-
-
-def generate_dataset(out: str | os.PathLike[str], category: str, count: int, seed: int = 0,
-                     size: tuple[int, int] = ZIVID_TWO_SIZE, *, overwrite: bool = False,
-                     progress: bool = False, options: SynthOptions | None = None,
-                     workers: int | None = 1, resume: bool = False) -> list[Path]:
-    """Write ``count`` scenes as ``out/<category>_0000`` ... (seeds seed, seed+1, ...).
-
-    ``workers`` processes share the work (None: all cores); ``resume`` keeps complete scene
-    folders. Failed scenes are logged with their seed; after all others are written, a
-    StudioError lists them.
-    """
-    from .parallel import write_dataset
-
-    label = parse_category(category)[0]
-    if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
-        raise StudioError("count must be a positive integer", field="count", actual=count)
-    report = write_dataset(out, label, int(count), seed, size, options=options, overwrite=overwrite,
-                           resume=resume, workers=workers, progress=progress)
-    if report.failed:
-        listed = "; ".join(f"{n} (seed {s}): {e}" for n, s, e in report.failed[:5])
-        raise StudioError(f"{len(report.failed)} scene(s) failed, the others were written: {listed}",
-                          file=out)
-    return report.paths

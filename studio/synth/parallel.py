@@ -16,10 +16,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ..errors import StudioError
 from ..scene_io import save_scene
+from .camera import ZIVID_TWO_SIZE
+from .generate import generate_scene
+from .options import SynthOptions, parse_category
 
-__all__ = ["DatasetReport", "scene_name", "check_workers", "write_dataset", "is_complete"]
+__all__ = ["DatasetReport", "scene_name", "check_workers", "write_dataset", "generate_dataset",
+           "is_complete"]
 
 log = logging.getLogger(__name__)
 
@@ -63,8 +69,6 @@ def _write_one(job: tuple[str, str, int, tuple[int, int], Any]) -> tuple[str, in
     target = Path(root) / name
     tmp = Path(root) / f".tmp-{name}-{os.getpid()}"
     try:
-        from .generate import generate_scene
-
         scene = generate_scene(label, seed, size, options=options)
         if tmp.exists():
             shutil.rmtree(tmp)
@@ -142,3 +146,25 @@ def write_dataset(out: str | os.PathLike[str], label: str, count: int, seed: int
             log.error("scene %s (seed %d) failed: %s", name, s, err)
             report.failed.append((name, s, err))
     return report
+
+
+def generate_dataset(out: str | os.PathLike[str], category: str, count: int, seed: int = 0,
+                     size: tuple[int, int] = ZIVID_TWO_SIZE, *, overwrite: bool = False,
+                     progress: bool = False, options: SynthOptions | None = None,
+                     workers: int | None = 1, resume: bool = False) -> list[Path]:
+    """Write ``count`` scenes as ``out/<category>_0000`` ... (seeds seed, seed+1, ...).
+
+    ``workers`` processes share the work (None: all cores); ``resume`` keeps complete scene
+    folders. Failed scenes are logged with their seed; after all others are written, a
+    StudioError lists them.
+    """
+    label = parse_category(category)[0]
+    if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 1:
+        raise StudioError("count must be a positive integer", field="count", actual=count)
+    report = write_dataset(out, label, int(count), seed, size, options=options, overwrite=overwrite,
+                           resume=resume, workers=workers, progress=progress)
+    if report.failed:
+        listed = "; ".join(f"{n} (seed {s}): {e}" for n, s, e in report.failed[:5])
+        raise StudioError(f"{len(report.failed)} scene(s) failed, the others were written: {listed}",
+                          file=out)
+    return report.paths

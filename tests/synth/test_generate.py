@@ -9,7 +9,8 @@ from studio.errors import StudioError
 from studio.scene_io import load_scene, save_scene
 from studio.synth.camera import zivid_two_intrinsics
 from studio.synth.catalogue import CATEGORIES, sample_objects
-from studio.synth.generate import generate_dataset, generate_scene, parse_size, synthesize
+from studio.synth.generate import generate_scene, parse_size, synthesize
+from studio.synth.parallel import generate_dataset
 
 SMALL = (160, 100)
 

@@ -9,8 +9,8 @@ from studio.cli import main
 from studio.errors import StudioError
 from studio.scene_io import load_scene
 from studio.synth import parallel
-from studio.synth.generate import generate_dataset
 from studio.synth.options import SynthOptions
+from studio.synth.parallel import generate_dataset
 
 SIZE = (64, 48)
 
