@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
-import platform
 import resource
 import statistics
 import tempfile
@@ -19,24 +18,9 @@ from typing import Any
 import numpy as np
 
 from .errors import StudioError
+from .machine import machine_info
 
 __all__ = ["synthetic_inputs", "bench_matching", "bench_collision", "bench_detect", "machine_info"]
-
-
-def machine_info() -> dict[str, Any]:
-    """CPU model, core count and library versions, for the README tables."""
-    import torch
-
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {"cpu": cpu, "cores": os.cpu_count(), "torch_threads": torch.get_num_threads(),
-            "torch": torch.__version__, "python": platform.python_version()}
 
 
 def synthetic_inputs(width: int, height: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:

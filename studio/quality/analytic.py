@@ -16,7 +16,7 @@ import numpy as np
 from ..geometry import sequential_planes
 from ..params.spec import Params, param
 from ..preprocessing import fill_holes, large_hole_mask, valid_depth_mask
-from .base import QualityInputs
+from .interface import QualityInputs
 
 __all__ = [
     "ForegroundParams",

@@ -38,9 +38,10 @@ import torch
 import torch.nn.functional as F
 
 from ..errors import StudioError
+from ..machine import machine_info
 from ..params.spec import Params, nested, param
 from .analytic import ForegroundParams, foreground_from_background
-from .base import QualityInputs
+from .interface import QualityInputs
 from .inputs import INPUT_VERSION, INPUT_VERSIONS, network_input, support_reference_depth
 from .precision import PRECISIONS, autocast, resolve_precision
 from .unet import QualityUNet, UNetConfig, adapt_batch_norms, fuse_batch_norms, store_as
@@ -364,8 +365,6 @@ def bench_inference(sizes: tuple[tuple[int, int], ...] = ((640, 480), (1280, 800
             raise StudioError("checkpoint file not found", file=path)
         net = NetworkQuality(QualityUNet())
         used = None
-    from ..benchmarks import machine_info
-
     rng = np.random.default_rng(0)
     out: dict[str, Any] = {"checkpoint": used, "device": str(net.device),
                            "threads": torch.get_num_threads(), "repeats": repeats,
