@@ -2,7 +2,7 @@
 
 Usage: .venv/bin/python scripts/dashboard_screenshot.py [OUT.png]  (needs /usr/bin/chromium and
 playwright, i.e. `scripts/bootstrap.sh --test`). Waits for the first result of the network Q.
-Serves and drives the browser with the browser tests' helpers (tests/serving.py).
+Serves and drives the browser with the helpers of tools/browser.py.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from tests.serving import chromium, served  # noqa: E402
+from tools.browser import chromium, served  # noqa: E402
 
 
 def main(out: Path) -> int:

@@ -5,7 +5,8 @@ its file over the 6 sample scenes).
 Usage: .venv/bin/python scripts/screenshots.py [OUT_DIR]  (needs /usr/bin/chromium and
 playwright, i.e. `scripts/bootstrap.sh --test`). The dashboard runs in this process on the
 bundled sample scenes (network Q, at their 512x320) with a copy of the shipped
-library, so nothing in footprints/ changes. Uses the browser tests' helpers.
+library, so nothing in footprints/ changes. Uses the browser helpers of
+:mod:`tools.browser`.
 """
 
 from __future__ import annotations
@@ -21,8 +22,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from tests.app.browser_app import screen_point  # noqa: E402
-from tests.serving import chromium  # noqa: E402
+from tools.browser import chromium, screen_point  # noqa: E402
 
 VIEWPORT = {"width": 1400, "height": 860}
 

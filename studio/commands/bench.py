@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from ..params import DetectParams, MatchParams
+from ..params import MatchParams
 from ._flags import add_param_flags
 
 
@@ -89,22 +89,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--json", action="store_true", help="print the figures as JSON on the last line")
     t.set_defaults(func=run_detect)
 
-    s = bsub.add_parser("soak", help="thousands of random dashboard edits: errors and memory",
-                        description="Run the dashboard on a free 127.0.0.1 port (a temporary copy "
-                        "of the gripper library, so saves never touch footprints/) and make "
-                        "random edits through the real GUI handles, a fifth of them invalid, with "
-                        "scene switches; then report recomputes published, expected and internal "
-                        "errors, memory growth after a warm-up, and whether the files saved "
-                        "on the way are valid. Exit status 1 on any internal error.")
-    s.add_argument("scenes", nargs="*", help="scene folders (default: the sample scenes)")
-    s.add_argument("--edits", type=int, default=3000, help="number of edits (default 3000)")
-    s.add_argument("--seed", type=int, default=0, help="random seed of the edits (default 0)")
-    s.add_argument("--max-side", type=int, default=None,
-                   help="working resolution, longer side in pixels (default 320)")
-    add_param_flags(s, DetectParams, ("quality",), defaults={"quality": "analytic"})
-    s.add_argument("--json", action="store_true", help="print the figures as JSON on the last line")
-    s.set_defaults(func=run_soak)
-
 
 def _emit(result: dict, as_json: bool) -> int:
     """Print the result: a readable summary, plus the JSON object last when asked."""
@@ -173,27 +157,3 @@ def run_detect(args: argparse.Namespace) -> int:
         raise StudioError("unknown backend", field="--backends",
                           expected="native, compiled, eager", actual=",".join(bad))
     return _emit(bench_detect(args.scene, args.repeats, args.cold_runs, backends), args.json)
-
-
-def run_soak(args: argparse.Namespace) -> int:
-    """Execute ``studio bench soak``."""
-    from ..errors import StudioError
-
-    from ..matching import set_long_running
-
-    set_long_running()
-    try:
-        from ..app.soak import bench_soak
-    except ImportError as exc:
-        raise StudioError(f"the dashboard is unavailable in this build: {exc}") from exc
-    res = bench_soak(_scenes(args), args.edits, args.seed, args.max_side, args.quality)
-    print(f"bench soak: {res['edits']} edits in {res['duration_s']:.0f} s, "
-          f"{res['recomputes_published']} recomputes published, {res['expected_errors']} "
-          f"expected errors, {res['internal_errors']} internal errors, "
-          f"{res['escaped_exceptions']} escaped exceptions; RSS {res['rss_start_mb']:.0f} -> "
-          f"{res['rss_end_mb']:.0f} MB ({res['rss_growth_mb']:+.0f} MB); files valid: "
-          f"{res['files_valid']}")
-    _emit(res, args.json)
-    bad = res["internal_errors"] or res["escaped_exceptions"] or not res["files_valid"] \
-        or not res["final_published"]
-    return 1 if bad else 0

@@ -5,15 +5,15 @@ from __future__ import annotations
 
 import contextlib
 import re
-import time
 from pathlib import Path
 from typing import Iterator
-
-import numpy as np
 
 from studio.app.demo_scene import write_demo_scene
 from studio.params import VIEW_MAX_POINTS
 from tests import serving
+from tools.browser import screen_point
+
+__all__ = ["app_on_bin", "tab_on", "update_number", "wait_update", "screen_point", "set_number"]
 
 VIEWPORT = {"width": 1100, "height": 720}
 UPDATE_RE = re.compile(r"update #(\d+)")
@@ -64,24 +64,6 @@ def wait_update(page, after: int) -> None:
     page.wait_for_function(
         f"() => {{ const m = /update #(\\d+)/.exec(document.body.innerText);"
         f" return m && Number(m[1]) > {after}; }}")
-
-
-def screen_point(app, page, p_world: np.ndarray) -> tuple[float, float]:
-    """Where a point of the 3D scene is on the page (pinhole of the tab's viser camera)."""
-    from viser import transforms as vtf
-
-    for _ in range(100):  # the tab has reported its camera
-        if app.server.get_clients():
-            break
-        time.sleep(0.1)
-    cam = next(iter(app.server.get_clients().values())).camera
-    pc = vtf.SO3(cam.wxyz).as_matrix().T @ (np.asarray(p_world) - cam.position)
-    f = 0.5 * cam.image_height / np.tan(0.5 * cam.fov)
-    rect = page.locator("canvas").first.bounding_box()
-    u = 0.5 * cam.image_width + f * pc[0] / pc[2]
-    v = 0.5 * cam.image_height + f * pc[1] / pc[2]
-    return (rect["x"] + u * rect["width"] / cam.image_width,
-            rect["y"] + v * rect["height"] / cam.image_height)
 
 
 def set_number(page, label: str, value: str) -> None:

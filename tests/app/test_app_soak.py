@@ -8,10 +8,10 @@ Memory bound: RSS is measured after the warm-up (every scene, colour mode, debug
 mode once, 100 edits) and after a garbage collection and malloc_trim at each tenth of the run.
 Measured on this project's 2-core machine (with a training job running beside it): this test
 +28 MB (second half +8 to +11 MB) over 1500 edits; the same set-up over 6000 edits +23 MB
-(337 -> 370 MB in the first fifth, then flat at 355-360 MB: second half +5.5 MB); `studio
-bench soak --edits 8000` (6 scenes at 320 px) +55 MB. So the growth is caches filling (4
-prepared scenes, per-gripper match results of a library that grows to 6 grippers, shared disc
-masks, allocator pools), not a leak. The bounds, total < 60 MB and second half < 20 MB, fail
+(337 -> 370 MB in the first fifth, then flat at 355-360 MB: second half +5.5 MB); `python -m
+tools.soak --edits 8000` (then `studio bench soak`; 6 scenes at 320 px) +55 MB. So the growth
+is caches filling (4 prepared scenes, per-gripper match results of a library that grows to 6
+grippers, shared disc masks, allocator pools), not a leak. The bounds, total < 60 MB and second half < 20 MB, fail
 for a leak of about 40 kB per edit, or of one kept result (~2 MB: maps and cloud) per
 published recompute (~160 here).
 """
@@ -22,7 +22,7 @@ import json
 
 import pytest
 
-from studio.app.soak import run_soak
+from tools.soak import main as soak_main, run_soak
 
 pytestmark = pytest.mark.slow
 
@@ -56,15 +56,14 @@ def test_soak_random_edits_and_scene_switches(app, capsys, record_property) -> N
 
 
 def test_bench_soak_command(tmp_path, capsys) -> None:
-    """`studio bench soak` runs its own server and library copy; JSON figures on the last line."""
+    """`python -m tools.soak` runs its own server and library copy; JSON figures on the last
+    line."""
     from studio.app.demo_scene import write_demo_scene
-    from studio.cli import main
     from studio.footprints import default_library_dir
 
     before = {p: p.read_bytes() for p in default_library_dir().rglob("*") if p.is_file()}
     scene = write_demo_scene(tmp_path / "bin", 160, 120)
-    assert main(["bench", "soak", str(scene), "--edits", "120", "--max-side", "160",
-                 "--json"]) == 0
+    assert soak_main([str(scene), "--edits", "120", "--max-side", "160", "--json"]) == 0
     res = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert res["edits"] == 120 and res["internal_errors"] == 0 and res["files_valid"]
     assert res["recomputes_published"] >= 3 and res["final_published"]

@@ -1,4 +1,4 @@
-"""``studio bench soak``: thousands of random GUI edits through the real handles, then figures.
+"""The dashboard soak: thousands of random GUI edits through the real handles, then figures.
 
 Each edit sets the value of one of the dashboard's GUI handles (which fires its callback, as a
 browser edit does): cup position, radius, shape and pad size, activation-group text, symmetry,
@@ -13,26 +13,32 @@ errors, exceptions that escaped a callback, waits that timed out, the process's 
 memory after a warm-up, at every tenth of the run and at the end (each after a garbage
 collection and malloc_trim, so freed buffers do not count), its growth, and the duration.
 The footprint files written by the soak's saves are re-read at the end.
+
+Run it from the checkout: ``.venv/bin/python -m tools.soak [SCENE ...] [--edits N] [--json]``
+(:func:`main`); ``tests/app/test_app_soak.py`` runs :func:`run_soak` in CI.
 """
 
 from __future__ import annotations
 
+import argparse
 import gc
+import json
 import math
 import os
 import random
+import sys
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable
 
-from ..errors import StudioError
-from ..footprints import load_gripper, scan_library
-from .state import COLOR_MODES, MATCH_SCOPES
+from studio.app.state import COLOR_MODES, MATCH_SCOPES
+from studio.errors import StudioError
+from studio.footprints import load_gripper, scan_library
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .server import StudioApp
+    from studio.app.server import StudioApp
 
-__all__ = ["run_soak", "rss_mb", "bench_soak"]
+__all__ = ["run_soak", "rss_mb", "bench_soak", "main"]
 
 #: Most grippers the soak lets the library grow to (by duplicates and saves under new names).
 MAX_LIBRARY = 6
@@ -414,12 +420,12 @@ def _final_edit(app: "StudioApp", editor: _Editor, timeout_s: float) -> bool:
 def bench_soak(scene_paths: list[str] | None = None, edits: int = 3000, seed: int = 0,
                max_side_px: int | None = None, quality: str = "analytic",
                threads: int | None = None) -> dict:
-    """``studio bench soak``: the dashboard on a free port with a copy of the gripper library."""
+    """The soak on the dashboard on a free port with a copy of the gripper library."""
     import shutil
     import tempfile
 
-    from ..footprints import default_library_dir
-    from .bench import start_app
+    from studio.app.bench import start_app
+    from studio.footprints import default_library_dir
 
     side = max_side_px or 320
     with tempfile.TemporaryDirectory(prefix="studio-soak-") as tmp:
@@ -429,9 +435,57 @@ def bench_soak(scene_paths: list[str] | None = None, edits: int = 3000, seed: in
         for f in default_library_dir().glob("*.yaml"):
             shutil.copy2(f, lib / f.name)
         with start_app(scene_paths, root, lib, max_side_px=side, quality=quality,
-                       threads=threads, label="bench soak") as (app, n_threads):
+                       threads=threads, label="soak") as (app, n_threads):
             res = run_soak(app, edits, seed, progress=lambda m: print(m, flush=True))
             return {**res, "threads": n_threads,
                     "scenes": [p.name for p in app.config.scene_paths],
                     "max_side_px": side, "quality": quality,
                     "backend": app.state.good.detection.match.backend}
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    """The soak's command line (what ``studio bench soak`` took)."""
+    from studio.quality import available_sources
+
+    p = argparse.ArgumentParser(
+        prog="python -m tools.soak",
+        description="Run the dashboard on a free 127.0.0.1 port (a temporary copy of the gripper "
+        "library, so saves never touch footprints/) and make random edits through the real GUI "
+        "handles, a fifth of them invalid, with scene switches; then report recomputes "
+        "published, expected and internal errors, memory growth after a warm-up, and whether "
+        "the files saved on the way are valid. Exit status 1 on any internal error.")
+    p.add_argument("scenes", nargs="*", help="scene folders (default: the sample scenes)")
+    p.add_argument("--edits", type=int, default=3000, help="number of edits (default 3000)")
+    p.add_argument("--seed", type=int, default=0, help="random seed of the edits (default 0)")
+    p.add_argument("--max-side", type=int, default=None,
+                   help="working resolution, longer side in pixels (default 320)")
+    p.add_argument("--quality", choices=available_sources(), default="analytic",
+                   help="grasp quality source (default analytic)")
+    p.add_argument("--json", action="store_true", help="print the figures as JSON on the last line")
+    return p.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the soak from the command line: a summary line, the JSON figures with ``--json``."""
+    from studio.matching import set_long_running
+    from studio.resources import default_scenes
+
+    args = parse_args(argv)
+    set_long_running()
+    res = bench_soak(args.scenes or default_scenes() or None, args.edits, args.seed,
+                     args.max_side, args.quality)
+    print(f"soak: {res['edits']} edits in {res['duration_s']:.0f} s, "
+          f"{res['recomputes_published']} recomputes published, {res['expected_errors']} "
+          f"expected errors, {res['internal_errors']} internal errors, "
+          f"{res['escaped_exceptions']} escaped exceptions; RSS {res['rss_start_mb']:.0f} -> "
+          f"{res['rss_end_mb']:.0f} MB ({res['rss_growth_mb']:+.0f} MB); files valid: "
+          f"{res['files_valid']}")
+    if args.json:
+        print(json.dumps(res))
+    bad = res["internal_errors"] or res["escaped_exceptions"] or not res["files_valid"] \
+        or not res["final_published"]
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
