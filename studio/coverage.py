@@ -20,9 +20,9 @@ import csv
 import io
 import math
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Callable, Sequence
 
-import cv2
 import numpy as np
 
 from .evaluation import graspable_objects, judge_grasp
@@ -30,9 +30,13 @@ from .footprints import Footprint, Gripper
 from .pipeline import DetectParams, Prepared, match_and_pose, match_params, pose_params
 from .poses import Grasp, cluster_graspable
 
+if TYPE_CHECKING:  # pragma: no cover
+    import plotly.graph_objects as go
+    from matplotlib.figure import Figure
+
 __all__ = ["GroupStats", "CoverageRow", "SceneObjects", "ALL_GROUPS", "scene_objects",
            "gripper_coverage", "coverage_rows", "coverage", "rows_to_csv", "rows_to_markdown",
-           "coverage_chart"]
+           "coverage_figure", "coverage_chart", "coverage_plotly"]
 
 #: Group name of a gripper's row (every activation group matched together, as in detection).
 ALL_GROUPS = "(all groups)"
@@ -195,23 +199,57 @@ def rows_to_markdown(rows: Sequence[CoverageRow]) -> str:
     return "\n".join(lines) + "\n"
 
 
-_BAR = (68, 119, 170)
-_BAR_GROUP = (150, 180, 215)
+def _chart_rows(rows: Sequence[CoverageRow]) -> tuple[list[str], list[float], list[str],
+                                                        list[bool]]:
+    """(label, Objects %, gripper, is a group row) per row, for the charts."""
+    labels = [r.gripper if r.group == ALL_GROUPS else f"{r.gripper} · {r.group}" for r in rows]
+    return (labels, [float(r.objects) for r in rows], [r.gripper for r in rows],
+            [r.group != ALL_GROUPS for r in rows])
 
 
-def coverage_chart(rows: Sequence[CoverageRow], width: int = 480) -> np.ndarray:
-    """Horizontal bars of Objects % per row (RGB uint8); gripper rows dark, group rows light."""
-    bar_h, left, top = 18, 190, 8
-    img = np.full((top * 2 + bar_h * max(1, len(rows)), width, 3), 255, np.uint8)
-    span = width - left - 50
-    for i, r in enumerate(rows):
-        y = top + i * bar_h
-        name = r.gripper if r.group == ALL_GROUPS else f"  {r.group}"
-        cv2.putText(img, name[:26], (4, y + 13), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (0, 0, 0), 1,
-                    cv2.LINE_AA)
-        col = _BAR if r.group == ALL_GROUPS else _BAR_GROUP
-        x1 = left + int(round(span * min(100.0, r.objects) / 100.0))
-        cv2.rectangle(img, (left, y + 3), (max(left + 1, x1), y + bar_h - 3), col, -1)
-        cv2.putText(img, f"{r.objects:.0f}%", (x1 + 4, y + 13), cv2.FONT_HERSHEY_SIMPLEX, 0.42,
-                    (0, 0, 0), 1, cv2.LINE_AA)
-    return img
+def coverage_figure(rows: Sequence[CoverageRow]) -> "Figure":
+    """Objects % per row as a matplotlib figure: a colour and a legend entry per gripper, its
+    group rows lighter, rows top to bottom as in the table."""
+    from .charts import horizontal_bars
+
+    labels, values, grippers, sub = _chart_rows(rows)
+    return horizontal_bars(labels, values, grippers, shade=sub, xmax=100.0,
+                           xlabel="Objects reached (% of the scenes' objects)")
+
+
+def coverage_chart(rows: Sequence[CoverageRow], path: str | Path) -> Path:
+    """:func:`coverage_figure` written as a PNG; the path."""
+    from .charts import save_png
+
+    return save_png(coverage_figure(rows), path)
+
+
+def coverage_plotly(rows: Sequence[CoverageRow]) -> "go.Figure":
+    """Objects % per row as a Plotly figure (the dashboard's Coverage tab): one trace, colour
+    and legend entry per gripper, its group rows lighter, rows top to bottom as in the table."""
+    import plotly.graph_objects as go
+
+    from .charts import qualitative_colors
+
+    labels, values, grippers, sub = _chart_rows(rows)
+    names = list(dict.fromkeys(grippers))
+    colors = dict(zip(names, qualitative_colors(len(names)))) if names else {}
+    fig = go.Figure()
+    for name in names:
+        idx = [i for i, g in enumerate(grippers) if g == name]
+        r, g, b, _ = colors[name]
+        rgba = [f"rgba({r * 255:.0f},{g * 255:.0f},{b * 255:.0f},{0.45 if sub[i] else 1.0})"
+                for i in idx]
+        fig.add_trace(go.Bar(
+            name=name, orientation="h", x=[values[i] for i in idx], y=[labels[i] for i in idx],
+            marker={"color": rgba}, text=[f"{values[i]:.0f} %" for i in idx],
+            textposition="outside", cliponaxis=False,
+            hovertemplate="%{y}: %{x:.1f} % of the objects<extra></extra>"))
+    fig.update_layout(
+        margin={"l": 8, "r": 8, "t": 24, "b": 8}, barmode="overlay",
+        legend={"orientation": "h", "yanchor": "bottom", "y": 1.0, "x": 0},
+        xaxis={"title": {"text": "Objects reached (%)"}, "range": [0, 110]},
+        yaxis={"categoryorder": "array", "categoryarray": labels, "autorange": "reversed",
+               "automargin": True},
+        font={"size": 10})
+    return fig

@@ -30,9 +30,8 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Sequence
 
-import cv2
 import numpy as np
 
 from .errors import StudioError
@@ -45,6 +44,9 @@ from .poses import Grasp, grasps_top_pixels
 from .quality import get_quality_source
 from .scene_io import Scene, find_scenes, load_scene
 
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.figure import Figure
+
 __all__ = [
     "METHODS",
     "GraspOutcome",
@@ -56,6 +58,7 @@ __all__ = [
     "evaluate",
     "markdown_report",
     "bar_chart",
+    "bar_chart_figure",
 ]
 
 
@@ -351,46 +354,23 @@ def markdown_report(table: dict[str, dict[str, dict[str, float]]], *, title: str
     return "\n".join(lines).strip() + "\n"
 
 
-_COLORS = [(68, 119, 170), (238, 102, 119), (34, 136, 51), (204, 187, 68), (102, 204, 238),
-           (170, 51, 119)]
+def bar_chart_figure(table: dict[str, dict[str, dict[str, float]]],
+                     metrics: Sequence[str] = ("success", "objects", "quality"), *,
+                     title: str = "") -> "Figure":
+    """Table I as a matplotlib figure: a panel per metric, categories x methods, one colour and
+    one legend entry per method (:func:`studio.charts.grouped_bars`)."""
+    from .charts import grouped_bars
+
+    return grouped_bars(table, metrics, title=title)
 
 
 def bar_chart(table: dict[str, dict[str, dict[str, float]]], path: str | Path,
-              metrics: Sequence[str] = ("success", "objects", "quality")) -> Path:
-    """A grouped bar chart PNG (one panel per metric, categories x methods), drawn with OpenCV."""
-    cats = list(table)
-    methods = list(dict.fromkeys(m for c in cats for m in table[c]))
-    pw, ph, top, left = 420, 300, 40, 50
-    img = np.full((ph + top + 60, left + pw * len(metrics) + 20, 3), 255, np.uint8)
-    for k, metric in enumerate(metrics):
-        x0 = left + k * pw
-        scale = 1.0 if metric == "quality" else 100.0
-        cv2.putText(img, metric.capitalize() + (" (0-1)" if scale == 1 else " (%)"), (x0 + 10, 25),
-                    cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1, cv2.LINE_AA)
-        cv2.line(img, (x0, top + ph), (x0 + pw - 30, top + ph), (0, 0, 0), 1)
-        group_w = (pw - 40) / max(1, len(cats))
-        bar_w = group_w / (len(methods) + 1)
-        for ci, c in enumerate(cats):
-            gx = x0 + 5 + ci * group_w
-            cv2.putText(img, c[:8], (int(gx + 4), top + ph + 18), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
-                        (0, 0, 0), 1, cv2.LINE_AA)
-            for mi, m in enumerate(methods):
-                v = table[c].get(m, {}).get(metric, 0.0)
-                v = 0.0 if not math.isfinite(v) else v
-                hgt = int(ph * min(1.0, v / scale))
-                bx = int(gx + mi * bar_w)
-                cv2.rectangle(img, (bx, top + ph - hgt), (int(bx + bar_w - 2), top + ph),
-                              _COLORS[mi % len(_COLORS)][::-1], -1)
-    for mi, m in enumerate(methods):
-        x = left + mi * 160
-        cv2.rectangle(img, (x, ph + top + 32), (x + 14, ph + top + 46), _COLORS[mi % len(_COLORS)][::-1], -1)
-        cv2.putText(img, m, (x + 20, ph + top + 45), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1,
-                    cv2.LINE_AA)
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(p), img):
-        raise StudioError("cannot write chart", file=p)
-    return p
+              metrics: Sequence[str] = ("success", "objects", "quality"), *,
+              title: str = "") -> Path:
+    """:func:`bar_chart_figure` written as a PNG (``studio eval --chart``); the path."""
+    from .charts import save_png
+
+    return save_png(bar_chart_figure(table, metrics, title=title), path)
 
 
 def results_to_json(results: Sequence[SceneResult]) -> list[dict[str, Any]]:

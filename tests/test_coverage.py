@@ -97,8 +97,49 @@ def test_exports(rows) -> None:
     assert float(table[1][2]) == pytest.approx(rows[0].objects, abs=0.05)
     md = rows_to_markdown(rows).splitlines()
     assert md[0].startswith("| Gripper | Group | Objects % |") and len(md) == len(rows) + 2
-    img = coverage_chart(rows)
-    assert img.ndim == 3 and img.shape[0] > 18 * len(rows) and img.dtype == np.uint8
+
+
+def test_coverage_chart_file_colours_each_gripper_and_lists_it(rows, tmp_path: Path) -> None:
+    import cv2
+    from matplotlib.colors import to_hex
+
+    from studio.coverage import coverage_figure
+
+    p = coverage_chart(rows, tmp_path / "coverage.png")
+    img = cv2.imread(str(p))
+    assert img is not None and img.std() > 5
+    fig = coverage_figure(rows)
+    assert img.shape[:2] == tuple(round(v * 100) for v in fig.get_size_inches()[::-1])
+    grippers = list(dict.fromkeys(r.gripper for r in rows))
+    assert [t.get_text() for t in fig.legends[0].get_texts()] == grippers
+    ax = fig.axes[0]
+    labels = [t.get_text() for t in ax.get_yticklabels()]
+    assert labels[0] == rows[0].gripper and len(labels) == len(rows)
+    assert all(r.group in lab for r, lab in zip(rows, labels) if r.group != ALL_GROUPS)
+    assert "Objects reached (%" in ax.get_xlabel() and ax.get_xlim()[1] > 100
+    assert len(ax.get_xticks()) >= 3
+    by_gripper: dict[str, set[str]] = {}
+    for r, bar in zip(rows, ax.patches):
+        assert bar.get_width() == pytest.approx(r.objects)
+        by_gripper.setdefault(r.gripper, set()).add(to_hex(bar.get_facecolor()))
+    assert all(len(c) == 1 for c in by_gripper.values())  # one colour per gripper
+    assert len(set().union(*by_gripper.values())) == len(grippers)  # and each its own
+
+
+def test_coverage_plotly_has_a_trace_per_gripper_in_table_order(rows) -> None:
+    from studio.coverage import coverage_plotly
+
+    fig = coverage_plotly(rows)
+    grippers = list(dict.fromkeys(r.gripper for r in rows))
+    assert [t.name for t in fig.data] == grippers and all(t.showlegend is not False
+                                                          for t in fig.data)
+    assert len({t.marker.color[0] for t in fig.data}) == len(grippers)
+    ys = [y for t in fig.data for y in t.y]
+    assert sorted(ys) == sorted(fig.layout.yaxis.categoryarray) and len(ys) == len(rows)
+    assert [float(x) for t in fig.data for x in t.x] == [
+        r.objects for g in grippers for r in rows if r.gripper == g]
+    assert "Objects reached (%)" in fig.layout.xaxis.title.text
+    assert coverage_plotly([]).data == ()
 
 
 def test_eval_by_gripper_lists_every_gripper_and_group(tmp_path: Path, lib, capsys) -> None:

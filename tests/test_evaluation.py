@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 from studio.evaluation import (
-    GraspOutcome, SceneResult, aggregate, bar_chart, evaluate, judge_grasp, markdown_report,
-    scene_metrics,
+    GraspOutcome, SceneResult, aggregate, bar_chart, bar_chart_figure, evaluate, judge_grasp,
+    markdown_report, scene_metrics,
 )
+from studio.errors import StudioError
 from studio.poses import Grasp
 from studio.scene_io import save_scene
 from tests.conftest import REPO, box_scene
@@ -70,14 +71,50 @@ def test_scene_metrics_by_hand():
     assert "| m | 0.633 | 60.0% | 40.0% | 1.50 | 50% |" in md
 
 
-def test_bar_chart_is_written(tmp_path):
-    t = {"simple": {"ours": {"success": 80, "objects": 70, "quality": 0.8}},
-         "typical": {"ours": {"success": 60, "objects": 50, "quality": 0.7}}}
-    p = bar_chart(t, tmp_path / "c.png")
+#: The nine rows of `studio eval` (Table I): every method with the collision check on and off,
+#: top-k-pixels without a check of its own.
+NINE = ["ours", "ours, no check", "single-cup", "single-cup, no check", "analytic",
+        "analytic, no check", "top-k-pixels", "ours-no-penalty", "ours-no-penalty, no check"]
+
+
+def _nine_method_table() -> dict:
+    """Table I's shape: three categories, nine methods, made-up but distinct values."""
+    return {c: {m: {"success": 90.0 - 5 * i - k, "objects": 40.0 + 6 * i + k,
+                    "quality": 0.6 + 0.03 * i}
+                for i, m in enumerate(NINE)}
+            for k, c in enumerate(["simple", "typical", "complex"])}
+
+
+def test_bar_chart_gives_each_of_nine_methods_its_colour_and_legend_entry(tmp_path):
+    from matplotlib.colors import to_hex
+
+    t = _nine_method_table()
+    fig = bar_chart_figure(t)
+    assert [x.get_text() for x in fig.legends[0].get_texts()] == NINE
+    panels = fig.axes
+    assert [ax.get_ylabel() for ax in panels] == [
+        "Success (% of grasps feasible)", "Objects (% with a feasible grasp)",
+        "Quality (mean GT quality, 0-1)"]
+    for ax in panels:
+        assert [x.get_text() for x in ax.get_xticklabels()] == ["Simple", "Typical", "Complex"]
+        assert len(ax.get_yticks()) >= 3  # the value axis is labelled
+        colours = {to_hex(b.get_facecolor()) for b in ax.patches}
+        assert len(colours) == 9 and len(ax.patches) == 27  # one colour per method
+    assert panels[2].get_ylim() == (0.0, 1.0) and panels[0].get_ylim() == (0.0, 100.0)
+    bars = panels[0].patches  # method-major: the first method's three categories first
+    assert bars[0].get_height() == 90.0 and bars[3].get_height() == 85.0
+
+
+def test_bar_chart_file_has_the_figure_size(tmp_path):
     import cv2
 
+    p = bar_chart(_nine_method_table(), tmp_path / "sub" / "c.png", title="bench")
     img = cv2.imread(str(p))
     assert img is not None and img.std() > 5
+    w, h = bar_chart_figure(_nine_method_table()).get_size_inches() * 100
+    assert img.shape[:2] == (round(h), round(w))
+    with pytest.raises(StudioError, match="cannot write chart"):
+        bar_chart(_nine_method_table(), p / "below_a_file.png")
 
 
 def scene_with_gt(tmp_path):

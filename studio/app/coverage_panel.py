@@ -6,8 +6,8 @@ job waits :data:`DEBOUNCE_S` after that result (a drag fires every ~50 ms), then
 gripper's YAML content, so an undo finds the old figures), and stops between two matchings as
 soon as a newer edit is made (the dashboard's own rematch gets the CPU; the latest edit wins).
 An edited gripper that differs from its file gets a second row
-set, ``<name> (file)``: the file and the edit side by side. Results: a Markdown table, a bar
-chart, CSV and Markdown downloads.
+set, ``<name> (file)``: the file and the edit side by side. Results: a Markdown table, a Plotly
+bar chart (:func:`studio.coverage.coverage_plotly`), CSV and Markdown downloads.
 """
 
 from __future__ import annotations
@@ -19,11 +19,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Callable
 
-import numpy as np
-
 from ..errors import StudioError
 from ..scene_io import find_scenes
-from ..coverage import (ALL_GROUPS, CoverageRow, GroupStats, SceneObjects, coverage_chart,
+from ..coverage import (ALL_GROUPS, CoverageRow, GroupStats, SceneObjects, coverage_plotly,
                         coverage_rows, gripper_coverage, rows_to_csv, rows_to_markdown,
                         scene_objects)
 from ..footprints import Gripper, gripper_to_dict, load_gripper
@@ -35,11 +33,16 @@ from .worker import LatestWorker
 if TYPE_CHECKING:  # pragma: no cover
     from .server import StudioApp
 
-__all__ = ["CoveragePanel", "CoverageJob", "file_label"]
+__all__ = ["CoveragePanel", "CoverageJob", "chart_aspect", "file_label"]
 
 log = logging.getLogger(__name__)
 #: Seconds a coverage job waits for a newer edit before it starts computing.
 DEBOUNCE_S = 0.25
+
+
+def chart_aspect(n_rows: int) -> float:
+    """Width / height of the chart in the control panel: 22 px a row plus axis and legend."""
+    return 320.0 / (90.0 + 22.0 * n_rows)
 
 
 def file_label(name: str) -> str:
@@ -112,8 +115,8 @@ class CoveragePanel:
                  "(on the server) whose coverage is computed instead.")
         self.progress = gui.add_progress_bar(0.0, animated=False)
         self.status = gui.add_markdown("_coverage: waiting for the first result..._")
-        self.chart = gui.add_image(np.full((20, 480, 3), 255, np.uint8),
-                                   label="Objects reached (%)", format="png")
+        self.chart = gui.add_plotly(coverage_plotly([]), aspect=chart_aspect(0),
+                                    config={"displayModeBar": False})
         self.table = gui.add_markdown("")
         self.csv = gui.add_button("Download CSV", hint="The coverage table as CSV.")
         self.md = gui.add_button("Download Markdown", hint="The coverage table as Markdown.")
@@ -238,7 +241,8 @@ class CoveragePanel:
         with self.app.state.lock, self.app.syncing(), self.app.server.atomic():
             self.rows = rows
             self.table.content = rows_to_markdown(rows)
-            self.chart.image = coverage_chart(rows)
+            self.chart.figure = coverage_plotly(rows)
+            self.chart.aspect = chart_aspect(len(rows))
             self.status.content = (f"**Coverage** of {len(job.scenes)} scene(s) · "
                                    f"{sum(r.group == ALL_GROUPS for r in rows)} gripper row(s) "
                                    f"· refreshed {dt:.1f} s after the edit (#{job.generation})")

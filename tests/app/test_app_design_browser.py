@@ -99,6 +99,11 @@ def test_the_coverage_table_updates_after_an_edit(app, page) -> None:
     page.get_by_text("refreshed").first.wait_for()
     table = page.locator("table", has_text="Objects %").first.inner_text()
     assert "linear-3cup" in table and "single-cup" in table
+    # the chart is viser's Plotly panel: a legend entry per gripper of the table
+    page.locator(".js-plotly-plot .legendtext").first.wait_for()
+    legend = page.eval_on_selector_all(".js-plotly-plot .legendtext",
+                                       "els => els.map(e => e.textContent)")
+    assert {"linear-3cup", "single-cup"} <= set(legend)
     done = app.coverage.done_generation
     page.get_by_role("tab", name="Gripper").click()
     radius = page.get_by_label("Cup radius (mm)")
