@@ -80,10 +80,10 @@ class DesignPanel:
         self.redo_button.disabled = not self.app.history.can_redo
 
     def after_result(self, out: Outcome) -> None:
-        """Result hook: put the plane in front of a newly shown scene."""
+        """Result hook: put the plane beside a newly shown scene's cloud."""
         if out.prepared is not self._placed:
             self._placed = out.prepared
-            self.view.place(out.prepared, self.app.view.camera_pose(out.prepared))
+            self.view.place(out.prepared)
 
     def set_visible(self, visible: bool) -> None:
         """Show or hide the design plane."""

@@ -2,8 +2,9 @@
 
 Frame: the plane's frame ``/design`` has the axes of the viewer's world (= camera) frame, so the
 tool frame's x and y (mm) map to its x and y (metres) and the footprint looks as in the 2D
-preview (tool x to the right, y down); it sits between the initial viewpoint and the bin,
-facing the camera. Each cup is a transform control limited to the plane (x and y arrows and the
+preview (tool x to the right, y down). It stands beside the cloud, never in front of it: left of
+the cloud's bounds as the camera sees them (the control panel is docked on the right), at the
+cloud's median depth and facing the camera (:func:`beside`). Each cup is a transform control limited to the plane (x and y arrows and the
 xy slider, no rotation) carrying a disc of the cup's size; a translucent plane behind them
 takes clicks (add a cup), the discs too (select or remove one). The selected round cup also
 gets a radius handle on its rim (one arrow, along x): dragging it sets the radius. No app
@@ -13,6 +14,7 @@ logic here: drags and clicks go to the callbacks given.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -22,7 +24,7 @@ import viser
 from ..footprints import Cup, Gripper
 from ..pipeline import Prepared
 
-__all__ = ["DesignView", "plane_point"]
+__all__ = ["DesignView", "CloudBounds", "cloud_bounds", "beside", "plane_point"]
 
 ACTIVE_COLOR = (240, 150, 20)
 INACTIVE_COLOR = (150, 150, 160)
@@ -31,6 +33,48 @@ DISC_MM = 3.0
 """Disc thickness (mm)."""
 MARGIN_MM = 15.0
 """Plane margin around the footprint (mm)."""
+GAP = 0.03
+"""Gap between the cloud and the plane, in the image plane (x / z; about 1.7 degrees)."""
+VIEW_HALF_TAN = math.tan(math.radians(37.5))
+"""tan of half the viewer's vertical field of view (viser's 75 degrees)."""
+DEFAULT_SIZE_M = (0.15, 0.15)
+"""Plane size (m) assumed before a gripper is drawn."""
+
+
+@dataclass(frozen=True)
+class CloudBounds:
+    """The measured cloud as the camera sees it: image-plane bounds (x / z, y / z) and depth."""
+
+    lo: tuple[float, float]
+    hi: tuple[float, float]
+    depth_m: float
+    """Median depth of the cloud (m)."""
+
+
+def cloud_bounds(prepared: Prepared) -> CloudBounds | None:
+    """The image-plane bounds and median depth of a prepared scene's measured cloud (None if
+    it has no point in front of the camera)."""
+    pts = prepared.geometry.points_m[prepared.prep.measured]
+    pts = pts[pts[:, 2] > 0]
+    if not len(pts):
+        return None
+    uv = pts[:, :2] / pts[:, 2:3]
+    lo, hi = uv.min(0), uv.max(0)
+    return CloudBounds((float(lo[0]), float(lo[1])), (float(hi[0]), float(hi[1])),
+                       float(np.median(pts[:, 2])))
+
+
+def beside(bounds: CloudBounds, size_m: tuple[float, float]) -> np.ndarray:
+    """Centre (camera frame, m) of a fronto-parallel plane of ``size_m`` left of the cloud in the
+    camera's view, :data:`GAP` from its bounds, vertically centred on it, at its median depth;
+    deeper (at most 4x) where it would not fit left of the cloud in a square view."""
+    w, _ = size_m
+    right = bounds.lo[0] - GAP
+    room = right + VIEW_HALF_TAN - GAP
+    z = bounds.depth_m
+    if room > 0 and w / z > room:
+        z = min(w / room, 4.0 * z)
+    return np.array([right * z - 0.5 * w, 0.5 * (bounds.lo[1] + bounds.hi[1]) * z, z])
 
 
 def plane_point(anchor: np.ndarray, origin: np.ndarray, direction: np.ndarray
@@ -86,17 +130,23 @@ class DesignView:
         self._frame = server.scene.add_frame("/design", show_axes=False,
                                              position=tuple(self.anchor))
         self._plane_size: tuple[float, float] | None = None
+        self._bounds: CloudBounds | None = None
 
-    def place(self, prepared: Prepared, camera: tuple[np.ndarray, np.ndarray]) -> None:
-        """Put the plane 45 % of the way from the bin centre to the initial viewpoint, towards
-        the left edge of that view (it covers the bin's left part, not its middle)."""
-        pos, look = (np.asarray(v, np.float64) for v in camera)
-        at = look + 0.45 * (pos - look)
-        visible_half = 0.55 * float(np.linalg.norm(pos - look)) * math.tan(math.radians(37.5))
-        half = 0.5 * (self._plane_size[0] if self._plane_size else 0.15)
-        at[0] -= max(0.0, visible_half - 1.1 * half)
-        self.anchor = at
-        self._frame.position = tuple(float(v) for v in self.anchor)
+    @property
+    def plane_size(self) -> tuple[float, float]:
+        """(width, height) of the plane (m)."""
+        return self._plane_size or DEFAULT_SIZE_M
+
+    def place(self, prepared: Prepared) -> None:
+        """Stand the plane beside a newly shown scene's cloud (:func:`beside`)."""
+        self._bounds = cloud_bounds(prepared)
+        self._place()
+
+    def _place(self) -> None:
+        """Move the plane beside the cloud for its current size (no cloud: where it is)."""
+        if self._bounds is not None:
+            self.anchor = beside(self._bounds, self.plane_size)
+            self._frame.position = tuple(float(v) for v in self.anchor)
 
     def set_visible(self, visible: bool) -> None:
         """Show or hide the plane and its handles."""
@@ -186,6 +236,7 @@ class DesignView:
         if size == self._plane_size:
             return
         self._plane_size = size
+        self._place()  # a larger plane must still stay beside the cloud
         w, h = size
         verts = np.array([[-w / 2, -h / 2, 0.002], [w / 2, -h / 2, 0.002], [w / 2, h / 2, 0.002],
                           [-w / 2, h / 2, 0.002]], np.float32)

@@ -3,8 +3,9 @@
 Frame choice: the viewer's world frame IS the OpenCV camera frame of the (working-resolution)
 scene: x right, y down, z forward, metres. Grasp positions and quaternions (camera frame) go in
 unchanged. The scene's up direction is set to -y (the camera's up), and the initial viewpoint
-sits above and slightly in front of the bin, looking at the cloud's centre: the bin is seen
-from above the way the camera saw it, with an orbit that keeps the camera's up.
+is the camera's own: at the origin, looking along +z towards the cloud's median depth (the
+orbit's centre), so the scene first appears as in the camera image, with an orbit that keeps
+the camera's up.
 
 Performance: the cloud has a fixed point count per scene and only ``.colors``
 changes with the colouring; cups, pads and bodies are three batched meshes (unit shapes,
@@ -174,24 +175,11 @@ class SceneView:
     # -- scene ------------------------------------------------------------------------------
 
     def camera_pose(self, prepared: Prepared) -> tuple[np.ndarray, np.ndarray]:
-        """(position, look_at) of the initial viewpoint, camera frame (m).
-
-        Frames the graspable area (Q >= 0.3; the whole measured cloud if there is little of it)
-        from above and slightly in front, for viser's 75 degree field of view.
-        """
-        measured = prepared.prep.measured
-        focus = measured & (prepared.quality >= 0.3)
-        if focus.sum() < 0.01 * max(1, measured.sum()):
-            focus = measured
-        pts = prepared.geometry.points_m[focus]
-        if len(pts) == 0:
-            return np.array([0.0, 0.0, -0.5]), np.array([0.0, 0.0, 1.0])
-        lo, hi = np.percentile(pts, [2, 98], axis=0)
-        centre = 0.5 * (lo + hi)
-        half = 0.5 * float(max(hi[0] - lo[0], hi[1] - lo[1]))
-        dist = max(0.15, 1.6 * half / math.tan(math.radians(37.5)))
-        pos = centre + np.array([0.0, 0.45 * dist, -dist])
-        return pos, centre
+        """(position, look_at) of the initial viewpoint, camera frame (m): the camera itself, at
+        the origin, looking along +z at the measured cloud's median depth (1 m without one)."""
+        pts = prepared.geometry.points_m[prepared.prep.measured]
+        depth = float(np.median(pts[:, 2])) if len(pts) else 1.0
+        return np.zeros(3), np.array([0.0, 0.0, depth])
 
     def set_scene(self, prepared: Prepared, key: object) -> bool:
         """Show a new scene's cloud and normals (no-op for the same key); True if replaced."""
