@@ -3,7 +3,8 @@
 # plus Debian's chromium for the browser tests. Safe to run again; only missing parts install.
 #
 #   scripts/bootstrap.sh          runtime: torch (CPU), viser, open3d, opencv, trimesh, ...
-#   scripts/bootstrap.sh --test   also pytest, hypothesis, playwright and /usr/bin/chromium
+#   scripts/bootstrap.sh --test   also pytest, hypothesis, playwright, /usr/bin/chromium and the
+#                                 docs extra (mkdocs, mkdocs-material, mkdocstrings)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 want_test=0
@@ -21,7 +22,7 @@ if ! .venv/bin/python -c "import torch" 2>/dev/null; then
   pip install -q "torch==2.13.0" 2>&1 | grep -v "^WARNING: Location" || true
 fi
 extras=""
-[ $want_test = 1 ] && extras="[test]"
+[ $want_test = 1 ] && extras="[test,docs]"
 echo "bootstrap: installing suction-studio$extras (editable)"
 pip install -q -e ".$extras" 2>&1 | grep -v "^WARNING: Location" || true
 .venv/bin/python -c "import torch, viser, open3d, cv2, trimesh, rosbags, studio" || {

@@ -23,9 +23,11 @@ from ..coverage import ALL_GROUPS, CoverageRow
 from ..errors import StudioError
 from ..footprints import Gripper, load_gripper
 from .coverage_panel import file_label
+from .host import PanelHost
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .server import StudioApp
+    from .coverage_panel import CoveragePanel
+    from .design_panel import DesignPanel
 
 __all__ = ["ComparePanel", "FILE_CHOICE", "SHOW_CHOICES", "compare_markdown"]
 
@@ -67,10 +69,12 @@ def compare_markdown(a: str, b: str, rows_a: CoverageRow | None, rows_b: Coverag
 class ComparePanel:
     """Controls of the Compare tab (see the module docstring)."""
 
-    def __init__(self, app: "StudioApp") -> None:
-        self.app = app
-        gui = app.server.gui
-        cb = app.gui_callback
+    def __init__(self, host: PanelHost, coverage: "CoveragePanel", design: "DesignPanel") -> None:
+        self.host = host
+        self.coverage = coverage
+        self.design = design
+        gui = host.server.gui
+        cb = host.gui_callback
         self.other = gui.add_dropdown(
             "B", options=self._choices(), initial_value=FILE_CHOICE,
             hint="Compare the edited gripper (A) with its saved file or another gripper.")
@@ -89,16 +93,16 @@ class ComparePanel:
         self.show.on_update(cb(lambda e: self.set_show(self.show.value)))
         self.present.on_update(cb(lambda e: self.set_presentation(bool(self.present.value))))
         self.png.on_click(cb(lambda e: self.save_png(e.client), locked=False))
-        app.coverage.listeners.append(self.refresh)
+        coverage.listeners.append(self.refresh)
 
     def _choices(self) -> list[str]:
         """The B options: the file, then the other library grippers."""
-        st = self.app.state
+        st = self.host.state
         return [FILE_CHOICE] + [g.name for i, g in enumerate(st.library) if i != st.edit_index]
 
     def _b(self) -> tuple[str, Gripper]:
         """(row name, gripper) of B."""
-        st = self.app.state
+        st = self.host.state
         if self.other.value == FILE_CHOICE:
             g = st.edited
             if g.source is None or not Path(g.source).is_file():
@@ -116,21 +120,21 @@ class ComparePanel:
         if choice not in SHOW_CHOICES:
             raise StudioError("unknown choice", field="Show in 3D", expected=SHOW_CHOICES,
                               actual=choice)
-        st = self.app.state
+        st = self.host.state
         with st.lock:
             if choice == SHOW_CHOICES[0]:
                 st.compare = None
             else:
                 st.compare = ("A", st.edited) if choice == SHOW_CHOICES[1] else ("B", self._b()[1])
-            with self.app.syncing():
+            with self.host.syncing():
                 self.show.value = choice
             self.refresh()
-            return self.app.request_recompute()
+            return self.host.request_recompute()
 
     def refresh(self) -> None:
         """Rewrite the A / B table from the Coverage tab's rows."""
-        st = self.app.state
-        with self.app.syncing():
+        st = self.host.state
+        with self.host.syncing():
             choices = self._choices()
             if tuple(self.other.options) != tuple(choices):
                 self.other.options = choices
@@ -141,7 +145,7 @@ class ComparePanel:
         except StudioError as exc:
             self.table.content = f"_{exc}_"
             return
-        rows = self.app.coverage.rows
+        rows = self.coverage.rows
         a = st.edited.name
         good = st.good
         self.table.content = compare_markdown(
@@ -150,14 +154,14 @@ class ComparePanel:
 
     def set_presentation(self, on: bool) -> None:
         """Fold the panel and hide the design plane (on), or restore both (off)."""
-        panel = self.app.server.gui.main_panel
+        panel = self.host.server.gui.main_panel
         (panel.minimize if on else panel.expand)()
-        self.app.design.set_visible(False if on else bool(self.app.design.show_plane.value))
+        self.design.set_visible(False if on else bool(self.design.show_plane.value))
 
     def save_png(self, client: viser.ClientHandle | None) -> bytes:
         """Render the asking browser's 3D view and send it as view.png; returns the bytes."""
         if client is None:
-            clients = list(self.app.server.get_clients().values())
+            clients = list(self.host.server.get_clients().values())
             if not clients:
                 raise StudioError("no browser is connected to render the view", field="PNG")
             client = clients[0]
@@ -170,5 +174,5 @@ class ComparePanel:
         if not ok:
             raise StudioError("could not encode the view as PNG", field="PNG")
         data = buf.tobytes()
-        self.app.send_download(client, "view.png", data)
+        self.host.send_download(client, "view.png", data)
         return data

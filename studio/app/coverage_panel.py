@@ -31,7 +31,7 @@ from .recompute import Outcome, Recomputer
 from .worker import LatestWorker
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .server import StudioApp
+    from .host import PanelHost
 
 __all__ = ["CoveragePanel", "CoverageJob", "chart_aspect", "file_label"]
 
@@ -102,7 +102,7 @@ class CoverageCache:
 class CoveragePanel:
     """The Coverage tab (see the module docstring)."""
 
-    def __init__(self, app: "StudioApp") -> None:
+    def __init__(self, app: "PanelHost") -> None:
         self.app = app
         gui = app.server.gui
         cb = app.gui_callback

@@ -2,7 +2,7 @@
 
 A cup handle dragged on the design plane (:class:`~studio.app.design_view.DesignView`) moves the
 cup to the snapped position (and, with mirror symmetry, its partner at (-x, y) to the mirror
-image) through ``app.edit_gripper``: the same validation, latest-wins rematch, 2D preview and
+image) through the app's ``edit_gripper``: the same validation, latest-wins rematch, 2D preview and
 YAML as the cup fields. One drag, from grab to release, is one undo step. A layout that the
 file format refuses (overlapping cups) is not applied; it is reported once, when the handle is
 released, and the handle goes back to the cup.
@@ -11,30 +11,52 @@ released, and the handle goes back to the cup.
 from __future__ import annotations
 
 import itertools
-from typing import TYPE_CHECKING, Any, Callable
+from typing import TYPE_CHECKING, Any, Callable, Protocol
 
 from ..errors import StudioError
 from ..footprints import Gripper
 from . import editing
 from .design_view import DesignView
+from .host import PanelHost
 from .recompute import Outcome
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .server import StudioApp
+    from .editor import EditorPanel
+    from .history import EditHistory
 
-__all__ = ["DesignPanel", "CLICK_MODES"]
+__all__ = ["DesignActions", "DesignPanel", "CLICK_MODES"]
 
 #: What a click on the design plane does.
 CLICK_MODES = ("select cup", "add cup", "remove cup")
 
 
+class DesignActions(Protocol):
+    """The app actions of the design plane (:class:`~studio.app.editor_actions.EditorActions`)."""
+
+    def edit_gripper(self, edit: Callable[[Gripper], Gripper], gesture: object = None) -> int:
+        """Apply a validated edit to the edited gripper and rematch."""
+        ...
+
+    def show_cup(self) -> None:
+        """Refresh the cup fields after another cup was chosen."""
+        ...
+
+    def sync_editor(self) -> None:
+        """Show the edited gripper in the editor controls (and on the design plane)."""
+        ...
+
+
 class DesignPanel:
     """The 'Design in 3D' controls of the Gripper tab and the design plane."""
 
-    def __init__(self, app: "StudioApp") -> None:
-        self.app = app
-        gui = app.server.gui
-        cb = app.gui_callback
+    def __init__(self, host: PanelHost, actions: DesignActions, editor: "EditorPanel",
+                 history: "EditHistory") -> None:
+        self.host = host
+        self.actions = actions
+        self.editor = editor
+        self.history = history
+        gui = host.server.gui
+        cb = host.gui_callback
         self.show_plane = gui.add_checkbox(
             "Show design plane", initial_value=True,
             hint="The edited gripper's cups as handles in the 3D view: drag them in the plane.")
@@ -50,7 +72,7 @@ class DesignPanel:
         with gui.add_folder("History", expand_by_default=True):
             self.undo_button = gui.add_button("Undo", hint="Undo the last gripper edit.")
             self.redo_button = gui.add_button("Redo", hint="Redo the last undone edit.")
-        self.view = DesignView(app.server, on_drag=self._on_drag,
+        self.view = DesignView(host.server, on_drag=self._on_drag,
                                on_cup_click=lambda cid: self._locked(self.cup_clicked, cid),
                                on_plane_click=lambda p: self._locked(self.plane_clicked, p),
                                on_radius=self._on_radius)
@@ -65,19 +87,19 @@ class DesignPanel:
 
     def _locked(self, fn: Callable[[Any], Any], arg: Any) -> None:
         """Run ``fn(arg)`` as a GUI callback (lock, errors to a notification)."""
-        self.app.gui_callback(lambda e: fn(arg))(None)
+        self.host.gui_callback(lambda e: fn(arg))(None)
 
     # -- display ----------------------------------------------------------------------------
 
     def sync(self) -> None:
         """Draw the edited gripper on the plane (its preview group's cups highlighted)."""
-        g = self.app.state.edited
-        group = self.app.editor.preview_group.value
+        g = self.host.state.edited
+        group = self.editor.preview_group.value
         active = set(g.groups.get(group, ()))
         self.view.show(g, active, editing.editable_cups(g), float(self.grid.value),
-                       selected=self.app.editor.cup.value)
-        self.undo_button.disabled = not self.app.history.can_undo
-        self.redo_button.disabled = not self.app.history.can_redo
+                       selected=self.editor.cup.value)
+        self.undo_button.disabled = not self.history.can_undo
+        self.redo_button.disabled = not self.history.can_redo
 
     def after_result(self, out: Outcome) -> None:
         """Result hook: put the plane beside a newly shown scene's cloud."""
@@ -98,7 +120,7 @@ class DesignPanel:
 
     def _on_drag(self, phase: str, cup_id: str, xy: tuple[float, float]) -> None:
         """A handle moved (viser thread): apply the move under the app's lock."""
-        self.app.gui_callback(lambda e: self.drag(phase, cup_id, xy))(None)
+        self.host.gui_callback(lambda e: self.drag(phase, cup_id, xy))(None)
 
     def _gesture(self, phase: str, partner: Callable[[], str | None] = lambda: None) -> Any:
         """The undo gesture of a handle drag (a new one at its start; None without a start
@@ -115,7 +137,7 @@ class DesignPanel:
         then the handles are redrawn where the cups are."""
         try:
             if edit is not None:
-                self.app.edit_gripper(edit, gesture=gesture)
+                self.actions.edit_gripper(edit, gesture=gesture)
             self._blocked = None
         except StudioError as exc:  # reported once, at the release
             self._blocked = str(exc)
@@ -129,7 +151,7 @@ class DesignPanel:
     def drag(self, phase: str, cup_id: str, xy_mm: tuple[float, float]) -> None:
         """Move a cup (and its mirror partner) to the snapped point; one gesture per drag."""
         gesture = self._gesture(phase, lambda: editing.mirror_partner(
-            self.app.state.edited, cup_id) if self.mirror.value else None)
+            self.host.state.edited, cup_id) if self.mirror.value else None)
         partner = self._current[1]
         x, y = self._snap(xy_mm)
         centres = {cup_id: (x, y)}
@@ -140,14 +162,14 @@ class DesignPanel:
 
     def _on_radius(self, phase: str, cup_id: str, radius_mm: float) -> None:
         """The radius handle moved (viser thread): apply it under the app's lock."""
-        self.app.gui_callback(lambda e: self.resize(phase, cup_id, radius_mm))(None)
+        self.host.gui_callback(lambda e: self.resize(phase, cup_id, radius_mm))(None)
 
     def resize(self, phase: str, cup_id: str, radius_mm: float) -> None:
         """Set a round cup's radius (snapped to half the grid, at least 0.5 mm); one gesture
         per drag of the radius handle. A refused radius (overlap) is reported at release."""
         gesture = self._gesture(phase)
         r = max(0.5, editing.snap_mm(radius_mm, 0.5 * float(self.grid.value)))
-        cup = self.app.state.edited.cup(cup_id)
+        cup = self.host.state.edited.cup(cup_id)
         edit = None if abs(cup.radius_mm - r) <= 1e-9 else (lambda g: editing.set_cup(
             g, cup_id, x_mm=cup.x_mm, y_mm=cup.y_mm, radius_mm=r))
         self._gesture_edit(phase, gesture, edit, f"cup {cup_id} radius not set")
@@ -156,11 +178,11 @@ class DesignPanel:
         """A click on a cup disc: select it or remove it (by the click mode)."""
         mode = self.click_mode.value
         if mode == "remove cup":
-            self.app.edit_gripper(lambda g: editing.remove_cup(g, cup_id))
+            self.actions.edit_gripper(lambda g: editing.remove_cup(g, cup_id))
         else:
-            with self.app.syncing():
-                self.app.editor.cup.value = cup_id
-            self.app.show_cup()
+            with self.host.syncing():
+                self.editor.cup.value = cup_id
+            self.actions.show_cup()
 
     def plane_clicked(self, xy_mm: tuple[float, float]) -> str | None:
         """A click on the plane: add a cup there in 'add cup' mode; returns its id."""
@@ -174,32 +196,32 @@ class DesignPanel:
             new_id.append(cid)
             return out
 
-        self.app.edit_gripper(add)
-        with self.app.syncing():
-            self.app.editor.cup.value = new_id[0]
-        self.app.show_cup()
+        self.actions.edit_gripper(add)
+        with self.host.syncing():
+            self.editor.cup.value = new_id[0]
+        self.actions.show_cup()
         return new_id[0]
 
     # -- history ----------------------------------------------------------------------------
 
     def undo(self) -> bool:
         """Restore the gripper before the last edit; False if there was nothing to undo."""
-        return self._restore(self.app.history.undo(), after=False)
+        return self._restore(self.history.undo(), after=False)
 
     def redo(self) -> bool:
         """Re-apply the last undone edit; False if there was nothing to redo."""
-        return self._restore(self.app.history.redo(), after=True)
+        return self._restore(self.history.redo(), after=True)
 
     def _restore(self, entry: Any, *, after: bool) -> bool:
         """Put one side of a history entry back in its library slot and rematch."""
         if entry is None:
             return False
-        st = self.app.state
+        st = self.host.state
         with st.lock:
             st.library[entry.index] = entry.after if after else entry.before
             st.edit_index = entry.index
-            self.app._sync_editor()  # noqa: SLF001 (the app's own editor sync)
-            self.app.request_recompute()
+            self.actions.sync_editor()
+            self.host.request_recompute()
         return True
 
 

@@ -1,37 +1,88 @@
 """The footprint editor ('Gripper' tab): cups, activation groups, symmetry, matching parameters.
 
-Every control calls one :class:`StudioApp` method; cup and group edits are the pure functions
-of :mod:`studio.app.editing` (validated like a footprint file). The controls show one cup at a
-time (chosen in 'Cup'), so their number is fixed whatever the gripper.
+Every control calls one app action (:class:`EditorPanelActions`); cup and group edits are the
+pure functions of :mod:`studio.app.editing` (validated like a footprint file). The controls show
+one cup at a time (chosen in 'Cup'), so their number is fixed whatever the gripper.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Callable, Protocol
 
 import numpy as np
 
 from ..footprints import Gripper, footprint_preview
 from . import editing
+from .host import PanelHost
 from .state import MATCH_SCOPES
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .server import StudioApp
+    import viser
 
-__all__ = ["EditorPanel"]
+__all__ = ["EditorPanelActions", "EditorPanel"]
 
 PREVIEW_PX = 240
+
+
+class EditorPanelActions(Protocol):
+    """The app actions of the footprint editor (:class:`~studio.app.editor_actions.EditorActions`
+    and the matching parameters)."""
+
+    def choose_gripper(self, name: str) -> None:
+        """Edit another library gripper."""
+        ...
+
+    def set_match_scope(self, scope: str) -> int:
+        """Match the whole library or the edited gripper only."""
+        ...
+
+    def edit_gripper(self, edit: Callable[[Gripper], Gripper], gesture: object = None) -> int:
+        """Apply a validated edit to the edited gripper and rematch."""
+        ...
+
+    def add_cup(self) -> int:
+        """Add a cup and show it in the cup fields."""
+        ...
+
+    def show_cup(self) -> None:
+        """Refresh the cup fields after another cup was chosen."""
+        ...
+
+    def show_preview(self) -> None:
+        """Refresh the footprint preview after another group was chosen."""
+        ...
+
+    def set_params(self, **overrides: object) -> int:
+        """Change detection parameters."""
+        ...
+
+    def save_gripper(self, name: str | None = None,
+                     client: "viser.ClientHandle | None" = None) -> object:
+        """Save the edited gripper to the footprint folder."""
+        ...
+
+    def gripper_yaml(self) -> tuple[str, bytes]:
+        """(file name, bytes) of the edited gripper as YAML."""
+        ...
+
+    def duplicate_gripper(self) -> str:
+        """Add a copy of the edited gripper to the library and edit it."""
+        ...
+
+    def revert_gripper(self) -> None:
+        """Reload the edited gripper from its file."""
+        ...
 
 
 class EditorPanel:
     """Controls of the footprint editor and the matching parameters."""
 
-    def __init__(self, app: "StudioApp") -> None:
-        self.app = app
-        gui = app.server.gui
-        st = app.state
+    def __init__(self, host: PanelHost, actions: EditorPanelActions) -> None:
+        self.actions = actions
+        gui = host.server.gui
+        st = host.state
         p = st.params
-        cb = app.gui_callback
+        cb = host.gui_callback
         g = st.edited
         self.gripper = gui.add_dropdown(
             "Gripper", options=st.gripper_names(), initial_value=g.name,
@@ -106,30 +157,31 @@ class EditorPanel:
                                             hint="Add a copy to the library to edit.")
             self.revert = gui.add_button("Revert to file", hint="Discard edits: reload the file.")
 
-        self.gripper.on_update(cb(lambda e: app.choose_gripper(self.gripper.value)))
-        self.scope.on_update(cb(lambda e: app.set_match_scope(self.scope.value)))
-        self.cup.on_update(cb(lambda e: app.show_cup()))
+        self.gripper.on_update(cb(lambda e: actions.choose_gripper(self.gripper.value)))
+        self.scope.on_update(cb(lambda e: actions.set_match_scope(self.scope.value)))
+        self.cup.on_update(cb(lambda e: actions.show_cup()))
         for h in (self.shape, self.x, self.y, self.radius, self.width, self.height):
-            h.on_update(cb(lambda e: app.edit_gripper(self._cup_edit)))
-        self.add.on_click(cb(lambda e: app.add_cup()))
-        self.remove.on_click(cb(lambda e: app.edit_gripper(
+            h.on_update(cb(lambda e: actions.edit_gripper(self._cup_edit)))
+        self.add.on_click(cb(lambda e: actions.add_cup()))
+        self.remove.on_click(cb(lambda e: actions.edit_gripper(
             lambda g: editing.remove_cup(g, self.cup.value))))
-        self.groups.on_update(cb(lambda e: app.edit_gripper(
+        self.groups.on_update(cb(lambda e: actions.edit_gripper(
             lambda g: editing.set_groups(g, self.groups.value))))
-        self.symmetry.on_update(cb(lambda e: app.edit_gripper(
+        self.symmetry.on_update(cb(lambda e: actions.edit_gripper(
             lambda g: editing.set_symmetry(g, self.symmetry.value))))
-        self.preview_group.on_update(cb(lambda e: app.show_preview()))
-        self.step.on_update(cb(lambda e: app.set_params(rotation_step_deg=float(self.step.value))))
+        self.preview_group.on_update(cb(lambda e: actions.show_preview()))
+        self.step.on_update(cb(lambda e: actions.set_params(
+            rotation_step_deg=float(self.step.value))))
         self.auto_scale.on_update(cb(lambda e: self._scale_changed()))
         self.scale.on_update(cb(lambda e: self._scale_changed()))
-        self.sigma.on_update(cb(lambda e: app.set_params(edge_sigma=float(self.sigma.value))))
-        self.preference.on_update(cb(lambda e: app.set_params(
+        self.sigma.on_update(cb(lambda e: actions.set_params(edge_sigma=float(self.sigma.value))))
+        self.preference.on_update(cb(lambda e: actions.set_params(
             footprint_preference=float(self.preference.value))))
-        self.per_cup.on_update(cb(lambda e: app.set_params(per_cup=bool(self.per_cup.value))))
-        self.save.on_click(cb(lambda e: app.save_gripper(self.name.value, e.client)))
-        self.download.on_click(cb(lambda e: app.send_download(e.client, *app.gripper_yaml())))
-        self.duplicate.on_click(cb(lambda e: app.duplicate_gripper()))
-        self.revert.on_click(cb(lambda e: app.revert_gripper()))
+        self.per_cup.on_update(cb(lambda e: actions.set_params(per_cup=bool(self.per_cup.value))))
+        self.save.on_click(cb(lambda e: actions.save_gripper(self.name.value, e.client)))
+        self.download.on_click(cb(lambda e: host.send_download(e.client, *actions.gripper_yaml())))
+        self.duplicate.on_click(cb(lambda e: actions.duplicate_gripper()))
+        self.revert.on_click(cb(lambda e: actions.revert_gripper()))
 
     # -- edits ------------------------------------------------------------------------------
 
@@ -143,7 +195,7 @@ class EditorPanel:
         """Automatic scale on/off or a hand-set value."""
         auto = bool(self.auto_scale.value)
         self.scale.disabled = auto
-        self.app.set_params(px_per_mm=None if auto else float(self.scale.value))
+        self.actions.set_params(px_per_mm=None if auto else float(self.scale.value))
 
     # -- display (called under the app's sync guard) ----------------------------------------
 

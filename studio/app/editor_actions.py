@@ -39,7 +39,7 @@ class EditorActions:
     design: "DesignPanel | None" = None
     """The design plane (built after the editor; follows every editor sync)."""
 
-    def _sync_editor(self) -> None:
+    def sync_editor(self) -> None:
         """Show the edited gripper in the editor controls (and on the design plane)."""
         with self.syncing():
             st = self.state
@@ -62,7 +62,7 @@ class EditorActions:
             if name not in names:
                 raise StudioError("unknown gripper", field="gripper", expected=names, actual=name)
             self.state.edit_index = names.index(name)
-            self._sync_editor()
+            self.sync_editor()
             if self.state.match_scope == MATCH_SCOPES[1]:
                 self.request_recompute()
 
@@ -80,7 +80,7 @@ class EditorActions:
         with self.state.lock:
             new = edit(self.state.edited)
             self._replace_recorded(new, gesture)
-            self._sync_editor()
+            self.sync_editor()
             return self.request_recompute()
 
     def add_cup(self) -> int:
@@ -91,7 +91,7 @@ class EditorActions:
             with self.syncing():
                 self.editor.cup.options = [c.id for c in new.cups]
                 self.editor.cup.value = cup_id
-            self._sync_editor()
+            self.sync_editor()
             return self.request_recompute()
 
     def show_cup(self) -> None:
@@ -118,7 +118,7 @@ class EditorActions:
             path = save_gripper(g, self.config.footprints_dir)
             saved = dataclasses.replace(load_gripper(path), source=path)
             self.state.replace_edited(saved)
-            self._sync_editor()
+            self.sync_editor()
             self.request_recompute()
         self.notify("Gripper saved", str(path), client)
         return path
@@ -137,7 +137,7 @@ class EditorActions:
             self.state.edit_index += 1
             if self.history is not None:
                 self.history.clear()  # library slots moved
-            self._sync_editor()
+            self.sync_editor()
             self.request_recompute()
             return copy.name
 
@@ -149,6 +149,6 @@ class EditorActions:
                 raise StudioError("this gripper has not been saved yet", field="gripper",
                                   actual=g.name)
             self._replace_recorded(load_gripper(g.source))
-            self._sync_editor()
+            self.sync_editor()
             self.request_recompute()
 

@@ -8,19 +8,18 @@ g(F_Std), the footprint weight) and adds the largest angle between the cups' mea
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from ..errors import StudioError
 from ..footprints import PlacedCup, place_cups
 from ..poses import Grasp
+from .host import PanelHost
 from .recompute import Outcome
 
-if TYPE_CHECKING:  # pragma: no cover
-    from .server import StudioApp
-
-__all__ = ["inspect_grasp", "inspection_markdown", "debug_markdown", "InspectorPanel"]
+__all__ = ["inspect_grasp", "inspection_markdown", "debug_markdown", "InspectorActions",
+           "InspectorPanel"]
 
 
 def _cup_normals(normals: np.ndarray, placed: list[PlacedCup]) -> list[np.ndarray]:
@@ -125,12 +124,24 @@ def debug_markdown(changes: list[tuple[Grasp, Grasp | None]] | None, enabled: bo
     return "\n".join(lines)
 
 
+class InspectorActions(Protocol):
+    """The app actions of the 'Grasps' tab."""
+
+    def select_grasp(self, rank: int) -> None:
+        """Inspect grasp ``rank`` (0-based)."""
+        ...
+
+    def set_debug(self, enabled: bool) -> int:
+        """Edge-wrapping debug mode on/off."""
+        ...
+
+
 class InspectorPanel:
     """The 'Grasps' tab: grasp selection, the inspector table, the edge-wrapping debug mode."""
 
-    def __init__(self, app: "StudioApp") -> None:
-        gui = app.server.gui
-        self.app = app
+    def __init__(self, host: PanelHost, actions: InspectorActions) -> None:
+        gui = host.server.gui
+        cb = host.gui_callback
         self.rank = gui.add_number(
             "Selected grasp", initial_value=1, min=1, max=1, step=1,
             hint="Rank of the inspected grasp (1 = best); clicking a gripper in the 3D view "
@@ -141,8 +152,8 @@ class InspectorPanel:
                  "then (magenta): the effect of the penalty on edges between surfaces.")
         self.text = gui.add_markdown("Waiting for the first matching...")
         self.debug_text = gui.add_markdown(debug_markdown(None, False, 0.15))
-        self.rank.on_update(app.gui_callback(lambda e: app.select_grasp(int(self.rank.value) - 1)))
-        self.debug.on_update(app.gui_callback(lambda e: app.set_debug(bool(self.debug.value))))
+        self.rank.on_update(cb(lambda e: actions.select_grasp(int(self.rank.value) - 1)))
+        self.debug.on_update(cb(lambda e: actions.set_debug(bool(self.debug.value))))
 
     def show(self, outcome: Outcome | None, selected: int,
              changes: list[tuple[Grasp, Grasp | None]] | None, debug: bool) -> None:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import cv2
 import numpy as np
@@ -11,15 +11,17 @@ import numpy as np
 from ..overlay import base_image, draw_grasps, heatmap
 from ..poses import Grasp
 from ..quality import available_sources
+from .host import PanelHost
 from .recompute import Outcome
 from .scene_view import ALT_COLOR
 from .state import COLOR_MODES
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ..pipeline import Prepared
-    from .server import StudioApp
+    import viser
 
-__all__ = ["StatusPanel", "ScenePanel", "ViewsPanel", "overlay_image"]
+    from ..pipeline import Prepared
+
+__all__ = ["StatusPanel", "SceneActions", "ScenePanel", "ViewsPanel", "overlay_image"]
 
 #: Width of the 2D views sent to the panel (pixels); the panel shows them at its own width.
 VIEW_WIDTH_PX = 480
@@ -55,20 +57,50 @@ def status_markdown(scene: str, outcome: Outcome | None, update_ms: float | None
 class StatusPanel:
     """A markdown status line above the tabs."""
 
-    def __init__(self, app: "StudioApp") -> None:
-        self.text = app.server.gui.add_markdown("**Suction Studio** · starting...")
+    def __init__(self, host: PanelHost) -> None:
+        self.text = host.server.gui.add_markdown("**Suction Studio** · starting...")
 
     def show(self, content: str) -> None:
         """Replace the status text."""
         self.text.content = content
 
 
+class SceneActions(Protocol):
+    """The app actions of the 'Scene' tab."""
+
+    def select_scene(self, index: int) -> int:
+        """Switch to scene ``index``."""
+        ...
+
+    def set_params(self, **overrides: object) -> int:
+        """Change detection parameters."""
+        ...
+
+    def set_color_mode(self, mode: str) -> None:
+        """Recolour the cloud."""
+        ...
+
+    def set_normals(self, visible: bool) -> None:
+        """Show or hide the normals."""
+        ...
+
+    def upload_zip(self, filename: str, content: bytes,
+                   client: "viser.ClientHandle | None" = None) -> object:
+        """Add the scenes of an uploaded zip."""
+        ...
+
+    def grasp_json(self) -> tuple[str, bytes]:
+        """(file name, bytes) of the current grasp list."""
+        ...
+
+
 class ScenePanel:
     """The 'Scene' tab: scene choice, upload, Q source, colouring, normals, grasp count, JSON."""
 
-    def __init__(self, app: "StudioApp") -> None:
-        gui = app.server.gui
-        st = app.state
+    def __init__(self, host: PanelHost, actions: SceneActions, max_upload_bytes: int) -> None:
+        self.host = host
+        gui = host.server.gui
+        st = host.state
         self.scene = gui.add_dropdown(
             "Scene", options=[s.label for s in st.scenes], initial_value=st.scene.label,
             hint="The scene shown and matched: folders given to 'studio serve' and uploads.")
@@ -89,28 +121,24 @@ class ScenePanel:
         self.upload = gui.add_upload_button(
             "Upload scene (.zip)", icon=None, mime_type="application/zip",
             hint="A zip of a scene folder (scene.json, depth.png, ...); at most "
-                 f"{app.limits.max_upload_bytes // (1024 * 1024)} MB.")
+                 f"{max_upload_bytes // (1024 * 1024)} MB.")
         self.download = gui.add_button(
             "Download grasps (JSON)", hint="The grasp list of the current result, as written by "
                                            "'studio detect' (camera frame, metres).")
-        self.scene.on_update(app.gui_callback(
-            lambda e: app.select_scene([s.label for s in app.state.scenes].index(
-                self.scene.value))))
-        self.quality.on_update(app.gui_callback(
-            lambda e: app.set_params(quality=self.quality.value)))
-        self.color.on_update(app.gui_callback(lambda e: app.set_color_mode(self.color.value)))
-        self.normals.on_update(app.gui_callback(lambda e: app.set_normals(self.normals.value)))
-        self.top_k.on_update(app.gui_callback(
-            lambda e: app.set_params(top_k=int(self.top_k.value))))
-        self.upload.on_upload(app.gui_callback(
-            lambda e: app.upload_zip(self.upload.value.name, self.upload.value.content, e.client),
-            locked=False))
-        self.download.on_click(app.gui_callback(
-            lambda e: app.send_download(e.client, *app.grasp_json())))
+        cb = host.gui_callback
+        self.scene.on_update(cb(lambda e: actions.select_scene(
+            [s.label for s in st.scenes].index(self.scene.value))))
+        self.quality.on_update(cb(lambda e: actions.set_params(quality=self.quality.value)))
+        self.color.on_update(cb(lambda e: actions.set_color_mode(self.color.value)))
+        self.normals.on_update(cb(lambda e: actions.set_normals(self.normals.value)))
+        self.top_k.on_update(cb(lambda e: actions.set_params(top_k=int(self.top_k.value))))
+        self.upload.on_upload(cb(lambda e: actions.upload_zip(
+            self.upload.value.name, self.upload.value.content, e.client), locked=False))
+        self.download.on_click(cb(lambda e: host.send_download(e.client, *actions.grasp_json())))
 
-    def sync(self, app: "StudioApp") -> None:
+    def sync(self) -> None:
         """Show the state's scene list and choice (call under the app's sync guard)."""
-        st = app.state
+        st = self.host.state
         self.scene.options = [s.label for s in st.scenes]
         self.scene.value = st.scene.label
 
@@ -146,8 +174,8 @@ def overlay_image(prepared: "Prepared", outcome: Outcome,
 class ViewsPanel:
     """The 2D views: colour image, Q heatmap, O_Q heatmap and the footprint overlay."""
 
-    def __init__(self, app: "StudioApp") -> None:
-        gui = app.server.gui
+    def __init__(self, host: PanelHost) -> None:
+        gui = host.server.gui
         blank = np.zeros((36, 48, 3), np.uint8)
         self.color = gui.add_image(blank, label="Colour image", format="jpeg")
         self.quality = gui.add_image(blank, label="Q heatmap", format="jpeg")

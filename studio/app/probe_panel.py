@@ -16,10 +16,11 @@ import numpy as np
 from ..errors import StudioError
 from ..pipeline import Detection
 from ..probe import Probe, cluster_labels, pixel_from_ray, probe, probe_markdown
+from .host import PanelHost
 from .recompute import Outcome
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .server import StudioApp
+    from .scene_view import SceneView
 
 __all__ = ["ProbePanel", "PROBE_COLOR"]
 
@@ -32,10 +33,11 @@ HELP = ("Tick 'Probe on click' and click a point of the cloud, or type a pixel: 
 class ProbePanel:
     """Controls and result of the probe; the probed footprint in the 3D view."""
 
-    def __init__(self, app: "StudioApp") -> None:
-        self.app = app
-        gui = app.server.gui
-        cb = app.gui_callback
+    def __init__(self, host: PanelHost, view: "SceneView") -> None:
+        self.host = host
+        self.view = view
+        gui = host.server.gui
+        cb = host.gui_callback
         self.clicks = gui.add_checkbox(
             "Probe on click", initial_value=False,
             hint="Clicking the 3D view probes the surface point under the cursor.")
@@ -55,19 +57,19 @@ class ProbePanel:
 
     def enable_clicks(self, on: bool) -> None:
         """Register (or remove) the scene click callback."""
-        scene = self.app.server.scene
+        scene = self.host.server.scene
         scene.remove_click_callback(self._clicked)
         if on:
             scene.on_click()(self._clicked)
 
     def _clicked(self, event: Any) -> None:
         """A click in the 3D view: probe the surface point its ray hits."""
-        self.app.gui_callback(lambda e: self.probe_ray(np.asarray(e.ray_origin),
+        self.host.gui_callback(lambda e: self.probe_ray(np.asarray(e.ray_origin),
                                                        np.asarray(e.ray_direction)))(event)
 
     def probe_ray(self, origin: np.ndarray, direction: np.ndarray) -> Probe:
         """Probe the first surface point along a ray of the 3D view (camera frame, metres)."""
-        with self.app.state.lock:
+        with self.host.state.lock:
             prep = self._detection().prepared
             px = pixel_from_ray(prep.geometry.points_m, prep.prep.measured,
                                 prep.scene.intrinsics.fx, origin, direction)
@@ -77,10 +79,10 @@ class ProbePanel:
 
     def probe_pixel(self, u: int, v: int) -> Probe:
         """Probe pixel (u, v) of the shown result and show the breakdown."""
-        with self.app.state.lock:
+        with self.host.state.lock:
             p = self._probe(self._detection(), u, v)
             self.pixel = (u, v)
-            with self.app.syncing():
+            with self.host.syncing():
                 self.u.value, self.v.value = u, v
             self._show(p)
             return p
@@ -100,11 +102,11 @@ class ProbePanel:
         """Forget the probed pixel and hide its footprint."""
         self.pixel, self.last = None, None
         self.text.content = HELP
-        self.app.view.set_marked("/probe", [], {}, PROBE_COLOR)
+        self.view.set_marked("/probe", [], {}, PROBE_COLOR)
 
     def _detection(self) -> Detection:
         """The detection on screen, else a StudioError."""
-        good = self.app.state.good
+        good = self.host.state.good
         if good is None:
             raise StudioError("no result yet: wait for the first matching", field="probe")
         return good.detection
@@ -119,7 +121,7 @@ class ProbePanel:
         """Show a probe: the Markdown breakdown and the winning footprint at the point."""
         self.last = p
         self.text.content = probe_markdown(p)
-        good = self.app.state.good
+        good = self.host.state.good
         grippers = good.grippers_by_name if good is not None else {}
         shown = [p.grasp] if p.grasp is not None and p.best is not None else []
-        self.app.view.set_marked("/probe", shown, grippers, PROBE_COLOR)
+        self.view.set_marked("/probe", shown, grippers, PROBE_COLOR)

@@ -6,7 +6,8 @@ app's own writes to GUI handles, and turns errors into a notification: ``str(Stu
 for user errors, a generic line for internal ones (the traceback goes to the server log only).
 A change updates the state and submits a request to the latest-wins worker; the worker matches
 and then publishes the result inside ``server.atomic()``. A failed edit or recompute leaves the
-last good result on screen.
+last good result on screen. The panels get a :class:`~studio.app.host.PanelHost` (the server,
+the state and those services) and the app actions each declares; none imports this module.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ from .compare_panel import ComparePanel
 from .coverage_panel import CoveragePanel
 from .design_panel import DesignPanel
 from .history import EditHistory
+from .host import PanelHost
 from .probe_panel import ProbePanel
 from .panels import ScenePanel, StatusPanel, ViewsPanel, status_markdown
 from .recompute import Outcome, Recomputer, Request, edge_wrap_changes, warm_up_steps
@@ -94,27 +96,31 @@ class StudioApp(EditorActions, WorkspaceActions):
         self.view = SceneView(server, max_points=config.max_points,
                               on_pick=lambda rank: self._picked(rank))
         self.ws_view = WorkspaceView(server)
-        self.status = StatusPanel(self)
+        self.host = PanelHost(server, self.state, self.gui_callback, self.syncing,
+                              self.send_download, self.request_recompute)
+        """What the panels get of the app (each also gets the actions it declares)."""
+        host = self.host
+        self.status = StatusPanel(host)
         tabs = server.gui.add_tab_group()
         with tabs.add_tab("Scene"):
-            self.scene_panel = ScenePanel(self)
+            self.scene_panel = ScenePanel(host, self, limits.max_upload_bytes)
             with server.gui.add_folder("2D views"):
-                self.views = ViewsPanel(self)
+                self.views = ViewsPanel(host)
         self.history = EditHistory()
         with tabs.add_tab("Gripper"):
-            self.editor = EditorPanel(self)
+            self.editor = EditorPanel(host, self)
             with server.gui.add_folder("Design in 3D"):
-                self.design = DesignPanel(self)
+                self.design = DesignPanel(host, self, self.editor, self.history)
         with tabs.add_tab("Grasps"):
-            self.inspector = InspectorPanel(self)
+            self.inspector = InspectorPanel(host, self)
         with tabs.add_tab("Workspace"):
-            self.ws_panel = WorkspacePanel(self)
+            self.ws_panel = WorkspacePanel(host, self)
         with tabs.add_tab("Probe"):
-            self.probe_panel = ProbePanel(self)
+            self.probe_panel = ProbePanel(host, self.view)
         with tabs.add_tab("Coverage"):
-            self.coverage = CoveragePanel(self)
+            self.coverage = CoveragePanel(host)
         with tabs.add_tab("Compare"):
-            self.compare = ComparePanel(self)
+            self.compare = ComparePanel(host, self.coverage, self.design)
         self.result_hooks: list[Callable[[Outcome], None]] = [
             self.probe_panel.refresh, self.coverage.after_result, self.design.after_result,
             lambda out: self.compare.refresh()]
@@ -394,7 +400,7 @@ class StudioApp(EditorActions, WorkspaceActions):
                 first = i if first is None else first
             with self.syncing():
                 self.state.scene_index = first
-                self.scene_panel.sync(self)
+                self.scene_panel.sync()
             self.state.selected = 0
             self.request_recompute()
         self.notify("Scene uploaded", ", ".join(p.name for p in paths), client)

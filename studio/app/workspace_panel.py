@@ -3,23 +3,22 @@
 The tab shows where the scene's workspace comes from, chooses the workspace mode, edits the box
 (transform controls in 3D plus number fields for its sides), saves and reloads
 ``<scene>/workspace.json``, and toggles the collision ghosts. Every control calls one method of
-:class:`~studio.app.workspace_actions.WorkspaceActions` through ``app.gui_callback``.
+:class:`~studio.app.workspace_actions.WorkspaceActions` (:class:`WorkspacePanelActions`) through
+the host's ``gui_callback``.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 import viser
 
 from ..workspace import Box, Workspace
+from .host import PanelHost
 from .workspace_edit import box_edges_local, box_wxyz, workspace_summary
 
-if TYPE_CHECKING:  # pragma: no cover
-    from .server import StudioApp
-
-__all__ = ["PANEL_MODES", "WorkspacePanel", "WorkspaceView"]
+__all__ = ["PANEL_MODES", "WorkspacePanelActions", "WorkspacePanel", "WorkspaceView"]
 
 #: Workspace modes offered in the tab ("file" is for the command line: it requires a file).
 PANEL_MODES = ("auto", "estimate", "off")
@@ -30,15 +29,45 @@ SIZE_FIELDS = (("Box length (mm)", 0), ("Box width (mm)", 1), ("Box height (mm)"
                ("Wall thickness (mm)", 3))
 
 
+class WorkspacePanelActions(Protocol):
+    """The app actions of the 'Workspace' tab."""
+
+    def set_workspace_mode(self, mode: str) -> int:
+        """Choose the workspace mode."""
+        ...
+
+    def set_box_editing(self, on: bool) -> None:
+        """Transform controls on the box on/off."""
+        ...
+
+    def resize_box(self, length_m: float, width_m: float, height_m: float,
+                   wall_m: float) -> int:
+        """Set the box's sides and wall thickness (m)."""
+        ...
+
+    def save_workspace(self, client: viser.ClientHandle | None = None) -> object:
+        """Write the scene's workspace.json."""
+        ...
+
+    def reload_workspace(self, client: viser.ClientHandle | None = None) -> int:
+        """Read the scene's workspace.json back."""
+        ...
+
+    def set_ghosts(self, on: bool) -> None:
+        """Show or hide the colliding candidates."""
+        ...
+
+
 class WorkspacePanel:
     """The 'Workspace' tab's controls."""
 
-    def __init__(self, app: "StudioApp") -> None:
-        gui = app.server.gui
-        self.text = gui.add_markdown(workspace_summary(None, app.state.params.workspace))
+    def __init__(self, host: PanelHost, actions: WorkspacePanelActions) -> None:
+        gui = host.server.gui
+        params = host.state.params
+        self.text = gui.add_markdown(workspace_summary(None, params.workspace))
         self.mode = gui.add_dropdown(
-            "Workspace mode", options=list(PANEL_MODES), initial_value=app.state.params.workspace
-            if app.state.params.workspace in PANEL_MODES else "auto",
+            "Workspace mode", options=list(PANEL_MODES), initial_value=params.workspace
+            if params.workspace in PANEL_MODES else "auto",
             hint="auto: the scene's (or its folder's) workspace.json, else none with an "
                  "empty-bin image, else the automatic estimate; estimate: that file, else the "
                  "estimate; off: no workspace. Choosing a mode "
@@ -54,16 +83,17 @@ class WorkspacePanel:
                                         "as workspace.json.bak).")
         self.reload = gui.add_button("Reload", hint="Read the scene's workspace.json back.")
         self.ghosts = gui.add_checkbox(
-            "Show colliding candidates", initial_value=app.state.show_ghosts,
+            "Show colliding candidates", initial_value=host.state.show_ghosts,
             hint="Draw the candidate grasps that the collision check rejected as red ghosts.")
         self.ghost_text = gui.add_markdown("")
-        self.mode.on_update(app.gui_callback(lambda e: app.set_workspace_mode(self.mode.value)))
-        self.edit.on_update(app.gui_callback(lambda e: app.set_box_editing(self.edit.value)))
+        cb = host.gui_callback
+        self.mode.on_update(cb(lambda e: actions.set_workspace_mode(self.mode.value)))
+        self.edit.on_update(cb(lambda e: actions.set_box_editing(self.edit.value)))
         for n in self.sizes:
-            n.on_update(app.gui_callback(lambda e: app.resize_box(*self.size_values())))
-        self.save.on_click(app.gui_callback(lambda e: app.save_workspace(e.client)))
-        self.reload.on_click(app.gui_callback(lambda e: app.reload_workspace(e.client)))
-        self.ghosts.on_update(app.gui_callback(lambda e: app.set_ghosts(self.ghosts.value)))
+            n.on_update(cb(lambda e: actions.resize_box(*self.size_values())))
+        self.save.on_click(cb(lambda e: actions.save_workspace(e.client)))
+        self.reload.on_click(cb(lambda e: actions.reload_workspace(e.client)))
+        self.ghosts.on_update(cb(lambda e: actions.set_ghosts(self.ghosts.value)))
 
     def size_values(self) -> tuple[float, float, float, float]:
         """(length, width, height, wall thickness) of the number fields, metres."""
