@@ -1,6 +1,7 @@
-"""Write the README's design-loop screenshots with headless Chromium: docs/probe.png (a probe
-click on the cloud) and docs/coverage.png (the Coverage tab after a cup edit: the edit beside
-its file over the 6 sample scenes).
+"""Write the dashboard's screenshots for docs/dashboard.md with headless Chromium, one per tab:
+docs/tab-scene.png, tab-gripper.png, tab-grasps.png, tab-workspace.png, probe.png (a probe
+click on the cloud), coverage.png (the Coverage tab after a cup edit: the edit beside its file
+over the 6 sample scenes) and tab-compare.png (that edit against its file).
 
 Usage: .venv/bin/python scripts/screenshots.py [OUT_DIR]  (needs /usr/bin/chromium and
 playwright, i.e. `scripts/bootstrap.sh --test`). The dashboard runs in this process on the
@@ -77,6 +78,21 @@ def _probe_target(app) -> np.ndarray:
     return det.prepared.geometry.points_m[v, u]
 
 
+#: Tabs shot as they open on typical_0000 (tab name, file, a text to wait for).
+PLAIN_TABS = (("Scene", "tab-scene.png", "2D views"),
+              ("Gripper", "tab-gripper.png", "Cup radius (mm)"),
+              ("Grasps", "tab-grasps.png", "Edge-wrapping debug"),
+              ("Workspace", "tab-workspace.png", "Save workspace"))
+
+
+def tab_shot(page, tab: str, out: Path, wait_text: str) -> None:
+    """Open ``tab`` and shoot the window once ``wait_text`` shows."""
+    page.get_by_role("tab", name=tab).click()
+    page.locator(f"text={wait_text} >> visible=true").first.wait_for(timeout=30_000)
+    time.sleep(3)
+    page.screenshot(path=str(out))
+
+
 def probe_shot(app, page, out: Path) -> None:
     """Click the cloud in probe mode; shoot the breakdown and the footprint at the point."""
     page.get_by_role("tab", name="Probe").click()
@@ -104,19 +120,22 @@ def coverage_shot(app, page, out: Path) -> None:
 
 
 def main(out_dir: Path) -> int:
-    """Both screenshots into ``out_dir``."""
+    """Every screenshot into ``out_dir``."""
     out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="studio-shots-") as tmp:
         server, app = _start(Path(tmp))
         try:
             with chromium(["--enable-unsafe-swiftshader"]) as browser:
                 page = _open(browser, app)
+                for tab, name, text in PLAIN_TABS:
+                    tab_shot(page, tab, out_dir / name, text)
                 probe_shot(app, page, out_dir / "probe.png")
                 coverage_shot(app, page, out_dir / "coverage.png")
+                tab_shot(page, "Compare", out_dir / "tab-compare.png", "Show in 3D")
         finally:
             app.stop()
             server.stop()
-    print(f"wrote {out_dir / 'probe.png'} and {out_dir / 'coverage.png'}")
+    print(f"wrote {len(PLAIN_TABS) + 3} screenshots into {out_dir}")
     return 0
 
 
