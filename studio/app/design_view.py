@@ -131,6 +131,8 @@ class DesignView:
                                              position=tuple(self.anchor))
         self._plane_size: tuple[float, float] | None = None
         self._bounds: CloudBounds | None = None
+        self._resized = False
+        """The plane grew or shrank during a drag: it is re-placed after the release."""
 
     @property
     def plane_size(self) -> tuple[float, float]:
@@ -144,6 +146,7 @@ class DesignView:
 
     def _place(self) -> None:
         """Move the plane beside the cloud for its current size (no cloud: where it is)."""
+        self._resized = False
         if self._bounds is not None:
             self.anchor = beside(self._bounds, self.plane_size)
             self._frame.position = tuple(float(v) for v in self.anchor)
@@ -167,6 +170,8 @@ class DesignView:
         for cup in g.cups if editable else ():
             self._show_cup(cup, cup.id in active)
         self._show_plane(g, grid_mm)
+        if self._resized and not (self.dragging or self.radius_dragging):
+            self._place()  # never while a handle is held: the handle would run from the mouse
 
     def _show_cup(self, cup: Cup, active: bool) -> None:
         """Create or update one cup's handle and disc (a dragged handle is left alone)."""
@@ -236,7 +241,7 @@ class DesignView:
         if size == self._plane_size:
             return
         self._plane_size = size
-        self._place()  # a larger plane must still stay beside the cloud
+        self._resized = True  # a larger plane must still stay beside the cloud
         w, h = size
         verts = np.array([[-w / 2, -h / 2, 0.002], [w / 2, -h / 2, 0.002], [w / 2, h / 2, 0.002],
                           [-w / 2, h / 2, 0.002]], np.float32)

@@ -75,6 +75,22 @@ def test_the_design_plane_stands_beside_the_shelf_not_in_front(shelf_app) -> Non
     assert view.anchor[2] >= np.median(prep.geometry.points_m[prep.prep.measured][:, 2]) - 1e-6
 
 
+def test_the_plane_holds_still_under_a_dragged_cup_and_stays_beside_after(shelf_app) -> None:
+    """A cup dragged outwards grows the plane; it is re-placed at the release, not under the
+    held handle (which would then run away from the mouse)."""
+    prep = shelf_app.state.good.prepared
+    cloud = _projected(prep.geometry.points_m[prep.prep.measured])
+    view = shelf_app.design.view
+    cup, before = shelf_app.state.edited.cup("c"), view.anchor.copy()
+    view.drag_to("c", (cup.x_mm, cup.y_mm), "start")
+    view.drag_to("c", (cup.x_mm + 80.0, cup.y_mm), "update")
+    assert shelf_app.state.edited.cup("c").x_mm == cup.x_mm + 80.0
+    np.testing.assert_array_equal(view.anchor, before)
+    view.drag_to("c", (cup.x_mm + 80.0, cup.y_mm), "end")
+    assert not np.array_equal(view.anchor, before)
+    assert _disjoint(_projected(_plane_corners(view.anchor, view.plane_size)), cloud)
+
+
 @pytest.mark.parametrize("width_m", [0.05, 0.15, 0.4, 1.5])
 def test_a_plane_of_any_size_stays_beside_the_cloud(width_m: float) -> None:
     bounds = CloudBounds((-0.48, -0.40), (0.55, 0.37), 0.54)
