@@ -136,9 +136,10 @@ def prepare(scene: Scene, params: DetectParams = DetectParams(), quality_source=
     trusted = prep.trusted
     ws = workspace if workspace is not None else resolve_workspace(
         scene, geometry.points_m, geometry.normals, trusted, params.workspace,
-        params.workspace_file)
+        params.workspace_file, noise_m)
     ws_mask = None if ws.empty else ws.mask(geometry.points_m, geometry.normals, trusted,
-                                            params.region, scene.shape[1] / captured_w)
+                                            params.region, scene.shape[1] / captured_w,
+                                            scene.background_depth_m)
     if not ws.empty:
         messages.append(f"workspace: {ws.source}" + (f" ({'; '.join(ws.notes)})" if ws.notes
                                                      else ""))
@@ -155,6 +156,9 @@ def prepare(scene: Scene, params: DetectParams = DetectParams(), quality_source=
     q = np.clip(np.nan_to_num(q), 0, 1)
     if ws_mask is not None:
         q = q * ws_mask
+    steep = ws.too_steep(geometry.normals, params.region)
+    if steep is not None:
+        q[steep] = 0.0
     if quality_source.name == "network":
         note = transfer_note(q, inputs, params.poses.cluster_quality)
         if note:

@@ -64,8 +64,10 @@ def test_detect_every_sample_scene():
 
 
 #: Grasps the analytic Q finds at least, per arc scene: arc_input-1 holds only a whisk, scissors,
-#: a narrow flashlight and a wine glass, where no cup of the library seals.
-ARC_MIN_GRASPS = {"arc_test-image": 5, "arc_input-0": 1, "arc_input-1": 0}
+#: a narrow flashlight and a wine glass, where no cup of the library seals. (arc_test-image had
+#: 5 while the tote's far wall and a box beside the tote were taken for objects: the bin from
+#: the empty-tote image leaves them out, and 4 grasps on objects remain.)
+ARC_MIN_GRASPS = {"arc_test-image": 4, "arc_input-0": 1, "arc_input-1": 0}
 
 
 def arc_counts(det) -> tuple[int, int]:
@@ -112,6 +114,9 @@ def test_arc_grasps_lie_on_objects_not_on_the_tote(arc_detection, name):
     assert len(det.grasps) >= ARC_MIN_GRASPS[name]
     assert on_tote == 0, f"{on_tote} grasps on the tote rim or floor"
     assert on_object >= 0.8 * len(det.grasps)
+    box = det.prepared.workspace.box  # the tote, from the empty-tote image: nothing outside
+    assert box is not None and box.is_bin, det.prepared.workspace.notes
+    assert box.contains(np.array([g.position for g in det.grasps]).reshape(-1, 3)).all()
 
 
 @pytest.mark.slow

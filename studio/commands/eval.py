@@ -57,6 +57,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "dashboard's Coverage tab; scenes need no ground truth (graspable areas are "
                    "counted where instances.png is missing)")
     p.add_argument("--csv", default=None, help="with --by-gripper: also write the table as CSV")
+    p.add_argument("--real", action="store_true",
+                   help="instead of the methods: the real-scene table of the default detection "
+                   "on scenes with instances.png and no ground-truth quality (real cameras): "
+                   "grasps, %% on objects, objects reached, Multi, and the shares of measured "
+                   "object and other pixels the workspace keeps, per scene and by camera; "
+                   "chosen by itself when no scene has quality_gt.png")
     p.set_defaults(func=run)
 
 
@@ -64,6 +70,8 @@ def run(args: argparse.Namespace) -> int:
     """Execute ``studio eval``."""
     if args.by_gripper:
         return run_by_gripper(args)
+    if args.real or _only_real(args.scenes):
+        return run_real(args)
     from tqdm import tqdm
 
     from ..evaluation import aggregate, bar_chart, evaluate, markdown_report, results_to_json
@@ -150,4 +158,52 @@ def run_by_gripper(args: argparse.Namespace) -> int:
     if args.csv:
         Path(args.csv).parent.mkdir(parents=True, exist_ok=True)
         Path(args.csv).write_text(rows_to_csv(rows))
+    return 0
+
+
+def _only_real(paths: list[str]) -> bool:
+    """True when the scenes have object masks but none has ground-truth quality."""
+    from ..scene_io import find_scenes
+
+    dirs = find_scenes(paths, recursive=True)
+    return bool(dirs) and not any((d / "quality_gt.png").is_file() for d in dirs) and any(
+        (d / "instances.png").is_file() for d in dirs)
+
+
+def run_real(args: argparse.Namespace) -> int:
+    """``studio eval --real``: the real-scene table (studio.real_scenes) of the detection."""
+    from tqdm import tqdm
+
+    from ..errors import StudioError
+    from ..footprints import load_library
+    from ..quality import get_quality_source
+    from ..real_scenes import evaluate_real, real_table
+
+    params = DetectParams().replace(**param_values(args, PARAM_FLAGS)).replace(
+        collision_check=args.collision != "off")
+    params.validate()
+    source, msg = get_quality_source(args.quality, args.checkpoint, args.adapt_norm)
+    bar = tqdm(total=0, unit="scene", file=sys.stderr)
+
+    def progress(i: int, n: int, name: str) -> None:
+        bar.total, bar.n = n, i
+        bar.set_postfix_str(name)
+        bar.refresh()
+
+    try:
+        results = evaluate_real(args.scenes, params, source, load_library(args.footprints),
+                                progress, background=not args.no_background)
+    finally:
+        bar.close()
+    if not results:
+        raise StudioError("no scene with instances.png found", file=args.scenes[0])
+    report = real_table(results, title=f"Real scenes ({msg}, workspace {args.workspace}"
+                        + (", background images ignored" if args.no_background else "") + ")")
+    print(report)
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(report)
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps([r.to_dict() for r in results], indent=1))
     return 0

@@ -51,9 +51,10 @@ class DetectParams(Params):
                                     lo=MIN_SIDE_PX, hi=MAX_SIDE_PX, unit="px", flag="--max-side")
     workspace: str = param(
         "auto", "workspace (support plane, bin or region; Q = 0 outside it and on the support): "
-                "auto = workspace.json beside the scene or in its folder if present, else none "
-                "for a scene with an empty-bin image, else estimated from the cloud; estimate = "
-                "that file, else estimated; file = the file is required; off = none",
+                "auto = workspace.json beside the scene or in its folder if present, else "
+                "estimated: from the empty-bin image when the scene has one (its floor and "
+                "walls: nothing outside the bin), else from the cloud; estimate = the same "
+                "(kept for older commands); file = the file is required; off = none",
         choices=WORKSPACE_MODES)
     workspace_file: str | None = param(None, "workspace.json to use instead of the scene's own")
     preprocess: PreprocessParams = nested(PreprocessParams(), "depth pre-processing")

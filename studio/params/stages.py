@@ -140,6 +140,10 @@ class WorkspaceParams(Params):
     support_margin_m: float = param(0.006, "points less than this above the support plane are on "
                                            "the support surface (Q = 0; metres)",
                                     lo=0.0, hi=0.2, unit="m")
+    background_margin_m: float = param(
+        0.003, "with an empty-bin image, points less than this nearer than the empty bin are "
+               "on its surface (metres; the difference's noise may raise it)",
+        lo=0.0, hi=0.2, unit="m")
     wall_margin_m: float = param(0.01, "points less than this inside a bin's walls count as the "
                                        "wall (Q = 0; metres)", lo=0.0, hi=0.2, unit="m")
     max_tilt_deg: float = param(65.0, "surfaces tilted more than this from the support plane "

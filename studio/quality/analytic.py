@@ -189,6 +189,8 @@ def foreground_mask(inputs: QualityInputs, params: ForegroundParams = Foreground
         raw = foreground_from_background(prep.depth_m, scene.background_depth_m,
                                          params.background_threshold_m, params.background_margin_px)
         method = "background"
+        if inputs.workspace_mask is not None:  # the bin of the empty-bin image: not outside it
+            raw &= inputs.workspace_mask
     elif inputs.workspace_mask is not None:
         raw, method = inputs.workspace_mask & ~prep.large_holes, "workspace"
     else:

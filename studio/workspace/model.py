@@ -360,6 +360,26 @@ def support_surface(plane: Plane, points_m: np.ndarray, normals: np.ndarray, val
     return h - np.clip(corr, -band_m, band_m).reshape(h.shape), sigma
 
 
+#: Side (px) of the window over which the difference to the empty bin is averaged.
+EMPTY_DIFF_WINDOW_PX = 7
+
+
+def above_empty(depth_m: np.ndarray, background_m: np.ndarray, valid: np.ndarray,
+                params: WorkspaceParams) -> np.ndarray:
+    """Pixels (H, W bool) nearer than the empty bin's depth (both m) by more than
+    ``params.background_margin_m`` or ``support_noise_factor`` times the robust noise of the
+    difference over the unchanged pixels, the difference averaged over
+    :data:`EMPTY_DIFF_WINDOW_PX` pixels: the empty-bin image is the support's own surface, so
+    objects a few millimetres high stay in the workspace."""
+    both = (valid & (background_m > 0)).astype(np.float32)
+    diff = (background_m.astype(np.float32) - depth_m.astype(np.float32)) * both
+    k = (EMPTY_DIFF_WINDOW_PX, EMPTY_DIFF_WINDOW_PX)  # a mean over the window: sigma / 7
+    diff = cv2.blur(diff, k) / np.maximum(cv2.blur(both, k), 1e-6)
+    near0 = (both > 0) & (np.abs(diff) < 0.02)
+    noise = 1.4826 * float(np.median(np.abs(diff[near0]))) if near0.sum() >= 500 else 0.0
+    return diff > max(params.background_margin_m, params.support_noise_factor * noise)
+
+
 @dataclass(frozen=True)
 class Workspace:
     """Where objects can be: above the support plane, inside the bin / box and the polygon."""
@@ -382,23 +402,38 @@ class Workspace:
         """A copy with another ``source``."""
         return replace(self, source=source)
 
+    def too_steep(self, normals: np.ndarray, params: WorkspaceParams = WorkspaceParams()
+                  ) -> np.ndarray | None:
+        """Pixels (H, W) bool whose surface is tilted more than ``params.max_tilt_deg`` from the
+        support plane's normal, the direction a gripper comes from (no cup seals there); None
+        without a support plane or with the limit at 90 degrees."""
+        if self.plane is None or params.max_tilt_deg >= 90:
+            return None
+        return steep_surfaces(normals, self.plane, params.max_tilt_deg)
+
     def mask(self, points_m: np.ndarray, normals: np.ndarray, valid: np.ndarray,
-             params: WorkspaceParams = WorkspaceParams(), scale_uv: float = 1.0) -> np.ndarray:
-        """Pixels (H, W) bool whose points lie in the workspace, not on the support surface
-        and not on a surface steeper than ``params.max_tilt_deg`` (with a support plane).
+             params: WorkspaceParams = WorkspaceParams(), scale_uv: float = 1.0,
+             background_m: np.ndarray | None = None) -> np.ndarray:
+        """Pixels (H, W) bool whose points lie in the workspace: above the support surface,
+        inside the bin (off its walls) or region, and inside the polygon. Object pixels stay in
+        it however steep their surface (:meth:`too_steep` judges the approach).
 
         ``points_m`` is the ordered cloud (H, W, 3, camera frame) and ``normals`` its unit
         normals; invalid pixels are False; the support surface is the plane refined by
-        :func:`support_height`;
+        :func:`support_height`, or where ``background_m`` (the empty-bin depth, m, 0 = none)
+        measured it, the empty bin itself (:func:`above_empty`);
         ``scale_uv`` maps the polygon's captured pixels to this image (working / captured).
         """
         keep = valid.copy()
         if self.plane is not None:
             h, noise = support_surface(self.plane, points_m, smooth_normals(normals, valid),
                                        valid)
-            keep &= h > params.support_margin(noise)
-            if params.max_tilt_deg < 90:
-                keep &= ~steep_surfaces(normals, self.plane, params.max_tilt_deg)
+            above = h > params.support_margin(noise)
+            if background_m is not None:
+                seen = np.isfinite(background_m) & (background_m > 0)
+                above = np.where(seen, above_empty(points_m[..., 2], background_m, valid,
+                                                   params), above)
+            keep &= above
         if self.box is not None:
             margin = params.wall_margin_m if self.box.is_bin else 0.0
             keep &= self.box.contains(points_m, margin)

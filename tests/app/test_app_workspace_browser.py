@@ -97,12 +97,11 @@ def test_shrinking_the_box_in_the_size_fields_drops_the_grasps_outside(app, page
                                                                        tmp_path: Path) -> None:
     before = list(app.state.good.grasps)
     page.get_by_label("Edit box").check()
-    page.wait_for_function("() => !document.body.innerText.includes('(auto): none')")
-    for _ in range(100):  # the gizmo appears with the default box
+    for _ in range(600):  # the gizmo appears on the bin estimated from the empty-bin image
         if app.ws_view.gizmo is not None:
             break
         time.sleep(0.1)
-    box = app.state.workspace_edit.box
+    box = app.current_workspace().box
     assert box.contains(np.array([g.position for g in before])).all()
     length = page.get_by_label("Box length (mm)")
     assert float(length.input_value()) == pytest.approx(1000 * box.size_m[0], abs=0.1)
@@ -126,7 +125,7 @@ def test_shrinking_the_box_in_the_size_fields_drops_the_grasps_outside(app, page
 
 
 def test_dragging_the_gizmo_arrow_moves_the_box_and_the_grasps(app, page) -> None:
-    box = app.state.workspace_edit.box
+    box = app.current_workspace().box
     before = list(app.state.good.grasps)
     T, gizmo = box.T_camera_box, app.ws_view.gizmo
     x, y = screen_point(app, page, T[:3, 3] + T[:3, 0] * 0.85 * gizmo.scale)  # the x arrow

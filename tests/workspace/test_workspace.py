@@ -94,7 +94,9 @@ def test_tabletop_support_is_the_table_not_the_floor_behind_it():
     floor = trusted & (h_true < -0.1)
     table = trusted & (np.abs(h_true) < 0.002)
     assert mask[tops].mean() > 0.85
-    assert mask[sides].mean() < 0.2  # steeper than max_tilt_deg: not graspable
+    assert mask[sides].mean() > 0.85  # the workspace keeps every object pixel ...
+    steep = ws.too_steep(nrm)
+    assert steep[sides].mean() > 0.8 and steep[tops].mean() < 0.1  # ... the approach judges
     assert not mask[floor].any()
     assert mask[table].mean() < 0.02
 
@@ -140,7 +142,10 @@ def test_a_shelf_seen_from_the_front_rests_on_its_back_wall_not_a_larger_side_wa
     assert float(np.asarray(ws.plane.normal) @ nb) > math.cos(math.radians(3))
     mask = ws.mask(pts, nrm, trusted)
     assert mask[box].mean() > 0.8
-    assert mask[side].mean() < 0.02 and mask[back].mean() < 0.02
+    # the side wall bounds the region (one wall: no bin); it leans 18 degrees off upright,
+    # so a strip of it stays over the region's edge, where the approach test drops it
+    assert mask[side].mean() < 0.15 and mask[back].mean() < 0.02
+    assert (mask & ~ws.too_steep(nrm))[side].mean() < 0.02
 
 
 def _support_offset(boxes, **kw):
@@ -276,10 +281,11 @@ def test_scene_file_wins_then_cell_file_then_mode(tmp_path):
     scene_dir.mkdir(parents=True)
     scene = Scene(depth, K, path=scene_dir)
     args = (scene, pts, nrm, depth > 0)
-    # no file: the estimate, unless an empty-bin image tells objects apart
+    # no file: the estimate, from the empty-bin image when there is one
     assert resolve_workspace(*args, "auto").source == "auto"
     with_bg = Scene(depth, K, background_depth_m=depth, path=scene_dir)
-    assert resolve_workspace(with_bg, *args[1:], "auto").empty
+    from_bg = resolve_workspace(with_bg, *args[1:], "auto")
+    assert from_bg.source == "auto (empty-bin image)" and from_bg.plane is not None
     assert resolve_workspace(*args, "estimate").source == "auto"
     with pytest.raises(StudioError, match="no workspace.json"):
         resolve_workspace(*args, "file")
@@ -328,6 +334,6 @@ def test_a_wall_that_bounds_few_of_the_objects_is_not_a_bin_wall():
     off, mask, trusted, h, ws = _support_offset(objs, panels=[(-0.1, 0.25)],
                                                 table_half=(0.35, 0.25))
     assert abs(off) < 0.01, ws.notes
-    assert "walls ignored" in " ".join(ws.notes), ws.notes
+    assert "not bin walls" in " ".join(ws.notes), ws.notes  # objects beyond it: no wall
     for b in objs:  # (the panel hides part of the tops next to it)
         assert mask[_tops(h, [b], trusted)].mean() > 0.6, (b, ws.notes)
