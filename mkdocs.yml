@@ -60,6 +60,7 @@ nav:
       - Scene folders and conversion: scenes.md
       - Workspace: workspace.md
       - Collision check: collision.md
+      - "Payload: will it hold?": payload.md
   - How it works:
       - Matching maths: matching.md
       - The quality network: network.md

@@ -16,7 +16,8 @@ from __future__ import annotations
 
 from .io import (default_library_dir, dump_gripper_yaml, gripper_to_dict, load_gripper,
                  load_library, save_gripper, scan_library)
-from .model import (CUP_SHAPES, MAX_CUPS, MAX_FILE_BYTES, MAX_KERNEL_PX, MAX_REACH_MM,
+from .model import (CUP_SHAPES, DEFAULT_FRICTION, DEFAULT_LIP_FRACTION, DEFAULT_SAFETY_FACTOR,
+                    DEFAULT_VACUUM_KPA, MAX_CUPS, MAX_FILE_BYTES, MAX_KERNEL_PX, MAX_REACH_MM,
                     MIN_CUP_MM, MIN_MM_PER_PX, NAME_RE, UNITS_TO_MM, Body, Cup, Footprint,
                     Gripper, cups_overlap, sanitize_name)
 from .parse import gripper_from_image, parse_gripper
@@ -55,4 +56,8 @@ __all__ = [
     "MAX_REACH_MM",
     "MIN_CUP_MM",
     "MIN_MM_PER_PX",
+    "DEFAULT_VACUUM_KPA",
+    "DEFAULT_FRICTION",
+    "DEFAULT_SAFETY_FACTOR",
+    "DEFAULT_LIP_FRACTION",
 ]

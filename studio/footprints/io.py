@@ -15,7 +15,7 @@ import yaml
 from ..errors import StudioError
 from ..fileio import atomic_write_text
 from .model import MAX_FILE_BYTES, Gripper, sanitize_name
-from .parse import parse_gripper
+from .parse import PAYLOAD_FIELDS, parse_gripper
 
 __all__ = ["load_gripper", "load_library", "scan_library", "default_library_dir",
            "gripper_to_dict", "dump_gripper_yaml", "save_gripper"]
@@ -144,9 +144,16 @@ def gripper_to_dict(g: Gripper) -> dict[str, Any]:
                 e["radius"] = _clean(c.radius_mm)
             else:
                 e.update(shape="rect", width=_clean(c.width_mm), height=_clean(c.height_mm))
+            if c.lip_mm is not None:
+                e["lip"] = _clean(c.lip_mm)
+            if c.effective_area_mm2 is not None:
+                e["area"] = _clean(c.effective_area_mm2)
             cups.append(e)
         d["cups"] = cups
     d["activation_groups"] = {k: list(v) for k, v in g.activation_groups}
+    for key, (default, *_rest) in PAYLOAD_FIELDS.items():  # written only where not the default
+        if getattr(g, key) != default:
+            d[key] = _clean(getattr(g, key))
     return d
 
 

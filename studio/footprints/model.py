@@ -18,7 +18,8 @@ from ..params.spec import is_finite
 
 __all__ = ["Cup", "Body", "Gripper", "Footprint", "CUP_SHAPES", "NAME_RE", "UNITS_TO_MM",
            "MAX_REACH_MM", "MAX_KERNEL_PX", "MIN_CUP_MM", "MIN_MM_PER_PX", "MAX_CUPS",
-           "MAX_FILE_BYTES", "cups_overlap", "sanitize_name"]
+           "MAX_FILE_BYTES", "DEFAULT_VACUUM_KPA", "DEFAULT_FRICTION", "DEFAULT_SAFETY_FACTOR",
+           "DEFAULT_LIP_FRACTION", "cups_overlap", "sanitize_name"]
 
 NAME_RE = re.compile(r"^[a-z0-9][a-z0-9-]{0,63}$")
 UNITS_TO_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4}
@@ -32,6 +33,13 @@ MIN_CUP_MM = 0.1
 MIN_MM_PER_PX = 1e-3
 MAX_CUPS = 64
 MAX_FILE_BYTES = 1024 * 1024
+#: Payload defaults (footprint-file fields ``vacuum_kpa``, ``friction``, ``safety_factor`` and a
+#: cup's ``lip``): a typical ejector's vacuum, rubber on cardboard, a static safety factor of 2.
+DEFAULT_VACUUM_KPA = 60.0
+DEFAULT_FRICTION = 0.5
+DEFAULT_SAFETY_FACTOR = 2.0
+#: Lip width as a fraction of a cup's radius (or of a pad's smaller half-side) by default.
+DEFAULT_LIP_FRACTION = 0.1
 #: Cup shapes: a circle (radius), a rectangle (width x height) or a mask from a footprint image.
 CUP_SHAPES = ("circle", "rect", "mask")
 
@@ -52,6 +60,11 @@ class Cup:
     mask: np.ndarray | None = field(default=None, repr=False)
     """Contact mask of an image cup (bool), centred on the cup centre; pixels of mm_per_px."""
     mm_per_px: float = 0.0
+    lip_mm: float | None = None
+    """Width of the sealing lip (mm); None = :data:`DEFAULT_LIP_FRACTION` of the radius (or of
+    the smaller half-side of a pad). The vacuum acts inside the lip's middle line."""
+    effective_area_mm2: float | None = None
+    """Area the vacuum acts on (mm^2) as the file gives it; None = from the size and lip."""
 
     def __post_init__(self) -> None:
         """Refuse an unknown shape, non-finite centres and sizes that do not fit the shape."""
@@ -91,6 +104,34 @@ class Cup:
         return float(self.image_mask.sum()) * self.mm_per_px**2
 
     @property
+    def lip(self) -> float:
+        """Lip width (mm): the file's, else :data:`DEFAULT_LIP_FRACTION` of the cup's half size."""
+        if self.lip_mm is not None:
+            return self.lip_mm
+        if self.shape == "circle":
+            half = self.radius_mm
+        elif self.shape == "rect":
+            half = 0.5 * min(self.width_mm, self.height_mm)
+        else:  # an image cup: the radius of the circle of its area
+            half = math.sqrt(self.area_mm2 / math.pi)
+        return DEFAULT_LIP_FRACTION * half
+
+    @property
+    def effective_area(self) -> float:
+        """Area the vacuum pulls on (mm^2): the file's ``area``, else inside the lip's middle
+        line: pi (r - lip/2)^2 for a circle, (w - lip)(h - lip) for a pad, and for an image cup
+        its pixel area scaled as a circle of the same area."""
+        if self.effective_area_mm2 is not None:
+            return self.effective_area_mm2
+        lip = self.lip
+        if self.shape == "circle":
+            return math.pi * max(self.radius_mm - 0.5 * lip, 0.0) ** 2
+        if self.shape == "rect":
+            return max(self.width_mm - lip, 0.0) * max(self.height_mm - lip, 0.0)
+        r = math.sqrt(self.area_mm2 / math.pi)
+        return math.pi * max(r - 0.5 * lip, 0.0) ** 2
+
+    @property
     def reach_mm(self) -> float:
         """Largest distance of a contact point of this cup from the tool origin (mm)."""
         centre = math.hypot(self.x_mm, self.y_mm)
@@ -104,9 +145,9 @@ class Cup:
     def same_as(self, other: "Cup") -> bool:
         """Field-wise equality (masks compared by value)."""
         a = (self.id, self.x_mm, self.y_mm, self.shape, self.radius_mm, self.width_mm,
-             self.height_mm, self.mm_per_px)
+             self.height_mm, self.mm_per_px, self.lip_mm, self.effective_area_mm2)
         b = (other.id, other.x_mm, other.y_mm, other.shape, other.radius_mm, other.width_mm,
-             other.height_mm, other.mm_per_px)
+             other.height_mm, other.mm_per_px, other.lip_mm, other.effective_area_mm2)
         if a != b:
             return False
         if self.mask is None or other.mask is None:
@@ -145,6 +186,13 @@ class Gripper:
     source: Path | None = None
     image_file: str | None = None
     """For image footprints: the PNG path as written in the YAML file."""
+    vacuum_kpa: float = DEFAULT_VACUUM_KPA
+    """Vacuum below atmospheric pressure at the cups (kPa): each sealed cup pulls with at most
+    vacuum x effective area (:mod:`studio.payload`)."""
+    friction: float = DEFAULT_FRICTION
+    """Friction coefficient between the cup lips and the object."""
+    safety_factor: float = DEFAULT_SAFETY_FACTOR
+    """The payload a grasp is said to hold is the largest static one divided by this."""
 
     @property
     def groups(self) -> dict[str, tuple[str, ...]]:
@@ -171,6 +219,8 @@ class Gripper:
             and self.symmetry_deg == other.symmetry_deg
             and self.body == other.body
             and self.description == other.description
+            and (self.vacuum_kpa, self.friction, self.safety_factor)
+            == (other.vacuum_kpa, other.friction, other.safety_factor)
             and len(self.cups) == len(other.cups)
             and all(a.same_as(b) for a, b in zip(self.cups, other.cups))
         )

@@ -19,7 +19,7 @@ import numpy as np
 from ..errors import StudioError
 from ..params.spec import is_finite
 from ..scene_io import read_png
-from .model import (MAX_CUPS, MAX_KERNEL_PX, MAX_REACH_MM, MIN_CUP_MM, MIN_MM_PER_PX, NAME_RE,
+from .model import (DEFAULT_FRICTION, DEFAULT_SAFETY_FACTOR, DEFAULT_VACUUM_KPA, MAX_CUPS, MAX_KERNEL_PX, MAX_REACH_MM, MIN_CUP_MM, MIN_MM_PER_PX, NAME_RE,
                     UNITS_TO_MM, Body, Cup, Gripper, cups_overlap, sanitize_name)
 
 __all__ = ["parse_gripper", "gripper_from_image"]
@@ -50,7 +50,8 @@ def _parse_cup(d: Any, i: int, scale: float, src: Path | None) -> Cup:
     if not isinstance(d, dict):
         raise StudioError("must be a mapping like {id: a, x: 0, y: 0, radius: 10}", file=src,
                           field=fld, actual=d)
-    _check_keys(d, {"id", "x", "y", "radius", "shape", "width", "height"}, src, fld)
+    _check_keys(d, {"id", "x", "y", "radius", "shape", "width", "height", "lip", "area"}, src,
+                fld)
     cid = d.get("id")
     if not isinstance(cid, (str, int)) or isinstance(cid, bool) or str(cid) == "":
         raise StudioError("missing or invalid cup id", file=src, field=f"{fld}.id", actual=cid)
@@ -68,17 +69,59 @@ def _parse_cup(d: Any, i: int, scale: float, src: Path | None) -> Cup:
         if "radius" not in d:
             raise StudioError("missing required key", file=src, field=f"{fld}.radius")
         r = _num(d["radius"], src, f"{fld}.radius", positive=True) * scale
-        return Cup(cid, x, y, "circle", radius_mm=r)
+        return Cup(cid, x, y, "circle", radius_mm=r,
+                   **_seal_fields(d, r, math.pi * r * r, scale, src, fld))
     if shape == "rect":
         for k in ("width", "height"):
             if k not in d:
                 raise StudioError("missing required key", file=src, field=f"{fld}.{k}")
         w = _num(d["width"], src, f"{fld}.width", positive=True) * scale
         h = _num(d["height"], src, f"{fld}.height", positive=True) * scale
-        return Cup(cid, x, y, "rect", width_mm=w, height_mm=h)
+        return Cup(cid, x, y, "rect", width_mm=w, height_mm=h,
+                   **_seal_fields(d, 0.5 * min(w, h), w * h, scale, src, fld))
     raise StudioError("unknown cup shape", file=src, field=f"{fld}.shape",
                       expected="circle or rect", actual=shape)
 
+
+def _seal_fields(d: dict[str, Any], half_mm: float, outer_mm2: float, scale: float,
+                 src: Path | None, fld: str) -> dict[str, float | None]:
+    """A cup's optional ``lip`` (width, file units; 0 <= lip < radius or half the pad's smaller
+    side) and ``area`` (effective area, file units squared; 0 < area <= the cup's outline)."""
+    out: dict[str, float | None] = {"lip_mm": None, "effective_area_mm2": None}
+    if d.get("lip") is not None:
+        lip = _num(d["lip"], src, f"{fld}.lip") * scale
+        if not 0 <= lip < half_mm:
+            raise StudioError("lip must be at least 0 and narrower than the cup's half size",
+                              file=src, field=f"{fld}.lip", expected=f"0 <= lip < {half_mm:g} mm",
+                              actual=d["lip"])
+        out["lip_mm"] = lip
+    if d.get("area") is not None:
+        area = _num(d["area"], src, f"{fld}.area", positive=True) * scale * scale
+        if area > outer_mm2 * (1 + 1e-9):
+            raise StudioError("effective area larger than the cup", file=src, field=f"{fld}.area",
+                              expected=f"<= {outer_mm2:g} mm^2", actual=d["area"])
+        out["effective_area_mm2"] = area
+    return out
+
+
+#: The payload fields of a footprint file: name -> (default, smallest, largest, unit).
+PAYLOAD_FIELDS = {"vacuum_kpa": (DEFAULT_VACUUM_KPA, 0.0, 101.325, "kPa"),
+                  "friction": (DEFAULT_FRICTION, 0.0, 5.0, ""),
+                  "safety_factor": (DEFAULT_SAFETY_FACTOR, 1.0, 100.0, "")}
+
+
+def _payload_fields(data: dict[str, Any], src: Path | None) -> dict[str, float]:
+    """``vacuum_kpa`` (0 < v <= 101.325: below atmospheric), ``friction`` (0..5) and
+    ``safety_factor`` (1..100), each with its default when absent."""
+    out = {}
+    for key, (default, lo, hi, unit) in PAYLOAD_FIELDS.items():
+        v = _num(data[key], src, key) if data.get(key) is not None else default
+        if not (lo < v <= hi if key == "vacuum_kpa" else lo <= v <= hi):
+            bound = f"> {lo:g} and <= {hi:g}" if key == "vacuum_kpa" else f"{lo:g}..{hi:g}"
+            raise StudioError("out of range", file=src, field=key,
+                              expected=f"{bound} {unit}".strip(), actual=data[key])
+        out[key] = v
+    return out
 
 
 def _validate_cups(cups: list[Cup], src: Path | None) -> None:
@@ -181,7 +224,7 @@ def parse_gripper(data: Any, source: str | os.PathLike[str] | None = None) -> Gr
         raise StudioError("a footprint file must be a YAML mapping", file=src,
                           actual=type(data).__name__)
     _check_keys(data, {"name", "units", "symmetry_deg", "body", "cups", "activation_groups",
-                       "description", "image"}, src, "")
+                       "description", "image", *PAYLOAD_FIELDS}, src, "")
     name = data.get("name")
     if not isinstance(name, str) or not NAME_RE.match(name):
         raise StudioError("name must be 1-64 characters of [a-z0-9-], starting alphanumeric",
@@ -221,7 +264,8 @@ def parse_gripper(data: Any, source: str | os.PathLike[str] | None = None) -> Gr
         cups = [_parse_cup(c, i, scale, src) for i, c in enumerate(raw)]
     _validate_cups(cups, src)
     groups = _parse_groups(data.get("activation_groups"), cups, src)
-    return Gripper(name, tuple(cups), groups, sym, body, description, src, image_file)
+    return Gripper(name, tuple(cups), groups, sym, body, description, src, image_file,
+                   **_payload_fields(data, src))
 
 
 # ----------------------------------------------------------------------------------------------
