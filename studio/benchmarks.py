@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from .errors import StudioError
-from .machine import machine_info
+from .machine import cpu_capability, machine_info
 
 __all__ = ["synthetic_inputs", "bench_matching", "bench_collision", "bench_detect", "machine_info"]
 
@@ -240,6 +240,8 @@ def bench_collision(scene: str | None = None, candidates: int = 200, repeats: in
 #: The paper's time per frame for the whole pipeline (ms), quoted beside ours.
 PAPER_TOTAL_MS = 628.0
 STAGES = ("preprocess", "geometry", "workspace", "quality", "matching", "poses")
+#: Target: a cold ``studio detect`` at most this much longer than ``python -c "import torch"``.
+COLD_OVER_TORCH_S = 0.8
 
 
 def _bench_scene(scene: str | None) -> Path:
@@ -256,9 +258,10 @@ def _bench_scene(scene: str | None) -> Path:
     return repo / "sample_scenes" / "typical_0000"
 
 
-def _cold_run(scene: Path, out: Path, backend: str | None) -> tuple[float, float]:
+def _cold_run(scene: Path | None, out: Path, backend: str | None) -> tuple[float, float]:
     """Wall and CPU time (s) of one fresh ``studio detect`` process on ``scene``, imports
-    included (CPU: user + system of the child, every thread)."""
+    included (CPU: user + system of the child, every thread); with ``scene`` None, of
+    ``python -c "import torch"`` instead (the floor of any cold start)."""
     import subprocess
     import sys
 
@@ -267,10 +270,12 @@ def _cold_run(scene: Path, out: Path, backend: str | None) -> tuple[float, float
                                                                    os.environ.get("PYTHONPATH")])))
     if backend:
         env["STUDIO_MATCH_BACKEND"] = backend
+    cmd = (["-c", "import torch"] if scene is None else
+           ["-m", "studio", "detect", str(scene), "--out", str(out), "--quiet"])
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    r = subprocess.run([sys.executable, "-m", "studio", "detect", str(scene), "--out", str(out),
-                        "--quiet"], env=env, capture_output=True, text=True, timeout=900)
+    r = subprocess.run([sys.executable, *cmd], env=env, capture_output=True, text=True,
+                       timeout=900)
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
@@ -299,7 +304,8 @@ def _warm(scene, grippers, repeats: int, backend: str | None) -> dict[str, Any]:
     med = {k: statistics.median(r[k] for r in runs) for k in runs[0]}
     return {"warm_ms": med["wall"], "cpu_ms": med["cpu"],
             "stages_ms": {k: med.get(k, 0.0) for k in STAGES},
-            "backend": det.match.backend, "grasps": len(det.grasps)}
+            "backend": det.match.backend, "grasps": len(det.grasps),
+            "quality_source": det.prepared.quality_source}
 
 
 def bench_detect(scene: str | None = None, repeats: int = 5, cold_runs: int = 3,
@@ -325,17 +331,24 @@ def bench_detect(scene: str | None = None, repeats: int = 5, cold_runs: int = 3,
                                                                     Path(tmp) / "scene")
         cold: dict[Any, list[float]] = {b: [] for b in names}
         cold_cpu: list[float] = []
+        torch_s: list[float] = []
         for i in range(cold_runs):  # alternate the backends, so that load changes hit all
+            torch_s.append(_cold_run(None, Path(tmp) / "out.json", None)[0])
             for b in names:
                 wall, cpu = _cold_run(cold_scene, Path(tmp) / "out.json", b)
                 cold[b].append(wall)
                 if b is None:
                     cold_cpu.append(cpu)
                 log(f"cold start {i + 1}/{cold_runs} ({b or 'auto'}): {wall:.2f} s "
-                    f"(CPU {cpu:.2f} s)")
+                    f"(CPU {cpu:.2f} s; python -c 'import torch' just before: "
+                    f"{torch_s[-1]:.2f} s)")
     result["cold_s"] = statistics.median(cold[None])
     result["cold_runs_s"] = cold[None]
     result["cold_cpu_s"] = statistics.median(cold_cpu)
+    result["import_torch_s"] = statistics.median(torch_s)
+    result["import_torch_runs_s"] = torch_s
+    result["cold_minus_import_torch_s"] = result["cold_s"] - result["import_torch_s"]
+    result["cold_over_torch_budget_s"] = COLD_OVER_TORCH_S
     warm = {size: _warm(s, grippers, repeats, None) for size, s in sizes.items()}
     result["warm_ms"] = {size: w["warm_ms"] for size, w in warm.items()}
     result["warm_cpu_ms"] = {size: w["cpu_ms"] for size, w in warm.items()}
@@ -349,11 +362,31 @@ def bench_detect(scene: str | None = None, repeats: int = 5, cold_runs: int = 3,
                                     "warm_ms_640x480": _warm(sizes["640x480"], grippers, repeats,
                                                              b)["warm_ms"]} for b in backends}
     result["amx_bf16"] = cpu_has_bf16()
+    result["cpu_capability"] = cpu_capability()
+    result["quality_source"] = warm["640x480"]["quality_source"]
+    result["precision"] = _network_precision()
     result["load_average"] = list(os.getloadavg())
     result["machine"] = machine_info()
+    cap = result["cpu_capability"]
+    log(f"CPU: {result['machine']['cpu']}, {cap['vector']} (torch kernels: {cap['torch']}; "
+        f"native bf16: {'yes' if cap['bf16'] else 'no'}); network precision "
+        f"{result['precision']} ({'bf16 autocast' if result['precision'] == 'bf16' else 'fp32'}"
+        f"), quality source {result['quality_source']}")
     log(f"detect cold start {result['cold_s']:.2f} s (median of {cold_runs} fresh processes, "
-        f"imports included; {result['backend']}); warm " + ", ".join(
+        f"imports included; {result['backend']}); python -c 'import torch' "
+        f"{result['import_torch_s']:.2f} s; difference {result['cold_minus_import_torch_s']:.2f} s"
+        f" (target <= {COLD_OVER_TORCH_S} s); warm " + ", ".join(
             f"{k} {v:.0f} ms (x{v / PAPER_TOTAL_MS:.2f} the paper's {PAPER_TOTAL_MS:.0f} ms)"
             for k, v in result["warm_ms"].items())
         + f"; load average {result['load_average'][0]:.1f}")
     return result
+
+
+def _network_precision() -> str:
+    """The precision the quality network runs at here by default ("bf16" or "fp32")."""
+    import torch
+
+    from .quality.network import InferenceParams
+    from .quality.precision import resolve_precision
+
+    return resolve_precision(InferenceParams().precision, torch.device("cpu"))

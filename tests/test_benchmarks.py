@@ -73,6 +73,11 @@ def test_bench_detect_json_last_line(tmp_path):
                                                "matching", "poses"}
         assert res["ratio_to_paper"][size] == res["warm_ms"][size] / 628.0
     assert res["paper_ms"] == 628.0 and isinstance(res["amx_bf16"], bool)
+    assert res["cpu_capability"]["vector"] in ("AMX", "AVX-512", "AVX2", "baseline")
+    assert res["cpu_capability"]["bf16"] == res["amx_bf16"] and res["precision"] in ("fp32", "bf16")
+    assert res["import_torch_s"] > 0 and len(res["import_torch_runs_s"]) == 1
+    assert res["cold_minus_import_torch_s"] == res["cold_s"] - res["import_torch_s"]
+    assert "python -c 'import torch'" in r.stdout and "network precision" in r.stdout
     assert res["cold_cpu_s"] > 0 and set(res["warm_cpu_ms"]) == {"640x480", "1280x800"}
     assert all(v > 0 for v in res["warm_cpu_ms"].values())
     assert res["by_backend"]["eager"]["cold_s"] > 0 and "cpu" in res["machine"]
@@ -91,3 +96,15 @@ def test_bench_inference_without_json_prints_a_readable_summary():
     assert lines and not lines[-1].startswith("{")  # no JSON without --json
     assert re.search(r"640x480 median \d+ ms \(min \d+\), 1280x800 median \d+ ms", r.stdout), \
         r.stdout
+
+
+def test_cpu_capability_names_the_widest_vector_unit(monkeypatch):
+    import studio.machine as machine
+
+    for flags, vector, bf16 in ((set(), "baseline", False), ({"avx2", "fma"}, "AVX2", False),
+                                ({"avx2", "avx512f", "avx512_bf16"}, "AVX-512", True),
+                                ({"avx2", "avx512f", "amx_tile", "amx_bf16"}, "AMX", True)):
+        monkeypatch.setattr(machine, "cpu_flags", lambda f=flags: frozenset(f))
+        cap = machine.cpu_capability()
+        assert (cap["vector"], cap["bf16"]) == (vector, bf16), flags
+        assert set(cap["flags"]) <= flags and isinstance(cap["torch"], str)

@@ -74,12 +74,15 @@ def register(sub: argparse._SubParsersAction) -> None:
                         description="The whole pipeline on a real 640x480 scene (default "
                         "../shared/real_scenes/arc_test-image, else a sample scene): cold_s = wall "
                         "time of a fresh `studio detect` process, imports included (median of "
-                        "--cold-runs); warm_ms = median time per frame in a running process at "
+                        "--cold-runs), beside import_torch_s, a fresh `python -c \"import torch\"` run before "
+                        "each (the floor of any cold start), and cold_minus_import_torch_s, "
+                        "their difference; warm_ms = median time per frame in a running process at "
                         "640x480 and 1280x800 (the scene resampled), with each stage's time; "
                         "beside the paper's 628 ms per frame; cold_cpu_s and warm_cpu_ms are the "
                         "same runs' CPU time (every thread), which a busy machine inflates far "
-                        "less than wall time. Also the machine, the load average and whether the "
-                        "CPU has AMX / AVX512-BF16.")
+                        "less than wall time. Also the machine, the load average, the CPU's "
+                        "vector units (cpu_capability: AVX2, AVX-512 or AMX, and torch's own "
+                        "reading) and the network's precision (bf16 autocast or fp32).")
     t.add_argument("scene", nargs="?", default=None, help="scene folder (default: arc_test-image)")
     t.add_argument("--repeats", type=int, default=5, help="timed warm runs per size (default 5)")
     t.add_argument("--cold-runs", type=int, default=3, help="fresh processes timed (default 3)")

@@ -30,6 +30,8 @@ from typing import Sequence
 
 import numpy as np
 
+from ..machine import cpu_flags
+
 __all__ = ["native_available", "native_update", "native_correlate", "mask_runs",
            "kernel_cache_dir", "plane_pool"]
 
@@ -222,22 +224,11 @@ def kernel_cache_dir() -> Path:
     return Path(xdg) / "studio" / "kernels"
 
 
-def _cpu_flags() -> set[str]:
-    """The CPU's feature flags from /proc/cpuinfo (empty where unreadable)."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("flags"):
-                return set(line.split(":", 1)[1].split())
-    except OSError:
-        pass
-    return set()
-
-
 def _compile_flags() -> list[str]:
     """Optimisation flags: AVX2 + FMA, and AVX-512 where the CPU has them (x86-64), else the
     baseline; no contraction to FMA, so that the float32 rounding is the torch kernels'."""
     flags = ["-O3", "-shared", "-fPIC", "-ffp-contract=off", "-std=c99"]
-    cpu = _cpu_flags()
+    cpu = cpu_flags()
     if platform.machine() in ("x86_64", "AMD64") and {"avx2", "fma"} <= cpu:
         flags += ["-mavx2", "-mfma"]
         if "avx512f" in cpu:  # 16 pixels per vector (the kernel's lane count follows)

@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import contextlib
 import functools
-from pathlib import Path
 from typing import Iterator
 
 import torch
 
 from ..errors import StudioError
+from ..machine import cpu_flags
 
 __all__ = ["PRECISIONS", "cpu_has_bf16", "resolve_precision", "autocast"]
 
@@ -20,16 +20,7 @@ PRECISIONS = ("auto", "fp32", "bf16")
 @functools.lru_cache(maxsize=1)
 def cpu_has_bf16() -> bool:
     """True if /proc/cpuinfo lists amx_bf16 or avx512_bf16 (Linux; False elsewhere)."""
-    try:
-        text = Path("/proc/cpuinfo").read_text()
-    except OSError:
-        return False
-    flags = set()
-    for line in text.splitlines():
-        if line.startswith("flags"):
-            flags.update(line.split(":", 1)[1].split())
-            break
-    return bool({"amx_bf16", "avx512_bf16"} & flags)
+    return bool({"amx_bf16", "avx512_bf16"} & cpu_flags())
 
 
 def resolve_precision(name: str, device: torch.device) -> str:
