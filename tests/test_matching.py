@@ -453,3 +453,36 @@ def test_native_correlation_equals_a_float64_sum_of_shifted_images(shape, mask_s
     np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-9)  # one float32 rounding
     dy, a, b = native.mask_runs(mask)
     assert int((b - a + 1).sum()) == int(mask.sum()) and (a <= b).all()
+
+
+@pytest.mark.parametrize("per_cup", [False, True])
+def test_native_skips_pixels_that_see_no_quality_and_gives_the_full_maps(monkeypatch, per_cup):
+    """The native path scores only the spans of pixels with some Q > 0 within the footprints'
+    reach: the maps are bit for bit those of scoring every pixel (elsewhere every channel
+    scores exactly 0, channel 0 wins the tie), also with no Q > 0 at all."""
+    from studio.matching import backend_override, fast, native
+
+    if not native.native_available():
+        pytest.skip("native kernel not built here")
+    q, n = random_inputs(90, 150, seed=5)
+    q[:, :40] = 0.0  # zero Q left, an island in the middle, zero below
+    q[30:40, 60:70] = 0.0
+    q[60:] = 0.0
+    q[75, 20] = 0.7  # one lone graspable pixel in the zero region
+    fps = all_footprints()
+    p = MatchParams(px_per_mm=0.3, rotation_step_deg=15, per_cup=per_cup)
+    reach = []
+    orig = fast.live_spans
+    monkeypatch.setattr(fast, "live_spans", lambda qq, r: reach.append(r) or orig(qq, r))
+    for qq, rows in ((q, 16), (q, 1), (np.zeros_like(q), 16)):
+        monkeypatch.setattr(fast, "SPAN_ROWS", rows)  # 1: spans as tight as rows allow
+        with backend_override("native"):
+            skip = match_footprints(qq, n, fps, p)
+            spans = orig(np.clip(qq, 0, 1), reach[-1])
+            monkeypatch.setattr(fast, "live_spans", lambda qq, r: None)
+            full = match_footprints(qq, n, fps, p)
+            monkeypatch.setattr(fast, "live_spans", orig)
+        assert sum((b - a) * (d - c) for a, b, c, d in spans) < qq.size  # some pixels skipped
+        assert skip.backend == full.backend == "native"
+        for name in ("o_q", "o_type", "o_rot"):
+            assert np.array_equal(getattr(skip, name), getattr(full, name)), name

@@ -65,6 +65,10 @@ def match_footprints(
     t_plan = time.perf_counter()
 
     backend = match_backend()
+    # native: only the pixels that see some Q > 0 within the footprints' reach; elsewhere every
+    # channel scores exactly 0 (zero sums of exact prefix sums), so the result there is what
+    # best = -1, arg = 0 decode to (O_Q 0, channel 0): the lowest channel of a tie at 0
+    spans = live_spans(q, reach) if backend == "native" else None
     best = np.full((h, w), -1.0, np.float32)
     arg = np.zeros((h, w), np.int32)
     maps: dict[tuple, np.ndarray] = {}
@@ -89,11 +93,11 @@ def match_footprints(
             chans = [ch for g in groups for ch in g]
             deferred += [ch for ch in chans if _yaw_free(ch)]
             _native_block([ch for ch in chans if not _yaw_free(ch)], maps, pad, params, best,
-                          arg)
+                          arg, spans)
             continue
         for chans in groups:
             backend = _torch_group(chans, maps, pad, (h, w), params, best, arg)
-    _native_block(deferred, maps, pad, params, best, arg)  # every yaw at once: maps stay cached
+    _native_block(deferred, maps, pad, params, best, arg, spans)  # every yaw at once: maps cached
     t_end = time.perf_counter()
     o_q, o_type, o_rot = _decode(best, arg, channels)
     return MatchResult(
@@ -104,9 +108,31 @@ def match_footprints(
     )
 
 
+#: Rows per span of :func:`live_spans`.
+SPAN_ROWS = 16
+
+
+def live_spans(q: np.ndarray, reach: int) -> list[tuple[int, int, int, int]]:
+    """Rectangles (v0, v1, u0, u1), bands of :data:`SPAN_ROWS` rows, that hold every pixel with
+    some Q > 0 within ``reach`` pixels (rows and columns) of it: the only pixels where any
+    footprint scores above 0."""
+    h, w = q.shape
+    cum = np.zeros((h + 1, w), np.int32)
+    np.cumsum(q > 0, axis=0, out=cum[1:])
+    out = []
+    for v0 in range(0, h, SPAN_ROWS):
+        v1 = min(h, v0 + SPAN_ROWS)
+        cols = np.flatnonzero(cum[min(h, v1 + reach)] - cum[max(0, v0 - reach)])
+        if len(cols):
+            out.append((v0, v1, max(0, int(cols[0]) - reach), min(w, int(cols[-1]) + reach + 1)))
+    return out
+
+
 def _native_block(chans: list[Channel], maps: dict[tuple, np.ndarray], pad: int,
-                  params: MatchParams, best: np.ndarray, arg: np.ndarray) -> None:
-    """Score a block's channels with the C kernel, merging into best/arg in place."""
+                  params: MatchParams, best: np.ndarray, arg: np.ndarray,
+                  spans: list[tuple[int, int, int, int]] | None = None) -> None:
+    """Score a block's channels with the C kernel (over ``spans``, else every pixel), merging
+    into best/arg in place."""
     if not chans:
         return
     cups = [(maps[c.key], pad + c.dy, pad + c.dx) for ch in chans for c in ch.cups]
@@ -114,7 +140,7 @@ def _native_block(chans: list[Channel], maps: dict[tuple, np.ndarray], pad: int,
     native_update(best, arg, cups, starts, [ch.weight for ch in chans],
                   [1.0 / ch.area_px for ch in chans],
                   [1.0 / c.area_px for ch in chans for c in ch.cups],
-                  [ch.index for ch in chans], params.inv_sigma2, params.per_cup)
+                  [ch.index for ch in chans], params.inv_sigma2, params.per_cup, spans)
 
 
 def _torch_group(chans: list[Channel], maps: dict[tuple, np.ndarray], pad: int,

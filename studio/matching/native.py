@@ -321,12 +321,13 @@ def plane_pool() -> ThreadPoolExecutor:
 def native_update(best: np.ndarray, arg: np.ndarray, cups: Sequence[tuple[np.ndarray, int, int]],
                   cup_start: Sequence[int], weight: Sequence[float], inv_area: Sequence[float],
                   inv_cup: Sequence[float], chan_id: Sequence[int], inv_s2: float,
-                  per_cup: bool) -> None:
+                  per_cup: bool, spans: Sequence[tuple[int, int, int, int]] | None = None) -> None:
     """Score channels and merge them into ``best`` (float32) / ``arg`` (int32) (H, W) in place.
 
     ``cups``: per cup of every channel (channel-major), its correlation map (4, Hp, Wp) float32
     C-contiguous and the (row, column) of the map element under output pixel (0, 0);
-    ``cup_start`` (channels + 1): where each channel's cups start in ``cups``.
+    ``cup_start`` (channels + 1): where each channel's cups start in ``cups``. ``spans``: the
+    rectangles (v0, v1, u0, u1) to score (disjoint row bands); None: the whole map.
     """
     if not native_available():
         raise RuntimeError("native matching kernel unavailable")
@@ -356,20 +357,35 @@ def native_update(best: np.ndarray, arg: np.ndarray, cups: Sequence[tuple[np.nda
 
     tile = max(16, int(TILE_COLUMNS))
 
-    def band(v0: int, v1: int) -> None:
-        for u0 in range(0, w, tile):
-            fn(n_chan, starts.ctypes.data, ptrs.ctypes.data, ic.ctypes.data, wt.ctypes.data,
-               ia.ctypes.data, ids.ctypes.data, float(inv_s2), int(per_cup), plane, row, w, u0,
-               min(w, u0 + tile), v0, v1, best.ctypes.data, arg.ctypes.data)
+    def band(work: Sequence[tuple[int, int, int, int]]) -> None:
+        for v0, v1, ua, ub in work:
+            for u0 in range(ua, ub, tile):
+                fn(n_chan, starts.ctypes.data, ptrs.ctypes.data, ic.ctypes.data, wt.ctypes.data,
+                   ia.ctypes.data, ids.ctypes.data, float(inv_s2), int(per_cup), plane, row, w,
+                   u0, min(ub, u0 + tile), v0, v1, best.ctypes.data, arg.ctypes.data)
 
     n = min(_threads(), h)
-    if n <= 1:
-        band(0, h)
+    if spans is None:
+        edges = [h * i // n for i in range(n + 1)]
+        parts = [[(a, b, 0, w)] for a, b in zip(edges[:-1], edges[1:]) if b > a]
+    else:
+        parts = _share(spans, n)
+    if len(parts) <= 1:
+        band(parts[0] if parts else [])
         return
-    edges = [h * i // n for i in range(n + 1)]
-    futures = [_executor().submit(band, a, b) for a, b in zip(edges[:-1], edges[1:])]
+    futures = [_executor().submit(band, p) for p in parts]
     for f in futures:
         f.result()
+
+
+def _share(spans: Sequence[tuple[int, int, int, int]],
+           n: int) -> list[list[tuple[int, int, int, int]]]:
+    """``spans`` (v0, v1, u0, u1) in order, cut into at most ``n`` runs of about equal area."""
+    area = np.cumsum([(v1 - v0) * max(0, u1 - u0) for v0, v1, u0, u1 in spans])
+    if not len(area) or area[-1] == 0:
+        return []
+    owner = np.minimum((area - 1) * n // area[-1], n - 1)
+    return [[s for s, o in zip(spans, owner) if o == k] for k in range(n) if (owner == k).any()]
 
 
 def mask_runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
