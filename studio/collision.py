@@ -188,18 +188,27 @@ def _cloud_clearance(pyramid: NearestPyramid, K: Intrinsics, R: np.ndarray, t: n
 def _wall_clearance(workspace: Workspace | None, R: np.ndarray, t: np.ndarray,
                     shapes: list[GripperShape]) -> np.ndarray:
     """Clearance (m) of each candidate's swept gripper surface from the bin walls (inf: none)."""
-    C = len(shapes)
+    best = np.full(len(shapes), np.inf)
     if workspace is None or workspace.box is None or not workspace.box.is_bin:
-        return np.full(C, np.inf)
-    surf = _pad([s.surface for s in shapes], 3, np.array([np.nan, np.nan, np.nan]))
-    p = np.einsum("cij,cnj->cni", R, surf) + t[:, None, :]  # camera frame
-    best = np.full(p.shape[:2], np.inf)
-    for T, half in workspace.box.walls():
-        Ti = np.linalg.inv(T)
-        q = np.abs(p @ Ti[:3, :3].T + Ti[:3, 3]) - half
-        d = np.linalg.norm(np.maximum(q, 0), axis=-1) + np.minimum(q.max(-1), 0)
-        best = np.minimum(best, np.where(np.isnan(d), np.inf, d))
-    return best.min(1)
+        return best
+    walls = [(np.linalg.inv(T), half) for T, half in workspace.box.walls()]
+    # candidates with as many surface points as each other together: no padding to the most
+    same_size: dict[int, list[int]] = {}
+    for i, s in enumerate(shapes):
+        same_size.setdefault(len(s.surface), []).append(i)
+    for n, idx in same_size.items():
+        if n == 0:
+            continue
+        surf = np.stack([shapes[i].surface for i in idx]).astype(np.float32)
+        p = np.einsum("cij,cnj->cni", R[idx], surf) + t[idx][:, None, :]  # camera frame
+        for Ti, half in walls:
+            q = np.abs(p @ Ti[:3, :3].T + Ti[:3, 3]) - half
+            qx, qy, qz = q[..., 0], q[..., 1], q[..., 2]  # the box's signed distance, per axis
+            ox, oy, oz = np.maximum(qx, 0), np.maximum(qy, 0), np.maximum(qz, 0)
+            d = (np.sqrt(ox * ox + oy * oy + oz * oz)
+                 + np.minimum(np.maximum(np.maximum(qx, qy), qz), 0))
+            best[idx] = np.minimum(best[idx], np.where(np.isnan(d), np.inf, d).min(1))
+    return best
 
 
 def _hidden_gap(pyramid: NearestPyramid, K: Intrinsics, R: np.ndarray, t: np.ndarray,

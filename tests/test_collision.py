@@ -287,3 +287,33 @@ def test_the_pipeline_takes_the_next_candidate_when_the_exact_test_fails():
     assert tuple(out[0].pixel) == asked[1] and out[0].clearance_mm == 5.0
     assert len(rejected) == 1 and rejected[0].collision_free is False
     assert rejected[0].clearance_mm == -4.0
+
+
+def test_wall_clearance_without_padding_is_the_padded_sum_bit_for_bit():
+    """The wall check groups candidates by their number of surface points instead of padding
+    every one to the most: the clearances are those of the padded formulation exactly."""
+    from studio.collision import _pad, _wall_clearance
+
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    T[:3, 3] = (0.01, -0.02, 0.9)
+    ws = Workspace(Plane.make(np.array([0, 0, -1.0]), 0.9), Box(T, (0.3, 0.2, 0.15), 0.01))
+    fps = [f for name in ("single-cup", "linear-3cup", "quad-4cup")
+           for f in load_gripper(REPO / "footprints" / f"{name}.yaml").footprints()]
+    rng = np.random.default_rng(3)
+    C = 3 * len(fps)
+    shapes = [gripper_shape(fps[i % len(fps)], CollisionParams()) for i in range(C)]
+    assert len({len(s.surface) for s in shapes}) > 1
+    R = np.stack([np.linalg.qr(rng.normal(size=(3, 3)))[0] for _ in range(C)])
+    t = np.column_stack([rng.uniform(-0.2, 0.2, C), rng.uniform(-0.15, 0.15, C),
+                         rng.uniform(0.75, 0.95, C)])
+    surf = _pad([s.surface for s in shapes], 3, np.array([np.nan, np.nan, np.nan]))
+    p = np.einsum("cij,cnj->cni", R, surf) + t[:, None, :]
+    padded = np.full(p.shape[:2], np.inf)
+    for Tw, half in ws.box.walls():
+        Ti = np.linalg.inv(Tw)
+        q = np.abs(p @ Ti[:3, :3].T + Ti[:3, 3]) - half
+        d = np.linalg.norm(np.maximum(q, 0), axis=-1) + np.minimum(q.max(-1), 0)
+        padded = np.minimum(padded, np.where(np.isnan(d), np.inf, d))
+    got = _wall_clearance(ws, R, t, shapes)
+    assert np.array_equal(got, padded.min(1)) and (got < 0).any() and (got > 0.05).any()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Sequence
@@ -65,8 +66,9 @@ class MatchResult:
         f, r = int(self.o_type[v, u]), int(self.o_rot[v, u])
         return self._table[(f, r)]
 
-    @property
+    @functools.cached_property
     def _table(self) -> dict[tuple[int, int], Channel]:
+        """(footprint, rotation) -> channel, built once (a grasp asks for one per candidate)."""
         return {(c.footprint, c.rotation): c for c in self.channels}
 
 
