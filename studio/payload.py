@@ -66,6 +66,8 @@ class Payload:
     """The bound that sets ``max_kg``: pull, tipping, friction, none (no sealed cup: 0)."""
     com_reliability: float | None = None
     """How far the centre-of-mass estimate is trusted (0..1); None where it was given."""
+    com_camera_m: tuple[float, float, float] | None = None
+    """The centre of mass used (camera frame, metres), where it was estimated from the depth."""
 
     def holds(self, mass_kg: float) -> bool:
         """True if the grasp holds ``mass_kg`` (safety factor included)."""
@@ -79,6 +81,8 @@ class Payload:
                                "sealed_cups": list(self.sealed_cups), "limit": self.limit}
         if self.com_reliability is not None:
             out["com_reliability"] = round(self.com_reliability, 3)
+        if self.com_camera_m is not None:
+            out["com_camera_m"] = [round(float(v), 5) for v in self.com_camera_m]
         return out
 
 

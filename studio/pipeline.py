@@ -24,6 +24,7 @@ from .matching import MatchParams, MatchResult, match_footprints
 from .collision import (CLEARANCE_CAP_MM, CollisionParams, check_collisions, confirm_collision,
                         nearest_depth)
 from .frames import add_frames, scene_pose
+from .payload_scene import payload_grasps
 from .poses import CollisionCheck, CollisionConfirm, Grasp, PoseParams, grasps_from_matches
 from .preprocessing import Preprocessed, coverage_note, preprocess_depth
 from .quality import QualityInputs, get_quality_source
@@ -237,7 +238,10 @@ def pose_grasps(prepared: Prepared, match: MatchResult,
                                  prepared.geometry.normals, prepared.prep.measured, poses,
                                  check, cp.candidates_per_area, rejected, confirm,
                                  own_scale_focal(prepared, params))
-    add_frames(grasps + rejected, base_pose(prepared.scene, params), cp.approach_mm)
+    T_base_camera = base_pose(prepared.scene, params)
+    add_frames(grasps + rejected, T_base_camera, cp.approach_mm)
+    grasps = payload_grasps(grasps, prepared, match, params, T_base_camera, poses.depth_step_mm,
+                            check, confirm, own_scale_focal(prepared, params))
     return grasps, rejected
 
 

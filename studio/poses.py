@@ -88,6 +88,9 @@ class Grasp:
     px_per_mm: float | None = field(default=None, repr=False, compare=False)
     """Image scale (px per mm) the footprint was placed at for ``score`` and ``cup_pixels``
     (its own depth, or the matching's scale); None for a grasp read from JSON."""
+    payload: Any = field(default=None, compare=False)
+    """What the grasp holds (:class:`studio.payload.Payload`: max_kg, holding_force_n,
+    com_offset_mm, sealed_cups); None where it was not computed."""
 
     def scale(self, default: float) -> float:
         """The footprint's image scale (px per mm), or ``default`` where it is unknown."""
@@ -101,6 +104,8 @@ class Grasp:
         out["cup_pixels"] = [list(map(int, p)) for p in self.cup_pixels]
         if self.terms is not None:
             out["score_terms"] = self.terms.to_dict()
+        if self.payload is not None:
+            out["payload"] = self.payload.to_dict()
         return out
 
     @property
@@ -112,7 +117,7 @@ class Grasp:
 #: Grasp fields that only mean something inside one run (objects, indices into its tables).
 _NOT_IN_JSON = frozenset({"footprint", "footprint_index", "channel", "terms", "px_per_mm"})
 #: Grasp keys left out of the JSON when unset (no camera pose, no pre-grasp computed).
-_ONLY_WHEN_SET = frozenset({"position_base", "quaternion_base", "pre_grasp"})
+_ONLY_WHEN_SET = frozenset({"position_base", "quaternion_base", "pre_grasp", "payload"})
 
 
 _STEP_K = 3
@@ -353,16 +358,19 @@ def own_scale(fx_px: float | None, z_m: float) -> float | None:
 
 
 def grasp_at(match: MatchResult, quality: np.ndarray, points_m: np.ndarray, normals: np.ndarray,
-             v: int, u: int, cluster: int, px_per_mm: float | None = None) -> Grasp:
-    """The grasp of the best channel at pixel (v, u), with its footprint and score terms; with
-    ``px_per_mm`` the footprint is placed at that scale (the grasp's own depth) and the score is
-    its O_Q there, else the matching's O_Q at its own scale."""
-    ch = match.channel_at(v, u)
+             v: int, u: int, cluster: int, px_per_mm: float | None = None,
+             channel: Any = None) -> Grasp:
+    """The grasp of the best channel at pixel (v, u) (or of ``channel``, a
+    :class:`~studio.matching.Channel` of the matching), with its footprint and score terms;
+    with ``px_per_mm`` the footprint is placed at that scale (the grasp's own depth) and the
+    score is its O_Q there, else the matching's O_Q at its own scale (a given channel's own
+    score where it is not the best)."""
+    ch = match.channel_at(v, u) if channel is None else channel
     fp: Footprint = match.footprints[ch.footprint]
     yaw = ch.yaw_deg
     mp = match.params if px_per_mm is None else replace(match.params, px_per_mm=px_per_mm)
     terms = score_terms(quality, normals, fp, mp, yaw, v, u, ch.weight)
-    score = float(match.o_q[v, u]) if px_per_mm is None else terms.score
+    score = float(match.o_q[v, u]) if px_per_mm is None and channel is None else terms.score
     return Grasp(
         position=[float(x) for x in points_m[v, u]],
         quaternion=[float(x) for x in rotation_to_quaternion(tool_rotation(normals[v, u], yaw))],

@@ -169,3 +169,163 @@ def test_bad_payload_fields_name_file_field_and_value(tmp_path, patch, field, va
     with pytest.raises(StudioError) as e:
         parse_gripper(d, tmp_path / "g.yaml")
     assert e.value.field == field and "g.yaml" in str(e.value) and value in str(e.value)
+
+
+# ----------------------------------------------------------------------------------------------
+# gravity, the object's region and its centre of mass (studio/payload_scene.py)
+
+from studio.payload_scene import (ObjectRegions, grasp_payload, gravity_direction,  # noqa: E402
+                                  rank_by_payload)
+from studio.poses import Grasp, rotation_to_quaternion  # noqa: E402
+
+FOCAL = 500.0
+
+
+def _box_scene(occlude: bool = False):
+    """A camera 1 m above a floor (normal up = camera -z) and a 100 x 60 x 100 mm box whose
+    top is 0.9 m away, centred 40 mm right of the optical axis."""
+    h, w = 240, 320
+    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+    x_n, y_n = (u - w / 2) / FOCAL, (v - h / 2) / FOCAL
+    z = np.full((h, w), 1.0)
+    top = (np.abs(x_n * 0.9 - 0.04) <= 0.05) & (np.abs(y_n * 0.9) <= 0.03)
+    z[top] = 0.9
+    pts = np.stack([x_n * z, y_n * z, z], -1)
+    measured = np.ones((h, w), bool)
+    if occlude:  # the box's right part unmeasured (a shadow)
+        measured[:, int(w / 2 + 0.06 / 0.9 * FOCAL):] = False
+    objects = (1.0 - z) > 0.006
+    return pts, measured, objects, top
+
+
+def test_gravity_from_the_pose_else_the_support_else_the_camera():
+    looking_down = np.diag([1.0, -1.0, -1.0, 1.0])
+    g, src = gravity_direction(looking_down, (0, 1, 0))
+    assert src == "pose" and np.allclose(g, (0, 0, 1))
+    g, src = gravity_direction(None, (0, -0.6, -0.8))
+    assert src == "support" and np.allclose(g, (0, 0.6, 0.8))
+    g, src = gravity_direction(None, None)
+    assert src == "camera" and np.allclose(g, (0, 0, 1))
+
+
+def test_com_of_a_box_on_the_support_is_its_middle():
+    pts, measured, objects, top = _box_scene()
+    regions = ObjectRegions(pts, measured, objects, ((0, 0, -1), 1.0), FOCAL, 4.0)
+    v, u = np.argwhere(top).mean(0).astype(int)
+    est = regions.estimate(int(v), int(u), pts[v, u])
+    assert est.com_m == pytest.approx([0.04, 0.0, 0.95], abs=1.5e-3)
+    assert est.reliability > 0.95 and 0.4 * top.sum() < est.pixels < top.sum()  # edges cut
+    flat = ObjectRegions(pts, measured, objects, None, FOCAL, 4.0).estimate(int(v), int(u), pts[v, u])
+    assert flat.com_m[2] == pytest.approx(0.9) and flat.reliability <= 0.5  # no plane: surface
+
+
+def test_an_occluded_region_is_less_reliable_and_no_region_falls_back():
+    pts, measured, objects, top = _box_scene(occlude=True)
+    regions = ObjectRegions(pts, measured, objects, ((0, 0, -1), 1.0), FOCAL, 4.0)
+    v, u = np.argwhere(top & measured).mean(0).astype(int)
+    est = regions.estimate(int(v), int(u), pts[v, u])
+    assert 0.3 < est.reliability < 0.85
+    floor = regions.estimate(5, 5, (1.0, 2.0, 3.0))  # on the support: no object there
+    assert floor.reliability == 0 and np.allclose(floor.com_m, (1, 2, 3))
+
+
+def _grasp(gripper: str, position, com_side_mm: float = 0.0):
+    fp = {g.name: g for g in load_library()}[gripper].footprints()[0]
+    R = np.eye(3)  # the tool frame is the camera's: approach along camera +z
+    return Grasp(list(position), list(rotation_to_quaternion(R)), [0, 0], fp.gripper.name,
+                 fp.group, [c.id for c in fp.cups], 0.0, 0.5, 0.5, footprint=fp)
+
+
+def test_grasp_payload_in_the_tool_frame_and_the_ranking():
+    g = _grasp("linear-3cup", (0.0, 0.0, 0.9))
+    centred = grasp_payload(g, (0.0, 0.0, 0.95), (0, 0, 1), 0.9)
+    forces = sum(c.effective_area for c in g.footprint.cups) * 60e-3
+    assert centred.max_kg == pytest.approx(forces / (G * 2)) and centred.com_reliability == 0.9
+    # a CoM 200 mm along the rail, beyond cup c (x = 50): tips; along tool x = camera x
+    side = grasp_payload(g, (0.2, 0.0, 0.95), (0, 0, 1))
+    assert side.limit == "tipping" and side.com_offset_mm == pytest.approx(200)
+    assert grasp_payload(replace_fp(g), (0, 0, 1), (0, 0, 1)) is None
+    a, b = _grasp("single-cup", (0, 0, 0.9)), _grasp("linear-3cup", (0, 0, 0.9))
+    a.payload = grasp_payload(a, (0, 0, 0.95), (0, 0, 1))
+    b.payload = grasp_payload(b, (0, 0, 0.95), (0, 0, 1))
+    assert a.payload.max_kg < 2.0 < b.payload.max_kg
+    assert rank_by_payload([a, b], None, False) == [a, b]
+    assert rank_by_payload([a, b], 2.0, False) == [b, a]
+    assert rank_by_payload([a, b], 2.0, True) == [b]
+    d = b.to_dict()
+    assert set(d["payload"]) >= {"max_kg", "holding_force_n", "com_offset_mm", "sealed_cups"}
+    assert "payload" not in _grasp("single-cup", (0, 0, 1)).to_dict()
+
+
+def replace_fp(g):
+    import dataclasses
+    return dataclasses.replace(g, footprint=None)
+
+
+# ----------------------------------------------------------------------------------------------
+# output: every grasp's payload, --payload-kg and --payload-strict
+
+
+def test_detect_gives_every_grasp_a_payload_and_ranks_by_the_mass(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    from studio.pipeline import detect, match_and_pose
+
+    det = detect("sample_scenes/typical_0000", quality="analytic")
+    kgs = [g.payload.max_kg for g in det.grasps]
+    assert len(kgs) > 3 and all(k >= 0 for k in kgs)
+    assert all(set(d["payload"]) >= {"max_kg", "holding_force_n", "com_offset_mm", "sealed_cups"}
+               for d in det.to_json())
+    mass = float(np.median(kgs))
+    ranked = match_and_pose(det.prepared, load_library(), det.params.replace(payload_kg=mass))
+    holds = [g.payload.max_kg >= mass for g in ranked.grasps]
+    assert holds == sorted(holds, reverse=True) and 0 < sum(holds) < len(holds)
+    first = [g.score for g in ranked.grasps if g.payload.max_kg >= mass]
+    assert first == sorted(first, reverse=True)
+    strict = match_and_pose(det.prepared, load_library(),
+                            det.params.replace(payload_kg=mass, payload_strict=True))
+    assert len(strict.grasps) == sum(holds)
+    out = tmp_path / "g.json"
+    subprocess.run([sys.executable, "-m", "studio", "detect", "sample_scenes/typical_0000",
+                    "--quality", "analytic", "--payload-kg", str(mass), "--payload-strict",
+                    "--out", str(out), "--quiet"], check=True)
+    cli = json.loads(out.read_text())
+    cli = cli["grasps"] if isinstance(cli, dict) else cli
+    assert len(cli) == sum(holds) and all(g["payload"]["max_kg"] >= mass - 1e-4 for g in cli)  # rounded
+
+
+def test_a_grasp_that_cannot_hold_the_mass_is_replaced_by_a_footprint_that_can():
+    from studio.pipeline import detect, match_and_pose
+
+    det = detect("sample_scenes/typical_0000", quality="analytic")
+    mass = 1.0
+    asked = match_and_pose(det.prepared, load_library(), det.params.replace(payload_kg=mass))
+    blind_px = {tuple(g.pixel): g for g in det.grasps}
+    swapped = [g for g in asked.grasps if tuple(g.pixel) in blind_px
+               and blind_px[tuple(g.pixel)].payload.max_kg < mass <= g.payload.max_kg]
+    assert swapped, "no grasp was re-selected"
+    for g in swapped:
+        old = blind_px[tuple(g.pixel)]
+        assert (g.gripper, g.activation_group, g.yaw_deg) != (old.gripper, old.activation_group,
+                                                              old.yaw_deg)
+        assert g.collision_free and g.pre_grasp is not None and g.score >= 0.05
+    n_hold = sum(g.payload.max_kg >= mass for g in asked.grasps)
+    assert n_hold >= sum(g.payload.max_kg >= mass for g in det.grasps) + len(swapped)
+
+
+def test_an_object_resting_on_another_is_as_thick_as_its_step():
+    # a 40 mm box on a 100 mm one: its columns reach down to the lower box's top, not the floor
+    h, w = 240, 320
+    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+    x_n, y_n = (u - w / 2) / FOCAL, (v - h / 2) / FOCAL
+    z = np.full((h, w), 1.0)
+    z[(np.abs(x_n * 0.9) <= 0.1) & (np.abs(y_n * 0.9) <= 0.07)] = 0.9
+    top = (np.abs(x_n * 0.86) <= 0.05) & (np.abs(y_n * 0.86) <= 0.03)
+    z[top] = 0.86
+    pts = np.stack([x_n * z, y_n * z, z], -1)
+    regions = ObjectRegions(pts, np.ones((h, w), bool), (1.0 - z) > 0.006, ((0, 0, -1), 1.0),
+                            FOCAL, 4.0)
+    est = regions.estimate(h // 2, w // 2, pts[h // 2, w // 2])
+    assert est.com_m == pytest.approx([0.0, 0.0, 0.88], abs=2e-3)

@@ -21,7 +21,7 @@ from ._flags import add_param_flags, param_values
 PARAM_FLAGS = ("top_k", "quality", "checkpoint", "adapt_norm", "px_per_mm", "rotation_step_deg",
                "edge_sigma", "footprint_preference", "per_cup", "max_side_px", "workspace",
                "workspace_file", "approach_mm", "collision_check", "ray_check", "adapt_to_noise",
-               "own_depth_scale")
+               "own_depth_scale", "payload_kg", "payload_strict")
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -64,6 +64,12 @@ class DetectParams(Params):
     region: WorkspaceParams = nested(WorkspaceParams(), "margins of the workspace mask")
     collision: CollisionParams = nested(CollisionParams(), "collision check of the gripper body, "
                                                            "cups and approach")
+    payload_kg: float | None = param(
+        None, "mass the grasps must hold (kg; docs: Payload): grasps whose payload (static "
+              "model, safety factor included) is below it are ranked after those that hold it; "
+              "unset = payload-blind ranking", above=0.0, hi=10000.0, unit="kg")
+    payload_strict: bool = param(False, "with payload_kg: drop the grasps that cannot hold it "
+                                        "instead of ranking them last")
     T_base_camera: tuple[tuple[float, ...], ...] | None = param(
         None, "camera pose in the robot base frame (4x4 rows, metres; a matrix or {xyz, "
               "quaternion_xyzw} is accepted and checked); None = scene.json's field, if any")
