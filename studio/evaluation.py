@@ -15,6 +15,8 @@ Per scene, with GT quality G (0..1) and instance ids I (0 = bin):
   others not (a cup over an edge or off the face). Cups all on an object with no graspable
   surface at all (buried, transparent) are infeasible but not counted as wrapping;
 * On obj = % of grasps whose pixel lies on an object (instance id > 0);
+* Payload (scenes whose objects have masses): whether the first grasp on each object holds its
+  true mass at its true centre of mass, blind, ranked and strict (:mod:`studio.payload_eval`);
 * Collide = % of grasps whose swept gripper intersects an exact scene mesh (bin, table, room
   or object; synthetic scenes only, see :mod:`studio.gt_collision` for the rule and its
   sampling bound); each method runs with the collision check on and, if asked, off.
@@ -38,6 +40,8 @@ from .errors import StudioError
 from .eval_methods import METHODS, UNCHECKED_METHODS
 from .footprints import Gripper, load_library
 from .gt_collision import GTMeshes, grasp_intersects, scene_meshes
+from .payload_eval import (PayloadOutcome, PayloadTruth, gripper_payload_metrics, judge_payload,
+                           payload_metrics, payload_report, scene_truth)
 from .pipeline import (DetectParams, Prepared, match_and_pose, own_scale_focal, pose_grasps,
                        prepare)
 from .poses import Grasp, grasps_top_pixels
@@ -73,6 +77,8 @@ class GraspOutcome:
     wrapped: bool
     collides: bool | None = None
     """The swept gripper intersects an exact scene mesh (None: no meshes for this scene)."""
+    payload: PayloadOutcome | None = None
+    """Whether it holds its object's true mass (None: no payload ground truth there)."""
 
 
 @dataclass
@@ -87,6 +93,9 @@ class SceneResult:
     time_ms: float = 0.0
     collision_check: bool = True
     """Whether the method ran with the collision check."""
+    payload_runs: dict[float, list[GraspOutcome]] = dataclasses.field(default_factory=dict)
+    """Mass class (kg) -> the outcomes of the same method run with ``payload_kg`` = that class
+    (scenes with payload ground truth, method ``ours``): :mod:`studio.payload_eval`."""
 
     @property
     def label(self) -> str:
@@ -166,6 +175,9 @@ def scene_metrics(results: Sequence[SceneResult]) -> dict[str, float]:
         "edge_wrapping": 100.0 * sum(o.wrapped for o in mc) / len(mc) if mc else float("nan"),
         "scenes": float(len(results)),
         "time_ms": float(np.mean([r.time_ms for r in results])) if results else 0.0,
+        **payload_metrics(results),
+        **{f"{k}[{g}]": v[k] for g, v in gripper_payload_metrics(results).items()
+           for k in ("holds", "grasps")},
     }
 
 
@@ -242,11 +254,15 @@ def _run_method(method: str, prep: Prepared, prep_analytic: Prepared, grippers: 
 
 
 def _judge_all(grasps: Sequence[Grasp], gt: np.ndarray, inst: np.ndarray,
-               meshes: GTMeshes | None, params: DetectParams) -> list[GraspOutcome]:
-    """Judge every grasp; with meshes, also whether its swept gripper intersects them."""
+               meshes: GTMeshes | None, params: DetectParams,
+               truth: PayloadTruth | None = None) -> list[GraspOutcome]:
+    """Judge every grasp; with meshes, also whether its swept gripper intersects them; with
+    payload ground truth, whether it holds its object."""
     out = []
     for g in grasps:
         o = judge_grasp(g, gt, inst)
+        if truth is not None:
+            o = dataclasses.replace(o, payload=judge_payload(g, o.object_id, truth))
         if meshes is not None and g.footprint is not None:
             hit, _ = grasp_intersects(np.asarray(g.position), g.rotation, g.footprint, meshes,
                                       params.collision)
@@ -316,10 +332,16 @@ def evaluate(
             else None
         n_obj = graspable_objects(gt, inst)
         cat = scene_category(sc.meta)
+        truth = scene_truth(sc.meta)
         for m in methods:
             for cc, (grasps, dt) in _run_method(m, prep, prep_a, grippers, params, modes).items():
-                results.append(SceneResult(sc.name, cat, m, _judge_all(grasps, gt, inst, meshes,
-                                                                       params), n_obj, dt, cc))
+                results.append(SceneResult(sc.name, cat, m, _judge_all(
+                    grasps, gt, inst, meshes, params, truth), n_obj, dt, cc))
+                if truth is not None and m == "ours" and params.payload_kg is None:
+                    for c in truth.classes():  # the cell asks for each object's mass class
+                        p_c = params.replace(payload_kg=c, collision_check=cc)
+                        results[-1].payload_runs[c] = _judge_all(
+                            match_and_pose(prep, grippers, p_c).grasps, gt, inst, None, p_c, truth)
     if progress:
         progress(len(dirs), len(dirs), "done")
     return results
@@ -351,6 +373,10 @@ def markdown_report(table: dict[str, dict[str, dict[str, float]]], *, title: str
             if r["multi_cup_grasps"] > 0:
                 lines.append(f"| {cat} | {m} | {r['multi_cup_grasps']:.0f} | "
                              f"{r['multi_cup_feasible']:.1f}% | {r['edge_wrapping']:.1f}% |")
+    pay = payload_report(table, [(c, m, {k[6:-1]: {"holds": r[k], "grasps": r[f"grasps{k[5:]}"]}
+                                         for k in r if k.startswith("holds[")})
+                                 for c, ms in table.items() for m, r in ms.items()])
+    lines += ["", "Payload success (docs: Payload):", ""] + pay if pay else []
     return "\n".join(lines).strip() + "\n"
 
 

@@ -56,7 +56,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="scene category as in the paper: simple = 2-6 boxes and cylinders; "
                         "typical = a heap of 10-25 mixed objects; complex = many challenging "
                         "objects (stacked texture-less boxes, blister packs, narrow cylinders, "
-                        "wrinkled bags, transparent objects); all = each category in turn; "
+                        "wrinkled bags, transparent objects); heavy = 3-6 heavy goods (cartons, "
+                        "full jugs, steel tools of about 0.5-5 kg; docs: Payload); all = each "
+                        "of simple, typical, complex in turn; "
                         "closerange[:CATEGORY] = the close-range RealSense slice (D435 0.5-0.8 m "
                         "from a tabletop or tote, typical objects unless CATEGORY is given; "
                         "its own --camera/--scene/--pose settings)")

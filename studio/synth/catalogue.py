@@ -26,13 +26,32 @@ __all__ = [
     "scene_environment",
     "OBJECT_KINDS",
     "TRANSPARENT_KINDS",
+    "DENSITY_KG_M3",
+    "MASS_CLASSES_KG",
+    "object_mass_kg",
+    "mass_class_kg",
 ]
 
 #: Names of the random object generators.
 OBJECT_KINDS = (
     "box", "carton", "plain_box", "cylinder", "narrow_cylinder", "blister", "bag",
-    "clear_box", "bottle",
+    "clear_box", "bottle", "heavy_carton", "jug", "steel_tool",
 )
+
+#: Density class of each kind (kg/m^3): an object's mass is this x its mesh volume (parts
+#: weighed by their mass weight), its centre of mass the object frame's origin. Light retail
+#: goods, plastic-wrapped food, liquids (a full bottle or jug), cartons of goods, steel tools.
+DENSITY_KG_M3 = {"box": 250.0, "carton": 250.0, "plain_box": 250.0, "cylinder": 600.0,
+                 "narrow_cylinder": 800.0, "blister": 150.0, "bag": 120.0, "clear_box": 200.0,
+                 "bottle": 1000.0, "heavy_carton": 600.0, "jug": 1000.0, "steel_tool": 2600.0,
+                 # the extended kinds (studio.synth.shapes): the volume is the solid's, so
+                 # hollow ones (cups, bowls, empty bottles) weigh as thin-walled
+                 "can": 1000.0, "plastic_bottle": 600.0, "clear_bottle": 600.0, "cup": 300.0,
+                 "bowl": 300.0, "tool": 1200.0, "book": 700.0, "bevelled_box": 250.0,
+                 "soft_bag": 120.0, "pybullet_mesh": 500.0}
+#: Mass classes (kg): an object's class is the smallest at or above its mass, the payload a
+#: cell that knows its items asks for (``--payload-kg``).
+MASS_CLASSES_KG = (0.25, 0.5, 1.0, 2.0, 3.0, 5.0, 10.0, 20.0)
 
 #: Kinds that are (wholly) transparent and therefore never dark.
 TRANSPARENT_KINDS = ("clear_box", "bottle", "clear_bottle")
@@ -61,6 +80,11 @@ CATEGORIES: dict[str, CategoryConfig] = {
         {"box": 0.2, "carton": 0.2, "cylinder": 0.2, "bag": 0.2, "blister": 0.1,
          "narrow_cylinder": 0.05, "plain_box": 0.05},
         style="heap", tilt_probability=0.4, dark_probability=0.05,
+    ),
+    # heavy goods (issue 31): cartons of goods, full jugs and steel tools of about 0.5-5 kg
+    "heavy": CategoryConfig(
+        "heavy", (3, 6), {"heavy_carton": 0.5, "jug": 0.25, "steel_tool": 0.25},
+        style="spread", tilt_probability=0.0, dark_probability=0.0,
     ),
     "complex": CategoryConfig(
         "complex", (12, 25),
@@ -131,6 +155,21 @@ def random_object(kind: str, rng: np.random.Generator, dark: bool = False) -> Ob
                 "wrinkle": u(0.8, 4.0), "wavelength": u(12, 45)}
         mat = Material(colour or _colour(rng), "mottled", _seed(rng), gloss=u(0.0, 0.9))
         return make_object("bag", dims, [mat], rng=rng, kind_name=kind)
+    if kind == "heavy_carton":
+        dims = {"length": u(150, 300), "width": u(110, 200), "height": u(60, 150)}
+        brown = (u(0.45, 0.6), u(0.3, 0.4), u(0.17, 0.25))
+        return make_object("box", dims, [Material(colour or brown, "carton", _seed(rng))],
+                           kind_name=kind)
+    if kind == "jug":  # an opaque plastic jug or bottle, full, lying
+        dims = {"radius": u(40, 60), "length": u(160, 260), "lying": 1}
+        mat = Material(colour or _colour(rng, (0.3, 0.8), (0.5, 0.9)), "plain", _seed(rng),
+                       gloss=u(0.2, 0.6))
+        return make_object("cylinder", dims, [mat], kind_name=kind)
+    if kind == "steel_tool":  # a steel tool (a wrench, a bar) as its bar: long, narrow, heavy
+        dims = {"length": u(180, 320), "width": u(35, 60), "height": u(25, 40)}
+        mat = Material(colour or _colour(rng, (0.0, 0.3), (0.3, 0.7)), "plain", _seed(rng),
+                       gloss=u(0.3, 0.7))
+        return make_object("box", dims, [mat], kind_name=kind)
     if kind == "clear_box":
         dims = {"length": u(80, 200), "width": u(60, 150), "height": u(30, 100)}
         mat = Material((0.9, 0.92, 0.95), "plain", _seed(rng), transparent=True, gloss=0.9)
@@ -140,6 +179,18 @@ def random_object(kind: str, rng: np.random.Generator, dark: bool = False) -> Ob
         mat = Material((0.85, 0.9, 0.92), "plain", _seed(rng), transparent=True, gloss=0.9)
         return make_object("cylinder", dims, [mat], kind_name=kind)
     raise ValueError(f"unknown object kind {kind!r}, expected one of {OBJECT_KINDS}")
+
+
+def object_mass_kg(spec: ObjectSpec) -> tuple[float, float]:
+    """(mass kg, density kg/m^3) of an object: its kind's density class x its mesh volume."""
+    density = DENSITY_KG_M3.get(str(spec.info.get("kind_name", spec.kind)), 500.0)
+    volume = sum(p.mass_weight * abs(float(p.mesh.volume)) for p in spec.parts)
+    return density * volume, density
+
+
+def mass_class_kg(mass_kg: float) -> float:
+    """The smallest of :data:`MASS_CLASSES_KG` at or above ``mass_kg`` (the largest beyond)."""
+    return next((c for c in MASS_CLASSES_KG if c >= mass_kg), MASS_CLASSES_KG[-1])
 
 
 def _stacked_copy(base: ObjectSpec, rng: np.random.Generator) -> ObjectSpec:

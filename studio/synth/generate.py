@@ -21,7 +21,8 @@ import numpy as np
 from ..errors import StudioError
 from ..scene_io import Scene
 from .camera import ZIVID_TWO_SIZE, Camera, CameraConfig, sample_camera
-from .catalogue import CATEGORIES, random_object, sample_objects, scene_environment
+from .catalogue import (CATEGORIES, mass_class_kg, object_mass_kg, random_object, sample_objects,
+                        scene_environment)
 from .ground_truth import GraspQualityParams, ObjectTruth, QualityTerms, grasp_quality
 from .layout import LayoutConfig, PlacedObject, place_objects
 from .meshes import pybullet_mesh_dir, random_mesh_object
@@ -152,6 +153,7 @@ def _object_meta(obj: PlacedObject, terms: QualityTerms, rend: Render,
     """The scene.json record of one object."""
     mask = rend.instances == obj.id
     spec = obj.spec
+    mass, density = object_mass_kg(spec)
     return {
         "id": obj.id,
         "kind": spec.info.get("kind_name", spec.kind),
@@ -162,6 +164,9 @@ def _object_meta(obj: PlacedObject, terms: QualityTerms, rend: Render,
         "dims_mm": {k: round(float(v), 2) for k, v in spec.dims_mm.items()},
         "T_bin_object": np.round(obj.T_bin_object, 6).tolist(),
         "com_camera_m": np.round(truth.com_camera_m.astype(float), 6).tolist(),
+        "mass_kg": round(mass, 4),
+        "density_kg_m3": density,
+        "mass_class_kg": mass_class_kg(mass),
         "supports": obj.supports,
         "covered_by": sorted(obj.covered_by),
         "covered_fraction": round(obj.covered_fraction, 4),
