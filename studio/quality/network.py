@@ -218,6 +218,11 @@ class InferenceParams(Params):
                              lo=32, hi=8192, unit="px")
     max_upscale: float = param(2.0, "largest enlargement of the scene image (factor)",
                                lo=1.0, hi=16.0)
+    resolution: float = param(
+        1.0, "pixels per mm of the working image relative to the training data's (1: the "
+             "training scale, exact; below 1 the network sees fewer pixels: at 0.7 a quarter "
+             "less time at 640x480 on an AVX2 CPU, Q off by up to 0.43, 0.01 mean, on the "
+             "sample and real scenes; docs/benchmarks.md)", lo=0.25, hi=1.0)
     background_gate: bool = param(
         True, "when the scene has background_depth.png (the empty bin), Q is 0 off the objects it "
               "reveals (depth background subtraction, as the labels' mask M): the bin can then "
@@ -298,9 +303,9 @@ class NetworkQuality:
         """Resampling factor from the scene to the working image (1 = as captured)."""
         h, w = shape_hw
         p = self.params
-        f = 1.0
+        f = p.resolution
         if p.match_scale and self.train_px_per_mm is not None and px_per_mm > 0:
-            f = min(self.train_px_per_mm / px_per_mm, p.max_upscale)
+            f = min(self.train_px_per_mm * p.resolution / px_per_mm, p.max_upscale)
         f = min(f, p.max_side_px / max(h, w))
         f = max(f, min(p.min_side_px / min(h, w), 1.0))
         return f

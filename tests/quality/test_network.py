@@ -144,6 +144,15 @@ class TestRoundTrip:
         assert net.working_scale((200, 320), 0.1) == pytest.approx(2.0)  # max_upscale
         net.params = InferenceParams(match_scale=False)
         assert net.working_scale((480, 640), 0.8) == pytest.approx(1.0)
+        # a coarser working image: the resolution scales the factor, within the same bounds
+        net.params = InferenceParams(resolution=0.7)
+        assert net.working_scale((480, 640), 0.8) == pytest.approx(0.35)
+        assert net.working_scale((200, 320), 0.1) == pytest.approx(2.0)  # still max_upscale
+        assert net.working_scale((480, 640), 4.0) == pytest.approx(128 / 480)  # min_side bound
+        net.params = InferenceParams(resolution=0.7, match_scale=False)
+        assert net.working_scale((480, 640), 0.8) == pytest.approx(0.7)
+        with pytest.raises(StudioError, match="resolution"):
+            InferenceParams(resolution=1.5).validate()
 
     def test_quality_registry_loads_network(self, ckpt):
         src, msg = get_quality_source("network", ckpt)
