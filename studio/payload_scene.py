@@ -5,9 +5,10 @@
   support normal (the support plane's normal points up, towards the camera); else along the
   camera's +z: the camera looks down into the bin (:func:`gravity_direction`).
 - **The object's region**: the depth segment around the grasp, grown from the grasp pixel
-  through measured pixels that are in the workspace and off the support (when the scene has
+  through measured pixels (or small filled holes) that are in the workspace and off the support (when the scene has
   one), never across a depth step higher than the clustering's ``depth_step_mm``
-  (:func:`studio.poses.depth_steps`): the connected visible surface of the object.
+  (:func:`studio.poses.depth_steps`): the connected visible surface of the object (for an
+  object so narrow that the step test's band covers it, the band is thinned to its line).
 - **Centre of mass**: with a support plane the object is taken as solid from its visible
   surface down to what it rests on (the median height of the lower pixels just around it:
   the plane, or the top of an object below): each pixel a column of height h above that and
@@ -81,24 +82,29 @@ class ObjectRegions:
         self.points = points_m
         z = points_m[..., 2]
         edges = depth_steps(z, 1.0, depth_step_mm)
-        ok = measured & np.isfinite(z) & (z > 0) & ~edges
+        base = measured & np.isfinite(z) & (z > 0)
         if objects is not None:
-            ok &= objects
+            base &= objects
+        ok = base & ~edges
         self.ok = ok
+        # narrow objects vanish in the step band: their fallback cuts at the thin step line
+        thin = base & ~cv2.erode(edges.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+        _, self.thin_labels = cv2.connectedComponents(thin.astype(np.uint8), connectivity=4)
         self.measured = measured
         self.plane = plane
         self.focal = float(focal_px)
         self.step_m = depth_step_mm / 1000.0
         _, self.labels = cv2.connectedComponents(ok.astype(np.uint8), connectivity=4)
 
-    def label_at(self, v: int, u: int) -> int:
+    def label_at(self, v: int, u: int, labels: np.ndarray | None = None) -> int:
         """The region label at (v, u), or of the nearest region pixel within a few px (0: none)."""
-        h, w = self.labels.shape
-        if 0 <= v < h and 0 <= u < w and self.labels[v, u]:
-            return int(self.labels[v, u])
+        labels = self.labels if labels is None else labels
+        h, w = labels.shape
+        if 0 <= v < h and 0 <= u < w and labels[v, u]:
+            return int(labels[v, u])
         r = SEED_RADIUS_PX
         y0, x0 = max(v - r, 0), max(u - r, 0)
-        win = self.labels[y0:v + r + 1, x0:u + r + 1]
+        win = labels[y0:v + r + 1, x0:u + r + 1]
         ys, xs = np.nonzero(win)
         if not len(ys):
             return 0
@@ -110,6 +116,9 @@ class ObjectRegions:
         reliability 0) where no region is found."""
         lab = self.label_at(v, u)
         region = self.labels == lab if lab else None
+        if region is None or int(region.sum()) < MIN_REGION_PX:  # a narrow object
+            lab = self.label_at(v, u, self.thin_labels)
+            region = self.thin_labels == lab if lab else None
         if region is None or int(region.sum()) < MIN_REGION_PX:
             return ObjectEstimate(np.asarray(fallback_m, np.float64), 0.0, 0)
         p = self.points[region].astype(np.float64)
@@ -155,10 +164,11 @@ class ObjectRegions:
     @classmethod
     def of(cls, prepared: Any, depth_step_mm: float) -> "ObjectRegions":
         """The regions of a :class:`studio.pipeline.Prepared` scene (its workspace mask and
-        support plane, if any; typed Any: the pipeline imports this module)."""
+        support plane, if any; typed Any: the pipeline imports this module). Pixels count as
+        measured where their depth is trusted: measured, or a small hole filled."""
         intr = prepared.scene.intrinsics
         plane = prepared.workspace.plane
-        return cls(prepared.geometry.points_m, prepared.prep.measured, prepared.workspace_mask,
+        return cls(prepared.geometry.points_m, prepared.prep.trusted, prepared.workspace_mask,
                    None if plane is None else (plane.normal, plane.d),
                    0.5 * (float(intr.fx) + float(intr.fy)), depth_step_mm)
 
