@@ -39,7 +39,8 @@ import numpy as np
 from .footprints import Cup, Footprint
 
 __all__ = ["G", "CIRCLE_SIDES", "SEAL_QUALITY", "Payload", "cup_force_n", "cup_outline",
-           "convex_hull", "max_load_n", "payload_of", "sealed_cups"]
+           "convex_hull", "max_load_n", "payload_of", "sealed_cups", "payload_text",
+           "payload_details"]
 
 #: Standard gravity (m/s^2).
 G = 9.80665
@@ -211,3 +212,21 @@ def payload_of(footprint: Footprint, com_mm: Sequence[float], gravity: Sequence[
     kg = w / (G * gr.safety_factor)
     return Payload(float(kg), F, float(np.hypot(*(c[:2] - pull_centre))), ids, limit,
                    com_reliability)
+
+
+def payload_text(p: Payload | None, need_kg: float | None = None) -> str:
+    """``holds 1.2 kg (needs 3.0)`` (the dashboard's words); ``payload not computed``."""
+    if p is None:
+        return "payload not computed"
+    text = f"holds {p.max_kg:.1f} kg"
+    if need_kg is not None:
+        text += f" (needs {need_kg:.1f})" + ("" if p.holds(need_kg) else ": too heavy")
+    return text
+
+
+def payload_details(p: Payload) -> str:
+    """What set the payload: sealed cups, their pull, the bound, the centre of mass."""
+    rel = "" if p.com_reliability is None else f", reliability {p.com_reliability:.2f}"
+    cups = ", ".join(p.sealed_cups) or "none"
+    return (f"sealed cups {cups} pull {p.holding_force_n:.0f} N · limit: {p.limit} · "
+            f"centre of mass {p.com_offset_mm:.0f} mm off their pull centre{rel}")

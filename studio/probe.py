@@ -26,7 +26,9 @@ import numpy as np
 
 from .errors import StudioError
 from .matching import ScoreTerms, score_terms
-from .pipeline import Detection, collision_checker, own_scale_focal, pose_params
+from .payload import Payload, payload_details, payload_text
+from .payload_scene import payload_grasps
+from .pipeline import Detection, base_pose, collision_checker, own_scale_focal, pose_params
 from .poses import Grasp, cluster_graspable, grasp_at, own_scale
 
 __all__ = ["FootprintProbe", "Probe", "probe", "pixel_from_ray", "probe_markdown", "cluster_labels"]
@@ -78,6 +80,10 @@ class Probe:
     grasp: Grasp | None
     """The gripper the winning footprint would place here, at the pixel's own depth (for
     drawing; its ``score`` is the grasp's), None without depth."""
+    payload: Payload | None = None
+    """What that grasp would hold (:mod:`studio.payload`), None without depth."""
+    payload_kg: float | None = None
+    """The mass asked for (``DetectParams.payload_kg``), if any."""
 
 
 def pixel_from_ray(points_m: np.ndarray, measured: np.ndarray, fx: float,
@@ -208,8 +214,20 @@ def probe(det: Detection, u: int, v: int, labels: np.ndarray | None = None) -> P
     rank = next((r for r, x in enumerate(det.grasps) if tuple(x.pixel) == (u, v)), None)
     reasons = () if rank is not None else tuple(_reasons(det, v, u, labels, g, score))
     point = tuple(float(x) for x in prep.geometry.points_m[v, u]) if measured else (0.0,) * 3
+    pay = None
+    if g is not None:
+        pay = (det.grasps[rank].payload if rank is not None and det.grasps[rank].payload
+               is not None else _probe_payload(det, g))
     return Probe((u, v), point, measured, float(prep.quality[v, u]), score, best, tuple(fps),
-                 int(labels[v, u]), rank, reasons, g)
+                 int(labels[v, u]), rank, reasons, g, pay, det.params.payload_kg)
+
+
+def _probe_payload(det: Detection, g: Grasp) -> Payload | None:
+    """The payload of the probed grasp, as a detection computes it."""
+    grasps = payload_grasps([g], det.prepared, det.match, det.params.replace(payload_kg=None),
+                            base_pose(det.prepared.scene, det.params),
+                            pose_params(det.prepared, det.params).depth_step_mm)
+    return grasps[0].payload
 
 
 def _cup_cells(t: ScoreTerms) -> str:
@@ -229,6 +247,9 @@ def probe_markdown(p: Probe) -> str:
     if p.best is not None:
         own = "" if p.grasp is None else f" · score at its own depth {p.grasp.score:.3f}"
         lines += [f"**Best here:** {p.best.label} at yaw {p.best.yaw_deg:.1f} deg{own}", ""]
+    if p.payload is not None:
+        lines += [f"**Payload:** {payload_text(p.payload, p.payload_kg)} · "
+                  f"{payload_details(p.payload)}", ""]
     lines += ["| footprint | yaw | score | A | F_Std | penalty | Q under cups |",
               "|---|---:|---:|---:|---:|---:|---|"]
     for f in p.footprints:

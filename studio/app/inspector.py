@@ -14,6 +14,7 @@ import numpy as np
 
 from ..errors import StudioError
 from ..footprints import PlacedCup, place_cups
+from ..payload import payload_details, payload_text
 from ..poses import Grasp
 from .host import PanelHost
 from .recompute import Outcome
@@ -62,6 +63,7 @@ def inspect_grasp(outcome: Outcome, rank: int) -> dict[str, Any]:
         "per_cup": [{"id": c.id, "quality": c.quality, "inside": c.inside} for c in t.cups],
         "per_cup_mode": params.per_cup,
         "collision_free": g.collision_free, "clearance_mm": g.clearance_mm,
+        "payload": g.payload, "payload_kg": outcome.detection.params.payload_kg,
     }
 
 
@@ -94,6 +96,10 @@ def inspection_markdown(info: dict[str, Any] | None) -> str:
     ]
     free, clearance = _collision_text(info.get("collision_free"), info.get("clearance_mm"))
     rows += [("collision free", free), ("clearance (gripper to scene)", clearance)]
+    pay = info.get("payload")
+    rows += [("payload", payload_text(pay, info.get("payload_kg")))]
+    if pay is not None:
+        rows += [("payload terms", payload_details(pay))]
     lines = [f"**Grasp #{info['rank']}**", "", "| | |", "|---|---|"]
     lines += [f"| {k} | {v} |" for k, v in rows]
     lines += ["", "| cup | Q under cup | inside image |", "|---|---|---|"]
@@ -135,6 +141,10 @@ class InspectorActions(Protocol):
         """Edge-wrapping debug mode on/off."""
         ...
 
+    def set_params(self, **overrides: Any) -> int:
+        """Change detection parameters (here ``payload_kg``)."""
+        ...
+
 
 class InspectorPanel:
     """The 'Grasps' tab: grasp selection, the inspector table, the edge-wrapping debug mode."""
@@ -150,10 +160,17 @@ class InspectorPanel:
             "Edge-wrapping debug", initial_value=False,
             hint="Also match without the F_Std penalty and show the grasps that would win "
                  "then (magenta): the effect of the penalty on edges between surfaces.")
+        self.payload_kg = gui.add_number(
+            "Payload to hold (kg)", initial_value=0.0, min=0.0, max=1000.0, step=0.1,
+            hint="Mass the grasps must hold, as 'studio detect --payload-kg' (0 = none): a "
+                 "grasp that cannot is replaced by a footprint that can at its pixel, else "
+                 "ranked after those that can.")
         self.text = gui.add_markdown("Waiting for the first matching...")
         self.debug_text = gui.add_markdown(debug_markdown(None, False, 0.15))
         self.rank.on_update(cb(lambda e: actions.select_grasp(int(self.rank.value) - 1)))
         self.debug.on_update(cb(lambda e: actions.set_debug(bool(self.debug.value))))
+        self.payload_kg.on_update(cb(lambda e: actions.set_params(
+            payload_kg=float(self.payload_kg.value) or None)))
 
     def show(self, outcome: Outcome | None, selected: int,
              changes: list[tuple[Grasp, Grasp | None]] | None, debug: bool) -> None:
