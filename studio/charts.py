@@ -112,9 +112,11 @@ def grouped_bars(table: Mapping[str, Mapping[str, Mapping[str, float]]],
 
 def horizontal_bars(labels: Sequence[str], values: Sequence[float], groups: Sequence[str], *,
                     xlabel: str, xmax: float | None = None, shade: Sequence[bool] = (),
-                    width_in: float = 6.0) -> "Figure":
+                    width_in: float = 6.0, inner: Sequence[float | None] = (),
+                    inner_label: str = "") -> "Figure":
     """One horizontal bar per label (top to bottom), coloured by its group (one legend entry
-    each), its value written at its end; ``shade[i]`` draws bar i lighter (a sub-row)."""
+    each), its value written at its end; ``shade[i]`` draws bar i lighter (a sub-row);
+    ``inner[i]`` (not None) a narrow dark bar inside bar i, a part of it (legend: inner_label)."""
     if not labels:
         raise StudioError("nothing to chart: no rows", field="rows")
     names = list(dict.fromkeys(groups))
@@ -138,8 +140,15 @@ def horizontal_bars(labels: Sequence[str], values: Sequence[float], groups: Sequ
     ax.set_axisbelow(True)
     from matplotlib.patches import Patch
 
-    fig.legend([Patch(color=colors[n]) for n in names], names, loc="outside lower center",
-               ncol=min(len(names), 3), frameon=False, fontsize=8)
+    handles, entries = [Patch(color=colors[n]) for n in names], list(names)
+    parts = [(y, float(v)) for y, v in zip(ys, inner) if v is not None]
+    if parts:
+        ax.barh([y for y, _ in parts], [v for _, v in parts], height=0.28, color="0.15",
+                alpha=0.75)
+        handles.append(Patch(color="0.15", alpha=0.75))
+        entries.append(inner_label)
+    fig.legend(handles, entries, loc="outside lower center", ncol=min(len(entries), 3),
+               frameon=False, fontsize=8)
     return fig
 
 

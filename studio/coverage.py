@@ -10,6 +10,10 @@ gripper with one group has only the gripper row), over a set of prepared scenes:
   graspable areas (clusters) instead, each reached by its grasp.
 * **Score**: mean O_Q of the returned grasps.
 * **Multi**: mean number of grasps per reached object.
+* **Lifts %**: % of the objects (counted as for Objects, so at most Objects %) reached by a
+  grasp that also holds them (docs/payload.md): their true mass at their true centre of mass
+  where the scene has masses (synthetic scenes; ``payload_kg`` then only steers the detection),
+  else the grasp's estimated payload at least ``payload_kg``; ``-`` where no scene has either.
 
 No GUI here: the dashboard's 'Coverage' tab and ``studio eval --by-gripper`` both use it.
 """
@@ -27,6 +31,7 @@ import numpy as np
 
 from .evaluation import graspable_objects, judge_grasp
 from .footprints import Footprint, Gripper
+from .payload_eval import PayloadTruth, judge_payload, scene_truth
 from .pipeline import DetectParams, Prepared, match_and_pose, match_params, pose_params
 from .poses import Grasp, cluster_graspable
 
@@ -34,16 +39,17 @@ if TYPE_CHECKING:  # pragma: no cover
     import plotly.graph_objects as go
     from matplotlib.figure import Figure
 
-__all__ = ["GroupStats", "CoverageRow", "SceneObjects", "ALL_GROUPS", "scene_objects",
-           "gripper_coverage", "coverage_rows", "coverage", "rows_to_csv", "rows_to_markdown",
-           "coverage_figure", "coverage_chart", "coverage_plotly"]
+__all__ = ["GroupStats", "CoverageRow", "SceneObjects", "ALL_GROUPS", "LIFTS_LABEL",
+           "scene_objects", "gripper_coverage", "coverage_rows", "coverage", "lifts_note",
+           "rows_to_csv", "rows_to_markdown", "coverage_figure", "coverage_chart",
+           "coverage_plotly"]
 
 #: Group name of a gripper's row (every activation group matched together, as in detection).
 ALL_GROUPS = "(all groups)"
 #: Columns of the table, in order: (header, CoverageRow attribute).
 COLUMNS = (("Gripper", "gripper"), ("Group", "group"), ("Objects %", "objects"),
            ("Reached", "reached"), ("Of", "total"), ("Score", "mean_score"),
-           ("Multi", "multi"), ("Grasps", "grasps"))
+           ("Multi", "multi"), ("Grasps", "grasps"), ("Lifts %", "lifts"))
 
 
 @dataclass
@@ -55,6 +61,8 @@ class GroupStats:
     per_object: dict[int, int] = field(default_factory=dict)
     """Object id -> grasps that reach it."""
     scores: list[float] = field(default_factory=list)
+    lifted: set[int] | None = None
+    """Reached objects that a grasp also lifts; None where that is unknown."""
 
 
 @dataclass(frozen=True)
@@ -72,6 +80,9 @@ class CoverageRow:
     multi: float
     """Grasps per reached object (0 when none is reached)."""
     grasps: int
+    lifts: float | None = None
+    """% of the objects reached and lifted, of the scenes that say (masses or ``payload_kg``);
+    None where none does."""
 
 
 @dataclass(frozen=True)
@@ -85,6 +96,8 @@ class SceneObjects:
     """(H, W) int object id per pixel (0 = none), working resolution."""
     graspable: np.ndarray | None
     """GT quality (H, W) if the scene has ``quality_gt.png``."""
+    truth: PayloadTruth | None = None
+    """The objects' masses and centres of mass, where the scene has them."""
 
 
 def scene_objects(prep: Prepared, params: DetectParams) -> SceneObjects:
@@ -92,10 +105,11 @@ def scene_objects(prep: Prepared, params: DetectParams) -> SceneObjects:
     sc = prep.scene
     if sc.instances is not None:
         inst = np.asarray(sc.instances, np.int64)
+        truth = scene_truth(sc.meta) if isinstance(sc.meta, dict) else None
         if sc.quality_gt is not None:
             return SceneObjects("instances", graspable_objects(sc.quality_gt, inst), inst,
-                                sc.quality_gt)
-        return SceneObjects("instances", int(len(np.unique(inst[inst > 0]))), inst, None)
+                                sc.quality_gt, truth)
+        return SceneObjects("instances", int(len(np.unique(inst[inst > 0]))), inst, None, truth)
     labels, _, _ = cluster_graspable(prep.quality, match_params(prep, params).px_per_mm,
                                      pose_params(prep, params), prep.geometry.points_m[..., 2])
     return SceneObjects("clusters", int(len(np.unique(labels[labels > 0]))), labels, None)
@@ -114,13 +128,31 @@ def _reached_object(g: Grasp, objs: SceneObjects) -> int:
     return ids.pop() if len(ids) == 1 and 0 not in ids else 0
 
 
-def _stats(grasps: Sequence[Grasp], objs: SceneObjects) -> GroupStats:
-    """Grasps of one row on one scene, judged."""
-    st = GroupStats(objs.total, scores=[float(g.score) for g in grasps])
+def _lifts_known(objs: SceneObjects, payload_kg: float | None) -> bool:
+    """Whether a scene says what a grasp lifts: its objects' true masses or a mass asked for."""
+    return (objs.truth is not None and objs.kind == "instances") or payload_kg is not None
+
+
+def _lifts(g: Grasp, oid: int, objs: SceneObjects, payload_kg: float | None) -> bool:
+    """Whether grasp ``g`` lifts the object ``oid`` it reaches: the true mass at the true
+    centre of mass where the scene has masses, else its estimated payload ``payload_kg``."""
+    if objs.truth is not None and objs.kind == "instances":
+        out = judge_payload(g, oid, objs.truth)
+        return out is not None and out.holds
+    return payload_kg is not None and g.payload is not None and g.payload.holds(payload_kg)
+
+
+def _stats(grasps: Sequence[Grasp], objs: SceneObjects,
+           payload_kg: float | None = None) -> GroupStats:
+    """Grasps of one row on one scene, judged (and whether they lift what they reach)."""
+    st = GroupStats(objs.total, scores=[float(g.score) for g in grasps],
+                    lifted=set() if _lifts_known(objs, payload_kg) else None)
     for g in grasps:
         oid = _reached_object(g, objs)
         if oid:
             st.per_object[oid] = st.per_object.get(oid, 0) + 1
+            if st.lifted is not None and _lifts(g, oid, objs, payload_kg):
+                st.lifted.add(oid)
     return st
 
 
@@ -135,7 +167,7 @@ def gripper_coverage(prep: Prepared, gripper: Gripper, params: DetectParams,
                                                 else []):
         if stop is not None and stop():
             return None
-        out[key] = _stats(match_and_pose(prep, [what], params).grasps, objs)
+        out[key] = _stats(match_and_pose(prep, [what], params).grasps, objs, params.payload_kg)
     return out
 
 
@@ -151,10 +183,14 @@ def coverage_rows(names: Sequence[str],
             objects = sum(s.total for s in stats)
             counts = [c for s in stats for c in s.per_object.values()]
             scores = [x for s in stats for x in s.scores]
+            known = [s for s in stats if s.lifted is not None]  # scenes that say what lifts
+            lifted = sum(min(s.total, len(s.lifted or ())) for s in known)
+            of = sum(s.total for s in known)
             rows.append(CoverageRow(
                 name, grp, 100.0 * total / objects if objects else 0.0, total, objects,
                 float(np.mean(scores)) if scores else float("nan"),
-                float(np.mean(counts)) if counts else 0.0, len(scores)))
+                float(np.mean(counts)) if counts else 0.0, len(scores),
+                100.0 * lifted / of if of else None))
     return rows
 
 
@@ -174,11 +210,20 @@ def coverage(prepared: Sequence[Prepared], grippers: Sequence[Gripper],
     return coverage_rows([g.name for g in grippers], per_scene)
 
 
+def lifts_note(payload_kg: float | None) -> str:
+    """What the Lifts % column judges by, in one sentence (the report's and the tab's note)."""
+    asked = f"{payload_kg:g} kg" if payload_kg is not None else "none asked for"
+    return ("Lifts %: objects reached by a grasp that also holds them: their true mass at "
+            "their true centre of mass where a scene has masses, else the payload to hold "
+            f"({asked}) by the grasp's estimate; '-' with neither.")
+
+
 def _cells(r: CoverageRow) -> list[str]:
     """The row's values as table text."""
     score = f"{r.mean_score:.3f}" if math.isfinite(r.mean_score) else "-"
+    lifts = "-" if r.lifts is None else f"{r.lifts:.1f}"
     return [r.gripper, r.group, f"{r.objects:.1f}", str(r.reached), str(r.total), score,
-            f"{r.multi:.2f}", str(r.grasps)]
+            f"{r.multi:.2f}", str(r.grasps), lifts]
 
 
 def rows_to_csv(rows: Sequence[CoverageRow]) -> str:
@@ -200,21 +245,27 @@ def rows_to_markdown(rows: Sequence[CoverageRow]) -> str:
 
 
 def _chart_rows(rows: Sequence[CoverageRow]) -> tuple[list[str], list[float], list[str],
-                                                        list[bool]]:
-    """(label, Objects %, gripper, is a group row) per row, for the charts."""
+                                                        list[bool], list[float | None]]:
+    """(label, Objects %, gripper, is a group row, Lifts % or None) per row, for the charts."""
     labels = [r.gripper if r.group == ALL_GROUPS else f"{r.gripper} · {r.group}" for r in rows]
     return (labels, [float(r.objects) for r in rows], [r.gripper for r in rows],
-            [r.group != ALL_GROUPS for r in rows])
+            [r.group != ALL_GROUPS for r in rows], [r.lifts for r in rows])
+
+
+#: Legend entry of the Lifts bars inside the Objects bars (both charts).
+LIFTS_LABEL = "Lifts % (reached and held)"
 
 
 def coverage_figure(rows: Sequence[CoverageRow]) -> "Figure":
     """Objects % per row as a matplotlib figure: a colour and a legend entry per gripper, its
-    group rows lighter, rows top to bottom as in the table."""
+    group rows lighter, rows top to bottom as in the table; Lifts % (where known) as a narrow
+    dark bar inside each."""
     from .charts import horizontal_bars
 
-    labels, values, grippers, sub = _chart_rows(rows)
+    labels, values, grippers, sub, lifts = _chart_rows(rows)
     return horizontal_bars(labels, values, grippers, shade=sub, xmax=100.0,
-                           xlabel="Objects reached (% of the scenes' objects)")
+                           xlabel="Objects reached (% of the scenes' objects)",
+                           inner=lifts, inner_label=LIFTS_LABEL)
 
 
 def coverage_chart(rows: Sequence[CoverageRow], path: str | Path) -> Path:
@@ -226,12 +277,13 @@ def coverage_chart(rows: Sequence[CoverageRow], path: str | Path) -> Path:
 
 def coverage_plotly(rows: Sequence[CoverageRow]) -> "go.Figure":
     """Objects % per row as a Plotly figure (the dashboard's Coverage tab): one trace, colour
-    and legend entry per gripper, its group rows lighter, rows top to bottom as in the table."""
+    and legend entry per gripper, its group rows lighter, rows top to bottom as in the table;
+    Lifts % (where known) as one more trace of narrow dark bars inside them."""
     import plotly.graph_objects as go
 
     from .charts import qualitative_colors
 
-    labels, values, grippers, sub = _chart_rows(rows)
+    labels, values, grippers, sub, lifts = _chart_rows(rows)
     names = list(dict.fromkeys(grippers))
     colors = dict(zip(names, qualitative_colors(len(names)))) if names else {}
     fig = go.Figure()
@@ -245,6 +297,12 @@ def coverage_plotly(rows: Sequence[CoverageRow]) -> "go.Figure":
             marker={"color": rgba}, text=[f"{values[i]:.0f} %" for i in idx],
             textposition="outside", cliponaxis=False,
             hovertemplate="%{y}: %{x:.1f} % of the objects<extra></extra>"))
+    known = [i for i, v in enumerate(lifts) if v is not None]
+    if known:
+        fig.add_trace(go.Bar(
+            name=LIFTS_LABEL, orientation="h", x=[lifts[i] for i in known],
+            y=[labels[i] for i in known], width=0.3, marker={"color": "rgba(30,30,30,0.75)"},
+            hovertemplate="%{y}: %{x:.1f} % reached and held<extra></extra>"))
     fig.update_layout(
         margin={"l": 8, "r": 8, "t": 24, "b": 8}, barmode="overlay",
         legend={"orientation": "h", "yanchor": "bottom", "y": 1.0, "x": 0},

@@ -153,7 +153,7 @@ def test_eval_by_gripper_lists_every_gripper_and_group(tmp_path: Path, lib, caps
     assert out.read_text().strip() in printed
     rows = list(csv.reader(io.StringIO(table.read_text())))
     assert rows[0] == ["Gripper", "Group", "Objects %", "Reached", "Of", "Score", "Multi",
-                       "Grasps"]
+                       "Grasps", "Lifts %"]
     listed = {(r[0], r[1]) for r in rows[1:]}
     for g in lib:
         assert (g.name, ALL_GROUPS) in listed
@@ -185,3 +185,115 @@ def test_a_stop_request_ends_a_gripper_between_matchings(preps, lib) -> None:
     assert len(calls) == 3  # checked before each matching
     full = gripper_coverage(preps[0], g, PARAMS, objs, stop=lambda: False)
     assert set(full) == {ALL_GROUPS, *(n for n, _ in g.activation_groups)}
+
+
+# -- Lifts % (issue 31): objects reached that the gripper can also lift ----------------------
+
+
+def test_lifts_count_scenes_that_say_and_reached_objects_held_by_hand() -> None:
+    from studio.coverage import GroupStats, coverage_rows
+
+    held = GroupStats(4, per_object={1: 2, 2: 1}, lifted={1})  # 2 of 4 reached, 1 held
+    nothing = GroupStats(6, lifted=set())  # a scene whose objects none is reached: 0 of 6
+    unknown = GroupStats(5, per_object={3: 1})  # no masses, no payload asked: left out
+    row = coverage_rows(["g"], [{"g": {ALL_GROUPS: s}} for s in (held, nothing, unknown)])[0]
+    assert (row.reached, row.total) == (3, 15) and row.objects == pytest.approx(20.0)
+    assert row.lifts == pytest.approx(100.0 * 1 / 10)
+    assert coverage_rows(["g"], [{"g": {ALL_GROUPS: unknown}}])[0].lifts is None
+    assert rows_to_markdown([row]).splitlines()[2].endswith("| 10.0 |")
+
+
+def test_lifts_follow_the_asked_payload(preps, lib, rows) -> None:
+    from studio.evaluation import judge_grasp
+
+    assert {r.lifts for r in rows} == {None}  # payload-blind, no masses: '-'
+    assert all(ln.endswith("| - |") for ln in rows_to_markdown(rows).splitlines()[2:])
+    params = PARAMS.replace(payload_kg=1.0)
+    asked = coverage(preps, lib, params)
+    assert all(r.lifts is not None and 0.0 <= r.lifts <= r.objects for r in asked)
+    single = next(r for r in asked if r.gripper == "single-cup")
+    assert single.lifts == 0.0  # one 20 mm cup pulls 17 N: 0.87 kg with a safety factor of 2
+    linear = next(g for g in lib if g.name == "linear-3cup")
+    lifted = total = 0
+    for p in preps:  # by hand: feasible grasps whose estimate holds 1 kg, objects counted once
+        grasps = match_and_pose(p, [linear], params).grasps
+        outs = [(judge_grasp(g, p.scene.quality_gt, p.scene.instances), g) for g in grasps]
+        lifted += len({o.object_id for o, g in outs if o.feasible and g.payload.max_kg >= 1.0})
+        total += graspable_objects(p.scene.quality_gt, p.scene.instances)
+    row = next(r for r in asked if (r.gripper, r.group) == ("linear-3cup", ALL_GROUPS))
+    assert lifted > 0 and row.lifts == pytest.approx(100.0 * lifted / total)
+
+
+@pytest.fixture(scope="module")
+def heavy():
+    """A generated heavy-goods bin (true masses and centres of mass), prepared."""
+    from studio.synth import generate_scene
+
+    return prepare(generate_scene("heavy", 0, (256, 160)), PARAMS)
+
+
+def _with_masses(prep, kg: float):
+    """The prepared scene with every object's true mass set to ``kg``."""
+    meta = dict(prep.scene.meta, objects=[dict(o, mass_kg=kg) for o in prep.scene.meta["objects"]])
+    return dataclasses.replace(prep, scene=dataclasses.replace(prep.scene, meta=meta))
+
+
+def test_lifts_judge_the_true_masses_where_a_scene_has_them(heavy, lib) -> None:
+    from studio.evaluation import judge_grasp
+    from studio.payload_eval import judge_payload, scene_truth
+
+    assert scene_objects(heavy, PARAMS).truth is not None
+    rows = coverage([heavy], lib, PARAMS)
+    assert all(r.lifts is not None and 0.0 <= r.lifts <= r.objects for r in rows)
+    truth, sc = scene_truth(heavy.scene.meta), heavy.scene
+    for g in lib:  # by hand: feasible grasps that hold their object's true mass at its true CoM
+        held = set()
+        for x in match_and_pose(heavy, [g], PARAMS).grasps:
+            o = judge_grasp(x, sc.quality_gt, sc.instances)
+            out = judge_payload(x, o.object_id, truth) if o.feasible else None
+            if out is not None and out.holds:
+                held.add(o.object_id)
+        row = next(r for r in rows if (r.gripper, r.group) == (g.name, ALL_GROUPS))
+        assert row.lifts == pytest.approx(100.0 * len(held) / row.total)
+    assert any(r.lifts > 0 for r in rows) and any(r.lifts < r.objects for r in rows)
+    # the true masses decide, not the payload asked for: 1 t is lifted by none, 1 g by most
+    ton = coverage([_with_masses(heavy, 1000.0)], lib, PARAMS.replace(payload_kg=0.001))
+    assert {r.lifts for r in ton} == {0.0}
+    gram = coverage([_with_masses(heavy, 0.001)], lib, PARAMS)
+    assert all(r.lifts == pytest.approx(r.objects) for r in gram if r.reached)
+
+
+def test_coverage_charts_draw_lifts_inside_the_objects_bars(preps, lib) -> None:
+    from matplotlib.colors import to_hex
+
+    from studio.coverage import LIFTS_LABEL, coverage_figure, coverage_plotly
+
+    asked = coverage(preps, lib, PARAMS.replace(payload_kg=1.0))
+    fig = coverage_figure(asked)
+    assert [t.get_text() for t in fig.legends[0].get_texts()][-1] == LIFTS_LABEL
+    bars = fig.axes[0].patches
+    assert len(bars) == 2 * len(asked)  # an Objects bar and a Lifts bar inside it per row
+    for r, outer, inner in zip(asked, bars[:len(asked)], bars[len(asked):]):
+        assert outer.get_width() == pytest.approx(r.objects)
+        assert inner.get_width() == pytest.approx(r.lifts) and inner.get_height() < 0.5
+        assert inner.get_y() > outer.get_y() and to_hex(inner.get_facecolor()) == "#262626"
+    plot = coverage_plotly(asked)
+    trace = plot.data[-1]
+    assert trace.name == LIFTS_LABEL and [float(x) for x in trace.x] == [r.lifts for r in asked]
+    assert list(trace.y) == list(plot.layout.yaxis.categoryarray) and trace.width == 0.3
+
+
+def test_eval_by_gripper_lifts_with_payload_kg(tmp_path: Path, capsys) -> None:
+    from studio.cli import main
+
+    scene = find_scenes([REPO / "sample_scenes"])[0]
+    table = tmp_path / "cov.csv"
+    assert main(["eval", str(scene), "--by-gripper", "--quality", "analytic", "--max-side",
+                 "320", "--payload-kg", "1", "--csv", str(table)]) == 0
+    assert "payload to hold (1 kg)" in capsys.readouterr().out
+    rows = {(r[0], r[1]): r for r in csv.reader(io.StringIO(table.read_text()))}
+    assert rows[("single-cup", ALL_GROUPS)][-1] == "0.0"
+    assert 0 <= float(rows[("linear-3cup", ALL_GROUPS)][-1]) <= float(
+        rows[("linear-3cup", ALL_GROUPS)][2])
+    assert main(["eval", str(scene), "--payload-kg", "1"]) == 2
+    assert "--payload-kg needs --by-gripper" in capsys.readouterr().err

@@ -6,8 +6,10 @@ job waits :data:`DEBOUNCE_S` after that result (a drag fires every ~50 ms), then
 gripper's YAML content, so an undo finds the old figures), and stops between two matchings as
 soon as a newer edit is made (the dashboard's own rematch gets the CPU; the latest edit wins).
 An edited gripper that differs from its file gets a second row
-set, ``<name> (file)``: the file and the edit side by side. Results: a Markdown table, a Plotly
-bar chart (:func:`studio.coverage.coverage_plotly`), CSV and Markdown downloads.
+set, ``<name> (file)``: the file and the edit side by side. Results: a Markdown table (its
+*Lifts %* column judged by the scenes' true masses, else by the Grasps tab's *Payload to hold*,
+and a note below it saying which), a Plotly bar chart (:func:`studio.coverage.coverage_plotly`, Lifts %
+as dark bars inside the Objects % bars), CSV and Markdown downloads.
 """
 
 from __future__ import annotations
@@ -22,8 +24,8 @@ from typing import TYPE_CHECKING, Callable
 from ..errors import StudioError
 from ..scene_io import find_scenes
 from ..coverage import (ALL_GROUPS, CoverageRow, GroupStats, SceneObjects, coverage_plotly,
-                        coverage_rows, gripper_coverage, rows_to_csv, rows_to_markdown,
-                        scene_objects)
+                        coverage_rows, gripper_coverage, lifts_note, rows_to_csv,
+                        rows_to_markdown, scene_objects)
 from ..footprints import Gripper, gripper_to_dict, load_gripper
 from ..pipeline import DetectParams
 from ..workspace import Workspace
@@ -118,6 +120,8 @@ class CoveragePanel:
         self.chart = gui.add_plotly(coverage_plotly([]), aspect=chart_aspect(0),
                                     config={"displayModeBar": False})
         self.table = gui.add_markdown("")
+        self.note = gui.add_markdown("")
+        """What the table's Lifts % column judges by."""
         self.csv = gui.add_button("Download CSV", hint="The coverage table as CSV.")
         self.md = gui.add_button("Download Markdown", hint="The coverage table as Markdown.")
         self.cache = CoverageCache()
@@ -241,6 +245,7 @@ class CoveragePanel:
         with self.app.state.lock, self.app.syncing(), self.app.server.atomic():
             self.rows = rows
             self.table.content = rows_to_markdown(rows)
+            self.note.content = f"_{lifts_note(job.params.payload_kg)}_"
             self.chart.figure = coverage_plotly(rows)
             self.chart.aspect = chart_aspect(len(rows))
             self.status.content = (f"**Coverage** of {len(job.scenes)} scene(s) · "

@@ -57,6 +57,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "dashboard's Coverage tab; scenes need no ground truth (graspable areas are "
                    "counted where instances.png is missing)")
     p.add_argument("--csv", default=None, help="with --by-gripper: also write the table as CSV")
+    p.add_argument("--payload-kg", type=float, default=None, metavar="KG",
+                   help="with --by-gripper: the mass the grasps must hold, as for studio detect "
+                   "(grasps re-selected and ranked by their estimated payload); the Lifts %% "
+                   "column then counts the objects reached by a grasp that holds it by its "
+                   "estimate (scenes with true masses are judged by those instead)")
     p.add_argument("--real", action="store_true",
                    help="instead of the methods: the real-scene table of the default detection "
                    "on scenes with instances.png and no ground-truth quality (real cameras): "
@@ -70,6 +75,11 @@ def run(args: argparse.Namespace) -> int:
     """Execute ``studio eval``."""
     if args.by_gripper:
         return run_by_gripper(args)
+    if args.payload_kg is not None:
+        from ..errors import StudioError
+
+        raise StudioError("--payload-kg needs --by-gripper (the methods' Payload tables run "
+                          "each object's mass class)", field="--payload-kg")
     if args.real or _only_real(args.scenes):
         return run_real(args)
     from tqdm import tqdm
@@ -126,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
 
 def run_by_gripper(args: argparse.Namespace) -> int:
     """``studio eval --by-gripper``: the coverage table of the library over the scenes."""
-    from ..coverage import coverage, rows_to_csv, rows_to_markdown
+    from ..coverage import coverage, lifts_note, rows_to_csv, rows_to_markdown
     from ..errors import StudioError
     from ..footprints import load_library
     from ..pipeline import prepare
@@ -134,7 +144,7 @@ def run_by_gripper(args: argparse.Namespace) -> int:
     from ..scene_io import find_scenes, load_scene
 
     params = DetectParams().replace(**param_values(args, PARAM_FLAGS)).replace(
-        collision_check=args.collision != "off")
+        collision_check=args.collision != "off", payload_kg=args.payload_kg)
     params.validate()
     dirs = find_scenes(args.scenes)
     if not dirs:
@@ -150,7 +160,8 @@ def run_by_gripper(args: argparse.Namespace) -> int:
               f"per scene, {msg}, collision check {'off' if args.collision == 'off' else 'on'}.\n"
               "Objects: % of the objects (instances with graspable surface, else graspable "
               "areas) reached by a grasp; Score: mean O_Q; Multi: grasps per reached object. "
-              "Group rows match that activation group alone.\n\n" + rows_to_markdown(rows))
+              f"{lifts_note(params.payload_kg)} Group rows match that activation group alone."
+              "\n\n" + rows_to_markdown(rows))
     print(report)
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)

@@ -1,6 +1,6 @@
 """Payload in the dashboard (issue 31): the Grasps tab's 'holds X kg (needs Y)', its payload
-field (``payload_kg``), and the Probe tab's payload line. The browser test reads both tabs in
-Chromium."""
+field (``payload_kg``), the Probe tab's payload line and the Coverage tab's Lifts column. The
+browser test reads all three tabs in Chromium."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import re
 
 import pytest
 
+from studio.coverage import ALL_GROUPS, LIFTS_LABEL
 from tests.app.test_app_server import settle
 
 HOLDS_RE = re.compile(r"holds (\d+\.\d) kg")
@@ -30,6 +31,23 @@ def test_grasps_tab_shows_the_payload_and_asks_for_a_mass(app) -> None:
     assert app.state.params.payload_kg is None and "needs" not in app.inspector.text.content
 
 
+def test_coverage_tab_counts_what_the_asked_payload_lifts(app) -> None:
+    cov = app.coverage
+    assert cov.wait(app.state.generation, 60.0)
+    assert {r.lifts for r in cov.rows} == {None} and "none asked for" in cov.note.content
+    lines = cov.table.content.splitlines()
+    assert lines[0].endswith("| Lifts % |") and all(ln.endswith("| - |") for ln in lines[2:])
+    app.inspector.payload_kg.value = 2.5
+    settle(app)
+    assert cov.wait(app.state.generation, 60.0)
+    assert all(r.lifts is not None and 0.0 <= r.lifts <= r.objects for r in cov.rows)
+    single = next(r for r in cov.rows if r.gripper == "single-cup")
+    assert single.lifts == 0.0 and "(2.5 kg)" in cov.note.content
+    app.inspector.payload_kg.value = 0.0
+    settle(app)
+    assert cov.wait(app.state.generation, 60.0) and {r.lifts for r in cov.rows} == {None}
+
+
 def test_probe_tab_shows_what_the_grasp_there_would_hold(app) -> None:
     g = app.state.good.grasps[0]
     p = app.probe_panel.probe_pixel(*g.pixel)
@@ -42,7 +60,7 @@ def test_probe_tab_shows_what_the_grasp_there_would_hold(app) -> None:
 
 @pytest.mark.browser
 @pytest.mark.slow
-def test_payload_in_the_grasps_and_probe_tabs_in_a_browser(tmp_path) -> None:
+def test_payload_in_the_grasps_probe_and_coverage_tabs_in_a_browser(tmp_path) -> None:
     from tests.app.browser_app import app_on_bin, set_number, tab_on, update_number, wait_update
 
     with app_on_bin(tmp_path) as app, tab_on(app) as page:
@@ -59,3 +77,19 @@ def test_payload_in_the_grasps_and_probe_tabs_in_a_browser(tmp_path) -> None:
         page.wait_for_function("() => document.body.innerText.includes('Payload:')")
         body = page.inner_text("body")
         assert re.search(r"Payload:\s*holds \d+\.\d kg \(needs 2\.5\)", body), body[-800:]
+        # the Coverage tab's Lifts column: objects reached by a grasp estimated to hold 2.5 kg
+        assert app.coverage.wait(app.state.generation, 120.0)
+        rows = {r.gripper: r for r in app.coverage.rows if r.group == ALL_GROUPS}
+        assert rows["linear-3cup"].lifts > 0 and rows["single-cup"].lifts == 0.0
+        page.get_by_role("tab", name="Coverage").click()
+        page.wait_for_function("() => document.body.innerText.includes('(2.5 kg)')")
+        table = page.locator("table", has_text="Lifts %").first.inner_text()
+        lines = [ln.split("\t") for ln in table.splitlines()]
+        assert lines[0][-1].strip() == "Lifts %", table
+        shown = {c[0].strip(): c[-1].strip() for c in lines[1:] if c[1].strip() == ALL_GROUPS}
+        assert shown["linear-3cup"] == f"{rows['linear-3cup'].lifts:.1f}", table
+        assert shown["single-cup"] == "0.0", table  # one 20 mm cup holds 0.87 kg at most
+        page.locator(".js-plotly-plot .legendtext", has_text="Lifts %").first.wait_for()
+        legend = page.eval_on_selector_all(".js-plotly-plot .legendtext",
+                                           "els => els.map(e => e.textContent)")
+        assert LIFTS_LABEL in legend and "linear-3cup" in legend, legend
