@@ -28,7 +28,7 @@ from .payload_scene import payload_grasps
 from .poses import CollisionCheck, CollisionConfirm, Grasp, PoseParams, grasps_from_matches
 from .preprocessing import Preprocessed, coverage_note, preprocess_depth
 from .quality import QualityInputs, get_quality_source
-from .quality.analytic import transfer_note
+from .quality.analytic import TRANSFER_HINT, transfer_check
 from .scene_io import Scene, load_scene, validate_scene
 from .sensor_noise import depth_noise_m, noise_adapted, noise_adapted_poses
 from .threads import blas_single_threaded
@@ -160,15 +160,45 @@ def prepare(scene: Scene, params: DetectParams = DetectParams(), quality_source=
     steep = ws.too_steep(geometry.normals, params.region)
     if steep is not None:
         q[steep] = 0.0
-    if quality_source.name == "network":
-        note = transfer_note(q, inputs, params.poses.cluster_quality)
+    name = quality_source.name
+    if name == "network":
+        q, name, note = _fuse(q, inputs, params, steep)
         if note:
             messages.append(note)
     t3 = time.perf_counter()
-    return Prepared(scene, prep, geometry, q, quality_source.name,
+    return Prepared(scene, prep, geometry, q, name,
                     messages, {"preprocess": (t1 - t0) * 1e3, "geometry": (t2 - t1) * 1e3,
                                "workspace": (t2b - t2) * 1e3, "quality": (t3 - t2b) * 1e3},
                     scene.shape[1] / captured_w, ws, ws_mask, noise_m)
+
+
+def _fuse(q: np.ndarray, inputs: QualityInputs, params: DetectParams,
+          steep: np.ndarray | None) -> tuple[np.ndarray, str, str | None]:
+    """The network's Q after the transfer check, its source name and a note.
+
+    Where the network marks far less of the view graspable than the analytic Q (a camera or
+    cell unlike its training data: :func:`~studio.quality.analytic.transfer_check`),
+    ``quality auto`` fuses the two where the network sees objects at all (Q >=
+    :data:`FUSE_GATE`): there the larger counts, so the objects it marks just under the
+    threshold get the analytic Q's flatness while the table, walls and rims it leaves at 0
+    stay 0. Elsewhere, and always with ``quality network``, the network's Q is kept (on scenes
+    like its training data it declines buried objects that the analytic Q would pick)."""
+    note, qa = transfer_check(q, inputs, params.poses.cluster_quality)
+    if note is None:
+        return q, "network", None
+    if params.quality != "auto" or qa is None:
+        return q, "network", note + TRANSFER_HINT
+    fused = np.where(q >= FUSE_GATE, np.maximum(q, qa.astype(np.float32)), q)
+    if steep is not None:
+        fused[steep] = 0.0
+    return fused, FUSED_SOURCE, note + (
+        f"; --quality auto fuses the analytic Q where the network sees objects ({FUSED_SOURCE})")
+
+
+#: Source name of the network's Q fused with the analytic Q (``quality auto``).
+FUSED_SOURCE = "network+analytic"
+#: The analytic Q joins the network's where the network's Q is at least this.
+FUSE_GATE = 0.25
 
 
 def footprints_of(grippers: Sequence[Gripper | Footprint]) -> list[Footprint]:

@@ -24,6 +24,7 @@ __all__ = [
     "foreground_from_background",
     "foreground_from_planes",
     "foreground_mask",
+    "transfer_check",
     "transfer_note",
 ]
 
@@ -227,19 +228,36 @@ TRANSFER_RATIO = 0.2
 TRANSFER_MIN_SHARE = 0.005
 
 
-def transfer_note(q: np.ndarray, inputs: QualityInputs, threshold: float) -> str | None:
-    """A note when a learnt Q (H, W) marks far less of the view graspable (Q >= ``threshold``,
-    inside the workspace) than the analytic Q on the same inputs: a camera or cell unlike the
-    network's training data. None when the network marks enough, or both mark little."""
+def transfer_check(q: np.ndarray, inputs: QualityInputs, threshold: float,
+                   allowed: np.ndarray | None = None) -> tuple[str | None, np.ndarray | None]:
+    """Does a learnt Q (H, W) mark far less of the view graspable (Q >= ``threshold``) than the
+    analytic Q on the same inputs, both where Q may be non-zero (``allowed``, bool H x W; the
+    workspace mask when None): a camera or cell unlike the network's training data?
+
+    Returns the note for the user (None when the learnt Q marks enough, or both mark little)
+    and the analytic Q it compared with (None when it was not computed: the learnt Q marks at
+    least :data:`TRANSFER_CHECK_SHARE` of the view)."""
     net = float((q >= threshold).mean())
     if net >= TRANSFER_CHECK_SHARE:
-        return None
+        return None, None
     qa = AnalyticQuality().predict(inputs)
-    if inputs.workspace_mask is not None:
-        qa = qa * inputs.workspace_mask
+    mask = allowed if allowed is not None else inputs.workspace_mask
+    if mask is not None:
+        qa = qa * mask
     ana = float((qa >= threshold).mean())
     if ana < TRANSFER_MIN_SHARE or net >= TRANSFER_RATIO * ana:
-        return None
+        return None, qa
     return (f"quality: the network marks {net:.1%} of the view graspable, the analytic Q "
-            f"{ana:.1%}: this camera or cell may be unlike the network's training data; compare "
-            "with --quality analytic or --adapt-norm (README: Real scenes)")
+            f"{ana:.1%}: this camera or cell may be unlike the network's training data"), qa
+
+
+def transfer_note(q: np.ndarray, inputs: QualityInputs, threshold: float) -> str | None:
+    """The note of :func:`transfer_check` with the way out (None when the learnt Q marks
+    enough, or both mark little)."""
+    note, _ = transfer_check(q, inputs, threshold)
+    return None if note is None else note + TRANSFER_HINT
+
+
+#: The way out that :func:`transfer_note` names.
+TRANSFER_HINT = ("; compare with --quality analytic or --adapt-norm, or leave --quality auto, "
+                 "which fuses both on such a frame (docs: Real scenes)")

@@ -3,7 +3,8 @@ scenes, and how many of them land on objects.
 
 Object truth per scene: ``instances.png`` (> 0) where present, else depth background
 subtraction against ``background_depth.png`` (15 mm, as the labels); scenes with neither count
-grasps only. With ``instances.png`` the report also counts the objects that hold a grasp. The
+grasps only. With ``instances.png`` the report also counts the objects that hold a grasp and
+gives the figures of ``studio eval --real`` (:mod:`studio.real_scenes`). The
 full default pipeline runs (shipped gripper library, collision check), so the figures are those
 a user sees. These scenes are never trained on.
 """
@@ -51,8 +52,21 @@ def real_scene_report(source: Any, scenes: Sequence[str | Path]) -> dict[str, di
         if truth is not None:
             on = int(sum(bool(truth[g.pixel[1], g.pixel[0]]) for g in det.grasps))
         out[path.name] = {"grasps": len(det.grasps), "on_objects": on, "truth": kind,
-                          **_objects_reached(prepared.scene.instances, det.grasps)}
+                          **_objects_reached(prepared.scene.instances, det.grasps),
+                          **_mask_figures(det)}
     return out
+
+
+def _mask_figures(det: Any) -> dict[str, float]:
+    """With an instance mask, the figures of ``studio eval --real`` (studio.real_scenes): the
+    share of grasps within 2 px of an object, Multi and the workspace's keep shares."""
+    from ..real_scenes import real_scene_result
+
+    r = real_scene_result(det)
+    if r is None:
+        return {}
+    return {"on_objects_share": r.on_objects_share, "multi": r.multi,
+            "kept_objects": r.kept_objects, "kept_other": r.kept_other}
 
 
 def _objects_reached(instances: np.ndarray | None, grasps: Sequence[Any]) -> dict[str, int | None]:

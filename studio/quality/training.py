@@ -367,8 +367,9 @@ def train_on_samples(train_samples: Sequence[Sample], val_samples: Sequence[Samp
                 msg += "; real: " + ", ".join(
                     f"{k} {r['grasps']}" + (f" ({r['on_objects']} on obj.)"
                                             if r["on_objects"] is not None else "")
-                    + (f" [{r['objects_reached']}/{r['objects']} objects]"
-                       if r.get("objects") else "")
+                    + (f" [{r['objects_reached']}/{r['objects']} objects, workspace keeps "
+                       f"{100 * r['kept_objects']:.0f} % of object / {100 * r['kept_other']:.0f}"
+                       " % of other pixels]" if r.get("objects") else "")
                     for k, r in rec["real"].items()) + f"; score {rec['real_score']:.3f}"
             if bar is not None:
                 bar.write(msg)

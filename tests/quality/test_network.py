@@ -425,29 +425,43 @@ class TestAdaptNorm:
         assert counts[True] >= counts[False] and counts[True] > 0, counts
 
 
-@pytest.mark.slow
-def test_a_camera_unlike_the_training_data_is_pointed_out(real_scenes):
-    """The shipped network marks almost nothing of arc_input-0 graspable where the analytic Q
-    marks 1.9 %: detect says so and names the way out; on the bundled synthetic samples (the
-    network's own kind of data) it says nothing."""
-    from studio.pipeline import DetectParams, prepare
-    from studio.quality.analytic import TRANSFER_RATIO, transfer_note
-    from studio.scene_io import find_scenes, load_scene
+class _WeakNetwork:
+    """A stand-in learnt Q that sees the box of ``box_scene`` at 0.3 only (under the graspable
+    threshold, as the shipped network on a camera unlike its training data) and nothing else."""
 
-    arc = next(p for p in real_scenes if p.name == "arc_input-0")
-    pr = prepare(load_scene(arc), DetectParams(quality="network"))
+    name = "network"
+
+    def predict(self, inputs: QualityInputs) -> np.ndarray:
+        """Q = 0.3 on the box, 0 elsewhere."""
+        return np.where(inputs.scene.instances > 0, 0.3, 0.0).astype(np.float32)
+
+
+@pytest.mark.slow
+def test_a_camera_unlike_the_training_data_is_pointed_out_and_auto_fuses():
+    """A learnt Q that marks almost nothing graspable where the analytic Q marks the box:
+    ``--quality network`` keeps it and says so (naming the way out), ``auto`` fuses the
+    analytic Q in where the network sees the object; the floor stays 0 either way. On the
+    bundled synthetic samples (the shipped network's own kind of data) nothing is said."""
+    from studio.pipeline import FUSED_SOURCE, DetectParams, prepare
+    from studio.quality.analytic import TRANSFER_RATIO, AnalyticQuality, transfer_note
+    from studio.scene_io import find_scenes, load_scene
+    from tests.conftest import box_scene
+
+    sc = box_scene()
+    box = sc.instances > 0
+    pr = prepare(sc, DetectParams(quality="network"), _WeakNetwork())
     notes = [m for m in pr.messages if "the analytic Q" in m]
-    assert len(notes) == 1 and "--quality analytic" in notes[0]
-    net = float((pr.quality >= 0.5).mean())
+    assert len(notes) == 1 and "--quality analytic" in notes[0] and "--quality auto" in notes[0]
+    assert pr.quality_source == "network" and float(pr.quality.max()) == pytest.approx(0.3)
     inputs = QualityInputs(pr.scene, pr.prep, pr.geometry, pr.workspace_mask, pr.workspace.plane)
     assert transfer_note(pr.quality, inputs, 0.5) == notes[0]
-    assert transfer_note(np.zeros_like(pr.quality), inputs, 0.5) is not None
-    # the analytic Q itself as the "learnt" one: it marks as much as itself, so no note
-    from studio.quality.analytic import AnalyticQuality
-    qa = AnalyticQuality().predict(inputs) * pr.workspace_mask if pr.workspace_mask is not None \
-        else AnalyticQuality().predict(inputs)
-    assert net < TRANSFER_RATIO * float((qa >= 0.5).mean())
-    assert transfer_note(qa, inputs, 0.5) is None
+    qa = AnalyticQuality().predict(inputs)
+    assert float((pr.quality >= 0.5).mean()) < TRANSFER_RATIO * float((qa >= 0.5).mean())
+    assert transfer_note(qa, inputs, 0.5) is None  # the analytic Q marks as much as itself
+    fused = prepare(sc, DetectParams(quality="auto"), _WeakNetwork())
+    assert fused.quality_source == FUSED_SOURCE
+    assert float(np.median(fused.quality[box])) > 0.5  # the box: the analytic Q's flatness
+    assert float(fused.quality[~box].max()) == 0.0  # the floor: as the network left it
     root = Path(__file__).resolve().parents[2] / "sample_scenes"
     for path in find_scenes([str(root)]):
         pr = prepare(load_scene(path), DetectParams(quality="network"))

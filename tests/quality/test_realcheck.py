@@ -1,4 +1,5 @@
-"""The real-scene check of the training loop: grasps, grasps on objects, objects reached."""
+"""The real-scene check of the training loop: grasps, grasps on objects, objects reached and the
+workspace's keep shares (the figures of ``studio eval --real``)."""
 
 from __future__ import annotations
 
@@ -31,6 +32,9 @@ def test_report_counts_the_objects_that_hold_a_grasp(tmp_path):
     # truth from the empty-bin image: grasps on objects, but no objects to count
     assert bg["truth"] == "background" and bg["on_objects"] == bg["grasps"] >= 1
     assert bg["objects"] is None and bg["objects_reached"] is None
+    # with the mask the figures of studio eval --real too; none without it
+    assert two["on_objects_share"] == 1.0 and two["kept_objects"] > 0.9
+    assert two["kept_other"] < 0.05 and "kept_objects" not in bg
     assert with_ids.is_dir() and no_ids.is_dir()
     assert real_score(rep, rep) == 1.0
     assert np.isnan(real_score({}, rep))
