@@ -157,7 +157,7 @@ def prepare(scene: Scene, params: DetectParams = DetectParams(), quality_source=
     q = np.clip(np.nan_to_num(q), 0, 1)
     if ws_mask is not None:
         q = q * ws_mask
-    steep = ws.too_steep(geometry.normals, params.region)
+    steep = ws.too_steep(geometry.normals, params.region, geometry.points_m)
     if steep is not None:
         q[steep] = 0.0
     name = quality_source.name

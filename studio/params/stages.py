@@ -150,6 +150,11 @@ class WorkspaceParams(Params):
                                       "(bin walls, the sides of objects) are not graspable: Q = 0 "
                                       "there; 90 keeps every surface", above=0.0, hi=90.0,
                                 unit="deg")
+    camera_approach: bool = param(False, "a surface steeper than max_tilt_deg to the support "
+                                        "but facing the camera within max_tilt_deg stays "
+                                        "graspable: the camera's line of sight is an open path "
+                                        "(front faces in a shelf, boxes leaning over); the "
+                                        "collision check judges the gripper on it")
     min_width_mm: float = param(12.0, "parts of the workspace narrower than this are dropped "
                                       "(bin rims, wall tops, thin dividers): no suction cup seals "
                                       "on them; 0 keeps them", lo=0.0, hi=200.0, unit="mm")

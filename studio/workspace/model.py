@@ -292,12 +292,20 @@ def drop_frames(mask: np.ndarray, max_width_px: float, min_length_px: float,
     return out
 
 
-def steep_surfaces(normals: np.ndarray, plane: Plane, max_tilt_deg: float) -> np.ndarray:
+def steep_surfaces(normals: np.ndarray, plane: Plane, max_tilt_deg: float,
+                   points_m: np.ndarray | None = None) -> np.ndarray:
     """Pixels (H, W bool) whose surface is tilted more than ``max_tilt_deg`` from the plane's
-    normal, by the pixel's own normal, majority-voted over 5 x 5 pixels against noise."""
+    normal, by the pixel's own normal, majority-voted over 5 x 5 pixels against noise. With
+    ``points_m`` (H, W, 3, camera frame, m) a surface that faces the camera within
+    ``max_tilt_deg`` of its line of sight is not steep: the gripper can come along that ray."""
+    cos_max = math.cos(math.radians(max_tilt_deg))
     n = np.asarray(plane.normal, normals.dtype)
-    steep = (normals @ n < math.cos(math.radians(max_tilt_deg))).astype(np.uint8)
-    return cv2.medianBlur(steep * 255, 5) > 127
+    steep = normals @ n < cos_max
+    if points_m is not None:
+        dist = np.linalg.norm(points_m, axis=-1)
+        facing = -np.einsum("hwc,hwc->hw", normals, points_m) >= cos_max * dist
+        steep &= ~facing
+    return cv2.medianBlur(steep.astype(np.uint8) * 255, 5) > 127
 
 
 def smooth_normals(normals: np.ndarray, valid: np.ndarray, window_frac: float = 0.02) -> np.ndarray:
@@ -369,8 +377,8 @@ def above_empty(depth_m: np.ndarray, background_m: np.ndarray, valid: np.ndarray
     """Pixels (H, W bool) nearer than the empty bin's depth (both m) by more than
     ``params.background_margin_m`` or ``support_noise_factor`` times the robust noise of the
     difference over the unchanged pixels, the difference averaged over
-    :data:`EMPTY_DIFF_WINDOW_PX` pixels: the empty-bin image is the support's own surface, so
-    objects a few millimetres high stay in the workspace."""
+    :data:`EMPTY_DIFF_WINDOW_PX` pixels: the empty-bin image is the support's own
+    surface, so objects a few millimetres high stay in the workspace."""
     both = (valid & (background_m > 0)).astype(np.float32)
     diff = (background_m.astype(np.float32) - depth_m.astype(np.float32)) * both
     k = (EMPTY_DIFF_WINDOW_PX, EMPTY_DIFF_WINDOW_PX)  # a mean over the window: sigma / 7
@@ -402,14 +410,17 @@ class Workspace:
         """A copy with another ``source``."""
         return replace(self, source=source)
 
-    def too_steep(self, normals: np.ndarray, params: WorkspaceParams = WorkspaceParams()
-                  ) -> np.ndarray | None:
+    def too_steep(self, normals: np.ndarray, params: WorkspaceParams = WorkspaceParams(),
+                  points_m: np.ndarray | None = None) -> np.ndarray | None:
         """Pixels (H, W) bool whose surface is tilted more than ``params.max_tilt_deg`` from the
-        support plane's normal, the direction a gripper comes from (no cup seals there); None
-        without a support plane or with the limit at 90 degrees."""
+        support plane's normal, the direction a gripper comes from (no cup seals there), and,
+        with ``points_m`` (H, W, 3, camera frame) and ``params.camera_approach``, from the
+        camera's line of sight too; None without a support plane or with the limit at 90
+        degrees."""
         if self.plane is None or params.max_tilt_deg >= 90:
             return None
-        return steep_surfaces(normals, self.plane, params.max_tilt_deg)
+        return steep_surfaces(normals, self.plane, params.max_tilt_deg,
+                              points_m if params.camera_approach else None)
 
     def mask(self, points_m: np.ndarray, normals: np.ndarray, valid: np.ndarray,
              params: WorkspaceParams = WorkspaceParams(), scale_uv: float = 1.0,

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from studio.errors import StudioError
+from studio.params import WorkspaceParams
 from studio.geometry import GeometryParams, compute_geometry
 from studio.scene_io import Intrinsics, Scene
 from studio.workspace import (Box, Plane, Workspace, estimate_workspace, parse_workspace,
@@ -99,6 +100,24 @@ def test_tabletop_support_is_the_table_not_the_floor_behind_it():
     assert steep[sides].mean() > 0.8 and steep[tops].mean() < 0.1  # ... the approach judges
     assert not mask[floor].any()
     assert mask[table].mean() < 0.02
+
+
+def test_camera_approach_keeps_steep_faces_that_face_the_camera():
+    """A face 80 deg from the support's normal is steep; with ``camera_approach`` it is not
+    where it faces the camera (53 deg from its line of sight here), and still is where it faces
+    away (off the camera's rays)."""
+    h, w = 40, 40
+    pts = np.zeros((h, w, 3), np.float32)
+    pts[..., 0], pts[..., 2] = -0.5, 1.0  # all on the camera's left: rays 27 deg off the axis
+    t = math.radians(80)
+    nrm = np.zeros((h, w, 3), np.float32)
+    nrm[:, :20] = (math.sin(t), 0.0, -math.cos(t))   # turned towards the camera
+    nrm[:, 20:] = (-math.sin(t), 0.0, -math.cos(t))  # turned away from it
+    ws = Workspace(plane=Plane.make(np.array([0.0, 0.0, -1.0]), 1.0))
+    assert ws.too_steep(nrm).all()
+    with_camera = ws.too_steep(nrm, WorkspaceParams(camera_approach=True), pts)
+    assert not with_camera[:, :16].any() and with_camera[:, 24:].all()
+    assert (ws.too_steep(nrm, WorkspaceParams(), pts) == ws.too_steep(nrm)).all()  # off: as before
 
 
 def shelf_front_cloud(side_x: float = -0.1, side_nz: float = -0.7):
