@@ -122,9 +122,7 @@ def run(args: argparse.Namespace) -> int:
         "none).",
     ])
     print(report)
-    if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(report)
+    _write(args.out, report)
     chart = args.chart or (str(Path(args.out).with_suffix(".png")) if args.out else None)
     if chart:
         bar_chart(table, chart)
@@ -163,13 +161,16 @@ def run_by_gripper(args: argparse.Namespace) -> int:
               f"{lifts_note(params.payload_kg)} Group rows match that activation group alone."
               "\n\n" + rows_to_markdown(rows))
     print(report)
-    if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(report)
-    if args.csv:
-        Path(args.csv).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.csv).write_text(rows_to_csv(rows))
+    _write(args.out, report)
+    _write(args.csv, rows_to_csv(rows))
     return 0
+
+
+def _write(path: str | None, text: str) -> None:
+    """Write ``text`` to ``path`` (its folder made as needed); nothing when ``path`` is unset."""
+    if path:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        Path(path).write_text(text)
 
 
 def _only_real(paths: list[str]) -> bool:
@@ -211,10 +212,6 @@ def run_real(args: argparse.Namespace) -> int:
     report = real_table(results, title=f"Real scenes ({msg}, workspace {args.workspace}"
                         + (", background images ignored" if args.no_background else "") + ")")
     print(report)
-    if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(report)
-    if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps([r.to_dict() for r in results], indent=1))
+    _write(args.out, report)
+    _write(args.json, json.dumps([r.to_dict() for r in results], indent=1))
     return 0
