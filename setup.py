@@ -27,6 +27,6 @@ DATA = [p for folder in BUNDLED for p in data_packages(folder)]
 setup(
     packages=find_packages(include=["studio", "studio.*"]) + ["studio.data"] + DATA,
     package_dir={f"studio.data.{folder}": folder for folder in BUNDLED},
-    package_data={"studio": ["py.typed"], "studio.data": ["*.pt"], **{p: ["*"] for p in DATA}},
+    package_data={"studio": ["py.typed"], "studio.data": ["*.pt", "*.json"], **{p: ["*"] for p in DATA}},
     exclude_package_data={p: ["*.pyc"] for p in DATA},
 )

@@ -134,7 +134,12 @@ def _read_payload(path: Path) -> dict[str, Any]:
 
 def load_checkpoint(path: str | Path) -> tuple[dict[str, torch.Tensor], dict[str, Any]]:
     """(state, meta) of a checkpoint after checking format, version and SHA-256."""
-    p = Path(path)
+    state, meta, _ = _checked_checkpoint(Path(path))
+    return state, meta
+
+
+def _checked_checkpoint(p: Path) -> tuple[dict[str, torch.Tensor], dict[str, Any], str]:
+    """(state, meta, SHA-256) of a checkpoint after checking format, version and digest."""
     payload = _read_payload(p)
     fmt = payload.get("format")
     if fmt != CHECKPOINT_FORMAT:
@@ -157,7 +162,7 @@ def load_checkpoint(path: str | Path) -> tuple[dict[str, torch.Tensor], dict[str
         raise StudioError("checkpoint contents do not match their SHA-256 (modified or damaged)",
                           file=p, field="sha256", expected=digest[:16] + "...",
                           actual=actual[:16] + "...")
-    return state, meta
+    return state, meta, digest
 
 
 @contextlib.contextmanager
@@ -179,8 +184,13 @@ def _no_weight_init() -> Iterator[None]:
 
 def model_from_checkpoint(path: str | Path) -> tuple[QualityUNet, dict[str, Any]]:
     """A float32 :class:`QualityUNet` in eval mode and the checkpoint's metadata."""
-    p = Path(path)
-    state, meta = load_checkpoint(p)
+    model, meta, _ = _model_and_digest(Path(path))
+    return model, meta
+
+
+def _model_and_digest(p: Path) -> tuple[QualityUNet, dict[str, Any], str]:
+    """A float32 :class:`QualityUNet` in eval mode, the checkpoint's metadata and SHA-256."""
+    state, meta, digest = _checked_checkpoint(p)
     try:
         config = UNetConfig.from_dict(meta.get("model", {}))
     except StudioError as exc:
@@ -203,7 +213,13 @@ def model_from_checkpoint(path: str | Path) -> tuple[QualityUNet, dict[str, Any]
                               expected=tuple(own[k].shape), actual=tuple(v.shape))
     model.load_state_dict({k: v.to(own[k].dtype) for k, v in state.items()}, assign=True)
     model.eval()
-    return model, meta
+    return model, meta, digest
+
+
+#: Precisions of inference: the training ones and int8 (:mod:`studio.quality.int8`).
+INFERENCE_PRECISIONS = PRECISIONS + ("int8",)
+#: Overrides what ``precision auto`` resolves to (fp32, bf16 or int8), e.g. to compare them.
+PRECISION_ENV = "STUDIO_NETWORK_PRECISION"
 
 
 @dataclass(frozen=True)
@@ -230,8 +246,10 @@ class InferenceParams(Params):
               "Beyond the paper")
     gate: ForegroundParams = nested(ForegroundParams(), "the gate: the analytic Q's background "
                                                         "subtraction (its threshold and margin)")
-    precision: str = param("auto", "auto (bf16 autocast where the CPU has AMX / AVX512-BF16, or on "
-                                   "CUDA), fp32 or bf16", choices=PRECISIONS)
+    precision: str = param("auto", "auto (bf16 where the CPU has AMX / AVX512-BF16, or on CUDA; "
+                                   "else int8 where the checkpoint has an int8 calibration, else "
+                                   "fp32), fp32, bf16 or int8 (docs/benchmarks.md)",
+                           choices=INFERENCE_PRECISIONS)
     adapt_norm: bool = param(False, "normalise each image's features with its own statistics "
                                     "(prediction-time batch norm) instead of the training data's: "
                                     "for cameras unlike the training data; off = the paper's")
@@ -241,6 +259,34 @@ class InferenceParams(Params):
         if self.min_side_px > self.max_side_px:
             raise StudioError("must not exceed max_side_px", field="min_side_px",
                               expected=f"<= {self.max_side_px}", actual=self.min_side_px)
+
+
+def calibration_path(checkpoint: Path) -> Path:
+    """Where a checkpoint's int8 calibration lies: beside it, ``<stem>_int8.json``."""
+    return checkpoint.with_name(checkpoint.stem + "_int8.json")
+
+
+def inference_precision(name: str, device: torch.device, checkpoint: Path | None) -> str:
+    """"fp32", "bf16" or "int8" for a requested precision: "auto" is bf16 where native
+    (:func:`resolve_precision`), else int8 on a CPU with torch's x86 int8 kernels where the
+    checkpoint has a calibration, else fp32; :data:`PRECISION_ENV` overrides "auto"."""
+    if name not in INFERENCE_PRECISIONS:
+        raise StudioError("unknown precision", field="precision",
+                          expected=" | ".join(INFERENCE_PRECISIONS), actual=name)
+    env = os.environ.get(PRECISION_ENV) if name == "auto" else None
+    if env:
+        if env not in INFERENCE_PRECISIONS[1:]:
+            raise StudioError("unknown precision", field=PRECISION_ENV,
+                              expected=" | ".join(INFERENCE_PRECISIONS[1:]), actual=env)
+        name = env
+    if name == "int8":  # asked for: refused later where impossible; from the environment: fp32
+        return "int8" if checkpoint is not None or not env else "fp32"
+    chosen = resolve_precision(name, device)
+    if name == "auto" and chosen == "fp32" and device.type == "cpu" and checkpoint is not None \
+            and calibration_path(checkpoint).is_file() \
+            and "x86" in torch.backends.quantized.supported_engines:
+        return "int8"
+    return chosen
 
 
 def _device(device: str | torch.device | None) -> torch.device:
@@ -271,7 +317,9 @@ class NetworkQuality:
         self.meta = dict(meta or {})
         self.path = path
         self.params = params
-        self.precision = resolve_precision(params.precision, self.device)
+        self.precision = ("int8" if getattr(model, "is_int8", False)
+                          else resolve_precision(params.precision.replace("int8", "fp32"),
+                                                 self.device))
         self.input_version = int(self.meta.get("input_version", INPUT_VERSION))
 
     @classmethod
@@ -281,17 +329,24 @@ class NetworkQuality:
         batch norms folded into the convolutions (:func:`fuse_batch_norms`: same Q, a tenth
         faster), or normalising by each image's own statistics (:func:`adapt_batch_norms`)
         with ``params.adapt_norm`` or when the checkpoint was trained so (metadata ``norm`` =
-        "image"), and, at bf16 precision, its weights stored as bf16 (:func:`store_as`)."""
+        "image"), and, at bf16 precision, its weights stored as bf16 (:func:`store_as`); at
+        int8, its convolutions quantised with the calibration beside it
+        (:func:`studio.quality.int8.quantize_model`; folded batch norms only)."""
         params.validate()
-        model, meta = model_from_checkpoint(path)
-        if params.adapt_norm or meta.get("norm") == "image":
+        p = Path(path)
+        model, meta, digest = _model_and_digest(p)
+        adapt = params.adapt_norm or meta.get("norm") == "image"
+        if adapt:
             adapt_batch_norms(model)
         else:
             fuse_batch_norms(model)
         dev = _device(device)
-        if resolve_precision(params.precision, dev) == "bf16":
+        precision = inference_precision(params.precision, dev, None if adapt else p)
+        if precision == "bf16":
             store_as(model, torch.bfloat16)
-        return cls(model, meta, Path(path), params, dev)
+        elif precision == "int8":
+            model = _int8_model(model, p, digest, adapt, dev)
+        return cls(model, meta, p, params, dev)
 
     @property
     def train_px_per_mm(self) -> float | None:
@@ -318,13 +373,16 @@ class NetworkQuality:
                               expected=f"({self.model.config.in_channels}, H, W)", actual=image.shape)
         x = torch.from_numpy(np.ascontiguousarray(image, np.float32))[None].to(self.device)
         x, (h, w) = _pad32(x)
+        if self.precision == "int8":
+            return self.model(x.contiguous(memory_format=torch.channels_last))[0, 0, :h, :w] \
+                .numpy()
         stored_low = self.model.encoder.conv1.weight.dtype != torch.float32
         with contextlib.nullcontext() if stored_low else autocast(self.precision, self.device):
             q = self.model(x.contiguous(memory_format=torch.channels_last))[0, 0, :h, :w]
         return q.float().cpu().numpy()
 
-    def predict(self, inputs: QualityInputs) -> np.ndarray:
-        """Q (H, W) float32 in [0, 1] for a scene's inputs."""
+    def working_image(self, inputs: QualityInputs) -> np.ndarray:
+        """The network's input I (3, h, w) for a scene's inputs, at the working scale."""
         scene, prep, geo = inputs.scene, inputs.prep, inputs.geometry
         h, w = scene.shape
         ref = None if self.input_version < 3 else support_reference_depth(
@@ -335,7 +393,13 @@ class NetworkQuality:
             size = (max(32, round(w * f)), max(32, round(h * f)))
             interp = cv2.INTER_AREA if f < 1 else cv2.INTER_LINEAR
             image = np.stack([cv2.resize(c, size, interpolation=interp) for c in image])
-        q = self.predict_image(image)
+        return image
+
+    def predict(self, inputs: QualityInputs) -> np.ndarray:
+        """Q (H, W) float32 in [0, 1] for a scene's inputs."""
+        scene, prep = inputs.scene, inputs.prep
+        h, w = scene.shape
+        q = self.predict_image(self.working_image(inputs))
         if q.shape != (h, w):
             q = cv2.resize(q, (w, h), interpolation=cv2.INTER_LINEAR)
         q = np.where(prep.large_holes, 0.0, np.clip(q, 0.0, 1.0))
@@ -348,6 +412,21 @@ class NetworkQuality:
         g = self.params.gate
         return foreground_from_background(inputs.prep.depth_m, inputs.scene.background_depth_m,
                                           g.background_threshold_m, g.background_margin_px)
+
+
+def _int8_model(model: QualityUNet, path: Path, digest: str, adapted: bool,
+                device: torch.device) -> torch.nn.Module:
+    """The int8 model of a loaded checkpoint, with the calibration beside it."""
+    from .int8 import load_calibration, quantize_model
+
+    if adapted or device.type != "cpu":
+        raise StudioError("int8 runs on the CPU with folded batch norms only", field="precision",
+                          actual=f"{device.type}, adapt_norm={adapted}")
+    cal = calibration_path(path)
+    if not cal.is_file():
+        raise StudioError("no int8 calibration for this checkpoint (scripts/calibrate_int8.py)",
+                          file=cal, field="precision")
+    return quantize_model(model, load_calibration(cal, digest))
 
 
 def bench_inference(sizes: tuple[tuple[int, int], ...] = ((640, 480), (1280, 800)),
