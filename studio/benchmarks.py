@@ -258,7 +258,8 @@ def _bench_scene(scene: str | None) -> Path:
     return repo / "sample_scenes" / "typical_0000"
 
 
-def _cold_run(scene: Path | None, out: Path, backend: str | None) -> tuple[float, float]:
+def _cold_run(scene: Path | None, out: Path, backend: str | None,
+              quality: str = "auto") -> tuple[float, float]:
     """Wall and CPU time (s) of one fresh ``studio detect`` process on ``scene``, imports
     included (CPU: user + system of the child, every thread); with ``scene`` None, of
     ``python -c "import torch"`` instead (the floor of any cold start)."""
@@ -271,7 +272,8 @@ def _cold_run(scene: Path | None, out: Path, backend: str | None) -> tuple[float
     if backend:
         env["STUDIO_MATCH_BACKEND"] = backend
     cmd = (["-c", "import torch"] if scene is None else
-           ["-m", "studio", "detect", str(scene), "--out", str(out), "--quiet"])
+           ["-m", "studio", "detect", str(scene), "--out", str(out), "--quiet", "--quality",
+            quality])
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     r = subprocess.run([sys.executable, *cmd], env=env, capture_output=True, text=True,
@@ -285,7 +287,8 @@ def _cold_run(scene: Path | None, out: Path, backend: str | None) -> tuple[float
     return wall, cpu
 
 
-def _warm(scene, grippers, repeats: int, backend: str | None) -> dict[str, Any]:
+def _warm(scene, grippers, repeats: int, backend: str | None,
+          quality: str = "auto") -> dict[str, Any]:
     """Median total and per-stage times (ms) of ``repeats`` detections after one warm-up."""
     import contextlib
 
@@ -294,11 +297,11 @@ def _warm(scene, grippers, repeats: int, backend: str | None) -> dict[str, Any]:
 
     ctx = backend_override(backend) if backend else contextlib.nullcontext()
     with ctx:
-        det = detect(scene, grippers)  # warm-up: network loaded, kernels built or compiled
+        det = detect(scene, grippers, quality=quality)  # warm-up: network loaded, kernels built
         runs = []
         for _ in range(repeats):
             t0, c0 = time.perf_counter(), time.process_time()
-            d = detect(scene, grippers)
+            d = detect(scene, grippers, quality=quality)
             runs.append(dict(d.timings_ms, wall=(time.perf_counter() - t0) * 1e3,
                              cpu=(time.process_time() - c0) * 1e3))
     med = {k: statistics.median(r[k] for r in runs) for k in runs[0]}
@@ -309,9 +312,19 @@ def _warm(scene, grippers, repeats: int, backend: str | None) -> dict[str, Any]:
 
 
 def bench_detect(scene: str | None = None, repeats: int = 5, cold_runs: int = 3,
-                 backends: tuple[str, ...] = (), log=print) -> dict[str, Any]:
+                 backends: tuple[str, ...] = (), log=print, quality: str = "auto",
+                 precision: str | None = None) -> dict[str, Any]:
     """Cold start (fresh processes) and warm per-frame time of ``studio detect`` at 640x480 and
-    1280x800, per stage; with ``backends``, the same for each matching backend, alternated."""
+    1280x800, per stage; with ``backends``, the same for each matching backend, alternated.
+    ``quality``: the detections' quality source; ``precision`` (fp32, bf16, int8): what the
+    network's ``precision auto`` resolves to, in this process and the fresh ones."""
+    if precision is not None:
+        from .quality.network import INFERENCE_PRECISIONS, PRECISION_ENV
+
+        if precision not in INFERENCE_PRECISIONS[1:]:
+            raise StudioError("unknown precision", field="--precision",
+                              expected=" | ".join(INFERENCE_PRECISIONS[1:]), actual=precision)
+        os.environ[PRECISION_ENV] = precision
     from .footprints import load_library
     from .quality.precision import cpu_has_bf16
     from .scene_io import load_scene, save_scene
@@ -335,7 +348,7 @@ def bench_detect(scene: str | None = None, repeats: int = 5, cold_runs: int = 3,
         for i in range(cold_runs):  # alternate the backends, so that load changes hit all
             torch_s.append(_cold_run(None, Path(tmp) / "out.json", None)[0])
             for b in names:
-                wall, cpu = _cold_run(cold_scene, Path(tmp) / "out.json", b)
+                wall, cpu = _cold_run(cold_scene, Path(tmp) / "out.json", b, quality)
                 cold[b].append(wall)
                 if b is None:
                     cold_cpu.append(cpu)
@@ -349,7 +362,7 @@ def bench_detect(scene: str | None = None, repeats: int = 5, cold_runs: int = 3,
     result["import_torch_runs_s"] = torch_s
     result["cold_minus_import_torch_s"] = result["cold_s"] - result["import_torch_s"]
     result["cold_over_torch_budget_s"] = COLD_OVER_TORCH_S
-    warm = {size: _warm(s, grippers, repeats, None) for size, s in sizes.items()}
+    warm = {size: _warm(s, grippers, repeats, None, quality) for size, s in sizes.items()}
     result["warm_ms"] = {size: w["warm_ms"] for size, w in warm.items()}
     result["warm_cpu_ms"] = {size: w["cpu_ms"] for size, w in warm.items()}
     result["stages_ms"] = {size: w["stages_ms"] for size, w in warm.items()}
@@ -360,18 +373,20 @@ def bench_detect(scene: str | None = None, repeats: int = 5, cold_runs: int = 3,
     if backends:
         result["by_backend"] = {b: {"cold_s": statistics.median(cold[b]),
                                     "warm_ms_640x480": _warm(sizes["640x480"], grippers, repeats,
-                                                             b)["warm_ms"]} for b in backends}
+                                                             b, quality)["warm_ms"]}
+                                for b in backends}
     result["amx_bf16"] = cpu_has_bf16()
     result["cpu_capability"] = cpu_capability()
     result["quality_source"] = warm["640x480"]["quality_source"]
+    result["quality"] = quality
     result["precision"] = _network_precision()
     result["load_average"] = list(os.getloadavg())
     result["machine"] = machine_info()
     cap = result["cpu_capability"]
     log(f"CPU: {result['machine']['cpu']}, {cap['vector']} (torch kernels: {cap['torch']}; "
         f"native bf16: {'yes' if cap['bf16'] else 'no'}); network precision "
-        f"{result['precision']} ({'bf16 autocast' if result['precision'] == 'bf16' else 'fp32'}"
-        f"), quality source {result['quality_source']}")
+        f"{result['precision']} ({_PRECISION_TEXT[result['precision']]}), quality "
+        f"{quality}: source {result['quality_source']}")
     log(f"detect cold start {result['cold_s']:.2f} s (median of {cold_runs} fresh processes, "
         f"imports included; {result['backend']}); python -c 'import torch' "
         f"{result['import_torch_s']:.2f} s; difference {result['cold_minus_import_torch_s']:.2f} s"
@@ -382,11 +397,15 @@ def bench_detect(scene: str | None = None, repeats: int = 5, cold_runs: int = 3,
     return result
 
 
+_PRECISION_TEXT = {"bf16": "bf16 autocast", "fp32": "fp32", "int8": "int8 convolutions"}
+
+
 def _network_precision() -> str:
-    """The precision the quality network runs at here by default ("bf16" or "fp32")."""
+    """The precision the shipped quality network runs at here by default ("bf16", "fp32" or
+    "int8")."""
     import torch
 
-    from .quality.network import InferenceParams
-    from .quality.precision import resolve_precision
+    from .quality.network import InferenceParams, default_checkpoint, inference_precision
 
-    return resolve_precision(InferenceParams().precision, torch.device("cpu"))
+    return inference_precision(InferenceParams().precision, torch.device("cpu"),
+                               default_checkpoint())

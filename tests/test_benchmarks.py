@@ -63,7 +63,8 @@ def test_bench_detect_json_last_line(tmp_path):
 
     scene = save_scene(box_scene(), tmp_path / "box")
     r = subprocess.run([sys.executable, "-m", "studio", "bench", "detect", str(scene),
-                        "--repeats", "1", "--cold-runs", "1", "--backends", "eager", "--json"],
+                        "--repeats", "1", "--cold-runs", "1", "--backends", "eager",
+                        "--quality", "network", "--precision", "fp32", "--json"],
                        capture_output=True, text=True, cwd=REPO, timeout=900)
     assert r.returncode == 0, r.stderr
     res = json.loads(r.stdout.strip().splitlines()[-1])
@@ -74,7 +75,8 @@ def test_bench_detect_json_last_line(tmp_path):
         assert res["ratio_to_paper"][size] == res["warm_ms"][size] / 628.0
     assert res["paper_ms"] == 628.0 and isinstance(res["amx_bf16"], bool)
     assert res["cpu_capability"]["vector"] in ("AMX", "AVX-512", "AVX2", "baseline")
-    assert res["cpu_capability"]["bf16"] == res["amx_bf16"] and res["precision"] in ("fp32", "bf16")
+    assert res["cpu_capability"]["bf16"] == res["amx_bf16"] and res["precision"] == "fp32"
+    assert res["quality"] == "network" and res["quality_source"] == "network"
     assert res["import_torch_s"] > 0 and len(res["import_torch_runs_s"]) == 1
     assert res["cold_minus_import_torch_s"] == res["cold_s"] - res["import_torch_s"]
     assert "python -c 'import torch'" in r.stdout and "network precision" in r.stdout

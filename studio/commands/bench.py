@@ -89,6 +89,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--backends", default="",
                    help="comma-separated matching backends to compare as well (native, "
                         "compiled, eager): cold start and warm 640x480 time of each")
+    t.add_argument("--quality", default="auto", choices=("auto", "network", "analytic"),
+                   help="grasp-quality source of the detections (default auto)")
+    t.add_argument("--precision", default=None, choices=("fp32", "bf16", "int8"),
+                   help="what the network's precision auto resolves to, here and in the fresh "
+                        "processes (default: the machine's choice: bf16 where native, else int8 "
+                        "where calibrated, else fp32)")
     t.add_argument("--json", action="store_true", help="print the figures as JSON on the last line")
     t.set_defaults(func=run_detect)
 
@@ -159,4 +165,5 @@ def run_detect(args: argparse.Namespace) -> int:
     if bad:
         raise StudioError("unknown backend", field="--backends",
                           expected="native, compiled, eager", actual=",".join(bad))
-    return _emit(bench_detect(args.scene, args.repeats, args.cold_runs, backends), args.json)
+    return _emit(bench_detect(args.scene, args.repeats, args.cold_runs, backends,
+                              quality=args.quality, precision=args.precision), args.json)
