@@ -58,6 +58,8 @@ def test_moved_box_keeps_its_vertical_axis():
 
 def test_editing_the_box_reruns_the_scene_and_drops_grasps_outside(make_app, scene):
     app = make_app([scene])
+    # the demo bin's empty-bin image gives it a workspace; start from none, as a scene without
+    _wait(app, app.set_workspace_mode("off"))
     before = app.state.good.grasps
     assert app.current_workspace().empty and len(before) >= 3
     app.set_box_editing(True)
@@ -100,6 +102,8 @@ def test_editing_the_box_reruns_the_scene_and_drops_grasps_outside(make_app, sce
 
 def test_save_reload_and_failed_save(make_app, scene, monkeypatch):
     app = make_app([scene])
+    assert app.current_workspace().source == "auto (empty-bin image)"
+    _wait(app, app.set_workspace_mode("off"))  # no workspace at all: nothing to save
     with pytest.raises(StudioError, match="nothing to save"):
         app.save_workspace()
     with pytest.raises(StudioError, match="no workspace.json"):

@@ -129,11 +129,13 @@ def test_dragging_the_gizmo_arrow_moves_the_box_and_the_grasps(app, page) -> Non
     before = list(app.state.good.grasps)
     T, gizmo = box.T_camera_box, app.ws_view.gizmo
     x, y = screen_point(app, page, T[:3, 3] + T[:3, 0] * 0.85 * gizmo.scale)  # the x arrow
+    x2, y2 = screen_point(app, page, T[:3, 3] + T[:3, 0] * 1.2 * gizmo.scale)
+    dx, dy = np.array([x2 - x, y2 - y]) / max(float(np.hypot(x2 - x, y2 - y)), 1e-6)  # +x
     n = update_number(page)
     page.mouse.move(x, y)
     page.mouse.down()
-    for k in range(1, 11):  # drag the box along its x axis, towards the right of the bin
-        page.mouse.move(x + 8 * k, y, steps=2)
+    for k in range(1, 11):  # drag the box along its +x axis (the estimated box's x may point
+        page.mouse.move(x + 8 * k * dx, y + 8 * k * dy, steps=2)  # anywhere on the screen)
         time.sleep(0.1)
     page.mouse.up()
     wait_update(page, n)
