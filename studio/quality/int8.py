@@ -141,8 +141,8 @@ def load_calibration(path: str | Path, checkpoint_sha256: str | None = None) -> 
 
 
 class _QConv(nn.Module):
-    """An int8 convolution (optionally with its ReLU): prepacked weights, output scale and zero
-    point; quint8 (B, C, H, W) in and out."""
+    """An int8 copy of a batch-norm-folded convolution (optionally with its ReLU): prepacked
+    weights, output scale and zero point; quint8 (B, C, H, W) in and out."""
 
     def __init__(self, conv: nn.Conv2d, relu: bool, q: Mapping[str, float]) -> None:
         super().__init__()
@@ -162,11 +162,6 @@ class _QConv(nn.Module):
         return self.op(x, self.packed, self.scale, self.zero_point)
 
 
-def _qconv(conv: nn.Conv2d, relu: bool, q: Mapping[str, float]) -> nn.Module:
-    """An int8 copy of a (batch-norm-folded) conv, optionally with its ReLU."""
-    return _QConv(conv, relu, q)
-
-
 class Int8UNet(nn.Module):
     """:class:`QualityUNet` with int8 convolutions: I (B, 3, H, W) float -> Q (B, 1, H, W)."""
 
@@ -182,21 +177,21 @@ class Int8UNet(nn.Module):
         self.config = model.config
         self.qp = {k: (float(v["scale"]), int(v["zero_point"])) for k, v in points.items()}
         enc = model.encoder
-        self.conv1 = _qconv(enc.conv1, True, points["conv1"])
+        self.conv1 = _QConv(enc.conv1, True, points["conv1"])
         self.blocks = nn.ModuleList()
         self.block_names: list[str] = []
         for li in range(1, 5):
             for bi, blk in enumerate(getattr(enc, f"layer{li}")):
                 name = f"layer{li}.{bi}"
-                mods = nn.ModuleDict({"conv1": _qconv(blk.conv1, True, points[name + ".conv1"]),
-                                      "conv2": _qconv(blk.conv2, False, points[name + ".conv2"])})
+                mods = nn.ModuleDict({"conv1": _QConv(blk.conv1, True, points[name + ".conv1"]),
+                                      "conv2": _QConv(blk.conv2, False, points[name + ".conv2"])})
                 if blk.downsample is not None:
-                    mods["down"] = _qconv(blk.downsample[0], False, points[name + ".down"])
+                    mods["down"] = _QConv(blk.downsample[0], False, points[name + ".down"])
                 self.blocks.append(mods)
                 self.block_names.append(name)
         self.decoder = nn.ModuleList(
-            nn.ModuleList([_qconv(b.conv1[0], True, points[f"decoder.{i}.conv1"]),
-                           _qconv(b.conv2[0], True, points[f"decoder.{i}.conv2"])])
+            nn.ModuleList([_QConv(b.conv1[0], True, points[f"decoder.{i}.conv1"]),
+                           _QConv(b.conv2[0], True, points[f"decoder.{i}.conv2"])])
             for i, b in enumerate(model.decoder))
         self.head = model.head.float()
         self.stage_ends = [len(getattr(enc, f"layer{li}")) for li in range(1, 5)]
