@@ -66,6 +66,7 @@ def venv(tmp_path_factory: pytest.TempPathFactory) -> Path:
     wheel = next((root / "wheels").glob("suction_studio-*.whl"))
     names = set(zipfile.ZipFile(wheel).namelist())
     for must in ("studio/data/footprints/linear-3cup.yaml", "studio/data/quality_unet.pt",
+                 "studio/data/quality_unet_int8.json",  # int8 on CPUs without native bf16
                  "studio/data/sample_scenes/typical_0000/scene.json",
                  "studio/data/sample_scenes/typical_0000/depth.png",
                  # the code package studio.footprints beside the data package studio.data.footprints
