@@ -95,13 +95,16 @@ def test_q_on_objects_agrees_across_cameras_and_distances(tmp_path, source):
     CPUs the same code measured 0.08 / 0.14 and 0.08 / 0.25 (analytic, adapted) on two machines."""
     ref_path = _render(tmp_path, "zivid-two", 0.7)
     others = [_render(tmp_path, "realsense-d435", d) for d in (0.6, 0.9)]
-    ref = _object_q(ref_path, source, DetectParams())
-    gaps = [_mean_gap(ref, _object_q(o, source, DetectParams())) for o in others]
+    # the workspace off: from the empty-bin image it drops a noisy camera's low object parts
+    # with its noise-aware margin, the same with either scales, which is not what this compares
+    params = DetectParams().replace(workspace="off")
+    ref = _object_q(ref_path, source, params)
+    gaps = [_mean_gap(ref, _object_q(o, source, params)) for o in others]
     if source == "network":
         assert max(gaps) <= 0.15, gaps
         return
     assert gaps[0] <= 0.15, gaps
-    fixed = DetectParams().replace(adapt_to_noise=False)
+    fixed = params.replace(adapt_to_noise=False)
     fixed_ref = _object_q(ref_path, source, fixed)
     fixed_gaps = [_mean_gap(fixed_ref, _object_q(o, source, fixed)) for o in others]
     assert min(fixed_gaps) > 0.15, fixed_gaps  # the paper's scales miss the bound at both

@@ -20,6 +20,7 @@ from pathlib import Path
 
 __all__ = ["register", "run", "run_stats"]
 
+#: studio.synth.catalogue.PAPER_CATEGORIES, spelt here: the CLI parses without importing numpy.
 _CATEGORIES = ("simple", "typical", "complex")
 _PRESETS = ("zivid-two", "phoxi-s", "phoxi-m", "realsense-d415", "realsense-d435",
             "realsense-sr300", "kinect-v1", "azure-kinect")

@@ -27,6 +27,7 @@ __all__ = [
     "OBJECT_KINDS",
     "TRANSPARENT_KINDS",
     "DENSITY_KG_M3",
+    "PAPER_CATEGORIES",
     "MASS_CLASSES_KG",
     "object_mass_kg",
     "mass_class_kg",
@@ -81,18 +82,22 @@ CATEGORIES: dict[str, CategoryConfig] = {
          "narrow_cylinder": 0.05, "plain_box": 0.05},
         style="heap", tilt_probability=0.4, dark_probability=0.05,
     ),
-    # heavy goods (issue 31): cartons of goods, full jugs and steel tools of about 0.5-5 kg
-    "heavy": CategoryConfig(
-        "heavy", (3, 6), {"heavy_carton": 0.5, "jug": 0.25, "steel_tool": 0.25},
-        style="spread", tilt_probability=0.0, dark_probability=0.0,
-    ),
     "complex": CategoryConfig(
         "complex", (12, 25),
         {"plain_box": 0.25, "blister": 0.15, "narrow_cylinder": 0.15, "bag": 0.15,
          "clear_box": 0.1, "bottle": 0.1, "cylinder": 0.05, "box": 0.05},
         style="heap", tilt_probability=0.4, stack_probability=0.6, dark_probability=0.1,
     ),
+    # heavy goods (issue 31): cartons of goods, full jugs and steel tools of about 0.5-5 kg;
+    # last, since a category's place seeds its scenes: the three before keep theirs
+    "heavy": CategoryConfig(
+        "heavy", (3, 6), {"heavy_carton": 0.5, "jug": 0.25, "steel_tool": 0.25},
+        style="spread", tilt_probability=0.0, dark_probability=0.0,
+    ),
 }
+
+#: The paper's three categories (Table I): ``--category all`` and the sample scenes.
+PAPER_CATEGORIES = ("simple", "typical", "complex")
 
 
 def _colour(rng: np.random.Generator, sat: tuple[float, float] = (0.4, 0.9),

@@ -14,7 +14,8 @@ import sys
 from pathlib import Path
 
 from ..scene_io import save_scene
-from .generate import CATEGORY_NAMES, generate_scene
+from .catalogue import PAPER_CATEGORIES
+from .generate import generate_scene
 
 __all__ = ["SAMPLE_SIZE", "SAMPLES_PER_CATEGORY", "SAMPLE_SEED", "sample_names", "write_samples"]
 
@@ -26,9 +27,9 @@ SAMPLE_SEED = 0
 
 
 def sample_names() -> list[tuple[str, str, int]]:
-    """(folder name, category, seed) of every sample scene."""
+    """(folder name, category, seed) of every sample scene: the paper's categories."""
     return [(f"{c}_{i:04d}", c, SAMPLE_SEED + i)
-            for c in CATEGORY_NAMES for i in range(SAMPLES_PER_CATEGORY)]
+            for c in PAPER_CATEGORIES for i in range(SAMPLES_PER_CATEGORY)]
 
 
 def write_samples(out: str | os.PathLike[str] = "sample_scenes", *, progress: bool = False) -> list[Path]:

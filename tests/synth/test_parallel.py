@@ -29,7 +29,7 @@ def test_two_workers_write_the_same_scenes_as_one(tmp_path):
 
 @pytest.mark.slow
 def test_a_failing_scene_is_reported_with_its_seed(tmp_path, monkeypatch):
-    import studio.synth.generate as gen
+    gen = parallel  # the writer calls the generate_scene it imported
 
     real = gen.generate_scene
 
