@@ -95,6 +95,7 @@ class ObjectRegions:
         self.focal = float(focal_px)
         self.step_m = depth_step_mm / 1000.0
         _, self.labels = cv2.connectedComponents(ok.astype(np.uint8), connectivity=4)
+        self._estimates: dict[tuple[bool, int], ObjectEstimate] = {}
 
     def label_at(self, v: int, u: int, labels: np.ndarray | None = None) -> int:
         """The region label at (v, u), or of the nearest region pixel within a few px (0: none)."""
@@ -114,13 +115,22 @@ class ObjectRegions:
     def estimate(self, v: int, u: int, fallback_m: Sequence[float]) -> ObjectEstimate:
         """The object's centre of mass around pixel (v, u); ``fallback_m`` (the grasp point,
         reliability 0) where no region is found."""
-        lab = self.label_at(v, u)
+        thin, lab = False, self.label_at(v, u)
+        if (thin, lab) in self._estimates:  # grasps on one object share its estimate
+            return self._estimates[thin, lab]
         region = self.labels == lab if lab else None
         if region is None or int(region.sum()) < MIN_REGION_PX:  # a narrow object
-            lab = self.label_at(v, u, self.thin_labels)
+            thin, lab = True, self.label_at(v, u, self.thin_labels)
+            if (thin, lab) in self._estimates:
+                return self._estimates[thin, lab]
             region = self.thin_labels == lab if lab else None
         if region is None or int(region.sum()) < MIN_REGION_PX:
             return ObjectEstimate(np.asarray(fallback_m, np.float64), 0.0, 0)
+        self._estimates[thin, lab] = est = self._region_estimate(region)
+        return est
+
+    def _region_estimate(self, region: np.ndarray) -> ObjectEstimate:
+        """The centre of mass and reliability of one region (H, W bool)."""
         p = self.points[region].astype(np.float64)
         area = (p[:, 2] / self.focal) ** 2
         if self.plane is not None:

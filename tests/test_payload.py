@@ -219,6 +219,28 @@ def test_com_of_a_box_on_the_support_is_its_middle():
     assert flat.com_m[2] == pytest.approx(0.9) and flat.reliability <= 0.5  # no plane: surface
 
 
+def test_grasps_on_one_object_share_its_estimate(monkeypatch):
+    """The region of an object is estimated once per frame, whichever of its pixels a grasp
+    holds (a packed layer of boxes is one region of 600k pixels at 1280x720: 18 grasps cost
+    1.5 s before), and the shared estimate is the one a fresh instance computes."""
+    pts, measured, objects, top = _box_scene()
+    regions = ObjectRegions(pts, measured, objects, ((0, 0, -1), 1.0), FOCAL, 4.0)
+    calls = []
+    real = ObjectRegions._region_estimate
+    monkeypatch.setattr(ObjectRegions, "_region_estimate",
+                        lambda self, region: calls.append(1) or real(self, region))
+    ys, xs = np.nonzero(top)
+    picks = [(int(ys[i]), int(xs[i])) for i in np.linspace(0, len(ys) - 1, 5).astype(int)]
+    ests = [regions.estimate(v, u, pts[v, u]) for v, u in picks]
+    assert len(calls) == 1 and all(e is ests[0] for e in ests)
+    fresh = ObjectRegions(pts, measured, objects, ((0, 0, -1), 1.0), FOCAL, 4.0)
+    v, u = picks[-1]
+    again = fresh.estimate(v, u, pts[v, u])
+    assert np.array_equal(again.com_m, ests[0].com_m) and again.reliability == ests[0].reliability
+    assert regions.estimate(5, 5, (1.0, 2.0, 3.0)).reliability == 0  # no region: not cached
+    assert np.allclose(regions.estimate(5, 6, (4.0, 5.0, 6.0)).com_m, (4, 5, 6))
+
+
 def test_an_occluded_region_is_less_reliable_and_no_region_falls_back():
     pts, measured, objects, top = _box_scene(occlude=True)
     regions = ObjectRegions(pts, measured, objects, ((0, 0, -1), 1.0), FOCAL, 4.0)
