@@ -364,7 +364,8 @@ def support_surface(plane: Plane, points_m: np.ndarray, normals: np.ndarray, val
         keep = np.abs(r) < 2.5 * sigma
         if keep.sum() < 100:
             return h, 0.0
-    corr = design(flat) @ coef
+    a, b = flat @ e1, flat @ e2  # the fitted quadratic at every pixel, without a design matrix
+    corr = coef[0] + a * (coef[1] + coef[3] * a + coef[4] * b) + b * (coef[2] + coef[5] * b)
     return h - np.clip(corr, -band_m, band_m).reshape(h.shape), sigma
 
 
