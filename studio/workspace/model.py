@@ -378,15 +378,32 @@ def above_empty(depth_m: np.ndarray, background_m: np.ndarray, valid: np.ndarray
     """Pixels (H, W bool) nearer than the empty bin's depth (both m) by more than
     ``params.background_margin_m`` or ``support_noise_factor`` times the robust noise of the
     difference over the unchanged pixels, the difference averaged over
-    :data:`EMPTY_DIFF_WINDOW_PX` pixels: the empty-bin image is the support's own
-    surface, so objects a few millimetres high stay in the workspace."""
+    :data:`EMPTY_DIFF_WINDOW_PX` pixels, and the pixels connected to those that are nearer by
+    :data:`EMPTY_GROW_FACTOR` of that margin (hysteresis): the empty-bin image is the support's
+    own surface, so objects a few millimetres high stay in the workspace."""
     both = (valid & (background_m > 0)).astype(np.float32)
     diff = (background_m.astype(np.float32) - depth_m.astype(np.float32)) * both
     k = (EMPTY_DIFF_WINDOW_PX, EMPTY_DIFF_WINDOW_PX)  # a mean over the window: sigma / 7
     diff = cv2.blur(diff, k) / np.maximum(cv2.blur(both, k), 1e-6)
     near0 = (both > 0) & (np.abs(diff) < 0.02)
     noise = 1.4826 * float(np.median(np.abs(diff[near0]))) if near0.sum() >= 500 else 0.0
-    return diff > max(params.background_margin_m, params.support_noise_factor * noise)
+    margin = max(params.background_margin_m, params.support_noise_factor * noise)
+    return grow_from_seeds(diff > margin, diff > EMPTY_GROW_FACTOR * margin)
+
+
+#: Hysteresis of :func:`above_empty`: pixels connected to one clearly nearer than the empty bin
+#: stay objects down to this share of the margin (a thin object's low parts, under noise).
+EMPTY_GROW_FACTOR = 0.8
+
+
+def grow_from_seeds(seeds: np.ndarray, grow: np.ndarray) -> np.ndarray:
+    """Pixels (H, W bool) of the 8-connected parts of ``grow`` that hold a ``seeds`` pixel
+    (hysteresis thresholding: ``seeds`` is the strict test, ``grow`` the loose one)."""
+    n, labels = cv2.connectedComponents((grow | seeds).astype(np.uint8), connectivity=8)
+    seeded = np.zeros(n, bool)
+    seeded[np.unique(labels[seeds])] = True
+    seeded[0] = False
+    return seeded[labels]
 
 
 @dataclass(frozen=True)
@@ -433,7 +450,8 @@ class Workspace:
         ``points_m`` is the ordered cloud (H, W, 3, camera frame) and ``normals`` its unit
         normals; invalid pixels are False; the support surface is the plane refined by
         :func:`support_height`, or where ``background_m`` (the empty-bin depth, m, 0 = none)
-        measured it, the empty bin itself (:func:`above_empty`);
+        measured it, the empty bin itself (:func:`above_empty`; long thin parts are dropped as
+        rims only where it did not);
         ``scale_uv`` maps the polygon's captured pixels to this image (working / captured).
         """
         keep = valid.copy()
@@ -458,6 +476,9 @@ class Workspace:
         if params.min_width_mm > 0:
             keep = drop_narrow(keep, params.min_width_mm * ppmm)
         if self.plane is not None and params.rim_width_mm > 0:
-            keep = drop_rims(keep, params.rim_width_mm * ppmm, params.rim_length_mm * ppmm,
-                             scale=image_scale(points_m, valid, ppmm))
+            rimless = drop_rims(keep, params.rim_width_mm * ppmm, params.rim_length_mm * ppmm,
+                                scale=image_scale(points_m, valid, ppmm))
+            # where the empty bin was measured its rims are in that image, not nearer than it:
+            # what is nearer there is an object, however long and thin (a flashlight, a tool)
+            keep = rimless if background_m is None else np.where(seen, keep, rimless)
         return keep

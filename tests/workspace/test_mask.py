@@ -6,7 +6,8 @@ import cv2
 import numpy as np
 
 from studio.workspace import Plane, Workspace, WorkspaceParams
-from studio.workspace.model import (drop_narrow, drop_rims, image_scale, pixels_per_mm,
+from studio.workspace.model import (drop_narrow, drop_rims, grow_from_seeds, image_scale,
+                                    pixels_per_mm,
                                     smooth_normals)
 
 FX, W, H = 500.0, 320, 240
@@ -191,3 +192,41 @@ def test_a_rims_corner_goes_with_it_an_object_touching_it_stays():
     away[:, 240:] = False  # the rim over the object stays with it
     assert not out[away].any()
     assert out[obj].all()
+
+
+def _floor_with_thin_object(noise_m: float, height_m: float, seed: int = 3):
+    """The noisy floor of :func:`_floor_with_box` with a long thin object on it (a flashlight:
+    24 x 250 mm at 1 m, ``height_m`` high, its middle highest), and the empty floor's image."""
+    rng = np.random.default_rng(seed)
+    blobs = cv2.GaussianBlur(rng.normal(0, 1, (H, W)), (0, 0), 4)
+    empty = (1.0 + noise_m * blobs / blobs.std()).astype(np.float32)
+    blobs2 = cv2.GaussianBlur(rng.normal(0, 1, (H, W)), (0, 0), 4)
+    depth = (1.0 + noise_m * blobs2 / blobs2.std()).astype(np.float32)
+    thin = np.zeros((H, W), bool)
+    thin[114:126, 40:165] = True
+    across = 1.0 - np.abs(np.arange(114, 126) - 119.5) / 6.0  # 1 in the middle, ~0 at the sides
+    depth[thin] -= np.repeat(height_m * across[:, None], 125, 1).ravel()
+    normals = np.zeros((H, W, 3), np.float32)
+    normals[..., 2] = -1.0
+    return _cloud(depth), normals, thin, empty
+
+
+def test_with_an_empty_bin_image_long_thin_objects_are_no_rims_and_low_parts_stay():
+    """Where the empty-bin image measured the floor, its rims are in that image: a long thin
+    object nearer than it stays (the rim rule drops it from a plane-only mask), and its low
+    sides, connected to its clearly nearer middle, stay with it (hysteresis)."""
+    pts, normals, thin, empty = _floor_with_thin_object(noise_m=0.002, height_m=0.02)
+    valid = np.ones((H, W), bool)
+    ws = Workspace(Plane.make(np.array([0, 0, -1.0]), 1.0))
+    params = WorkspaceParams(rim_length_mm=100.0)  # the object is 250 mm long
+    plane_only = ws.mask(pts, normals, valid, params)
+    with_empty = ws.mask(pts, normals, valid, params, background_m=empty)
+    assert plane_only[thin].mean() < 0.2  # taken for a rim
+    assert with_empty[thin].mean() > 0.8 > plane_only[thin].mean() + 0.6
+    assert with_empty[~cv2.dilate(thin.astype(np.uint8), np.ones((9, 9), np.uint8)).astype(
+        bool)].mean() < 0.02  # the floor's noise stays out (0.5 % without the hysteresis)
+    seeds = np.zeros((H, W), bool)
+    seeds[120, 100] = True
+    grow = thin.copy()
+    grow[10:20, 10:20] = True  # a loose part without a seed
+    assert (grow_from_seeds(seeds, grow) == thin).all()
