@@ -115,19 +115,15 @@ class ObjectRegions:
     def estimate(self, v: int, u: int, fallback_m: Sequence[float]) -> ObjectEstimate:
         """The object's centre of mass around pixel (v, u); ``fallback_m`` (the grasp point,
         reliability 0) where no region is found."""
-        thin, lab = False, self.label_at(v, u)
-        if (thin, lab) in self._estimates:  # grasps on one object share its estimate
-            return self._estimates[thin, lab]
-        region = self.labels == lab if lab else None
-        if region is None or int(region.sum()) < MIN_REGION_PX:  # a narrow object
-            thin, lab = True, self.label_at(v, u, self.thin_labels)
-            if (thin, lab) in self._estimates:
+        for thin, labels in ((False, self.labels), (True, self.thin_labels)):  # then narrow
+            lab = self.label_at(v, u, labels)
+            if (thin, lab) in self._estimates:  # grasps on one object share its estimate
                 return self._estimates[thin, lab]
-            region = self.thin_labels == lab if lab else None
-        if region is None or int(region.sum()) < MIN_REGION_PX:
-            return ObjectEstimate(np.asarray(fallback_m, np.float64), 0.0, 0)
-        self._estimates[thin, lab] = est = self._region_estimate(region)
-        return est
+            region = labels == lab if lab else None
+            if region is not None and int(region.sum()) >= MIN_REGION_PX:
+                self._estimates[thin, lab] = est = self._region_estimate(region)
+                return est
+        return ObjectEstimate(np.asarray(fallback_m, np.float64), 0.0, 0)
 
     def _region_estimate(self, region: np.ndarray) -> ObjectEstimate:
         """The centre of mass and reliability of one region (H, W bool)."""

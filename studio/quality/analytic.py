@@ -228,11 +228,11 @@ TRANSFER_RATIO = 0.2
 TRANSFER_MIN_SHARE = 0.005
 
 
-def transfer_check(q: np.ndarray, inputs: QualityInputs, threshold: float,
-                   allowed: np.ndarray | None = None) -> tuple[str | None, np.ndarray | None]:
+def transfer_check(q: np.ndarray, inputs: QualityInputs, threshold: float
+                   ) -> tuple[str | None, np.ndarray | None]:
     """Does a learnt Q (H, W) mark far less of the view graspable (Q >= ``threshold``) than the
-    analytic Q on the same inputs, both where Q may be non-zero (``allowed``, bool H x W; the
-    workspace mask when None): a camera or cell unlike the network's training data?
+    analytic Q on the same inputs, both inside the workspace mask: a camera or cell unlike the
+    network's training data?
 
     Returns the note for the user (None when the learnt Q marks enough, or both mark little)
     and the analytic Q it compared with (None when it was not computed: the learnt Q marks at
@@ -241,9 +241,8 @@ def transfer_check(q: np.ndarray, inputs: QualityInputs, threshold: float,
     if net >= TRANSFER_CHECK_SHARE:
         return None, None
     qa = AnalyticQuality().predict(inputs)
-    mask = allowed if allowed is not None else inputs.workspace_mask
-    if mask is not None:
-        qa = qa * mask
+    if inputs.workspace_mask is not None:
+        qa = qa * inputs.workspace_mask
     ana = float((qa >= threshold).mean())
     if ana < TRANSFER_MIN_SHARE or net >= TRANSFER_RATIO * ana:
         return None, qa
