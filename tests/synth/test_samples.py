@@ -49,3 +49,12 @@ def test_regenerating_reproduces_a_sample():
     np.testing.assert_allclose(saved.quality_gt, fresh.quality_gt, atol=1 / 65535)
     same = np.abs(saved.depth_m - fresh.depth_m) <= 0.6e-4
     assert same.mean() > 0.999
+
+
+def test_the_cli_spells_the_paper_categories_as_the_catalogue_does():
+    """`studio synth --category all` names them without importing numpy at parse time."""
+    from studio.commands.synth import _CATEGORIES
+    from studio.synth.catalogue import CATEGORIES, PAPER_CATEGORIES
+
+    assert _CATEGORIES == PAPER_CATEGORIES
+    assert list(CATEGORIES)[:3] == list(PAPER_CATEGORIES)  # first: their places seed their scenes
