@@ -183,7 +183,8 @@ def _fuse(q: np.ndarray, inputs: QualityInputs, params: DetectParams,
     threshold get the analytic Q's flatness while the table, walls and rims it leaves at 0
     stay 0. Elsewhere, and always with ``quality network``, the network's Q is kept (on scenes
     like its training data it declines buried objects that the analytic Q would pick)."""
-    note, qa = transfer_check(q, inputs, params.poses.cluster_quality)
+    note, qa = transfer_check(q, inputs, params.poses.cluster_quality,
+                              params.poses.min_cluster_area_mm2)
     if note is None:
         return q, "network", None
     if params.quality != "auto" or qa is None:

@@ -219,41 +219,48 @@ class AnalyticQuality:
         return q.astype(np.float32)
 
 
-#: The check of :func:`transfer_note` runs only when the other source marks less than this
-#: share of the view graspable (it then computes the analytic Q once more).
-TRANSFER_CHECK_SHARE = 0.025
-#: A note when the other source marks less than this fraction of the analytic Q's area ...
+#: A note when the learnt Q marks less than this fraction of the area the analytic Q marks ...
 TRANSFER_RATIO = 0.2
-#: ... and the analytic Q marks at least this share of the view.
-TRANSFER_MIN_SHARE = 0.005
+#: ... and the analytic Q marks at least this many graspable areas' worth (each
+#: ``min_cluster_area_mm2`` at the scene's working scale): an empty bin says nothing.
+TRANSFER_MIN_AREAS = 3.0
 
 
-def transfer_check(q: np.ndarray, inputs: QualityInputs, threshold: float
-                   ) -> tuple[str | None, np.ndarray | None]:
-    """Does a learnt Q (H, W) mark far less of the view graspable (Q >= ``threshold``) than the
+def transfer_check(q: np.ndarray, inputs: QualityInputs, threshold: float,
+                   min_area_mm2: float = 150.0) -> tuple[str | None, np.ndarray | None]:
+    """Does a learnt Q (H, W) mark far less graspable area (Q >= ``threshold``) than the
     analytic Q on the same inputs, both inside the workspace mask: a camera or cell unlike the
     network's training data?
 
+    Areas are compared as pixel counts inside the workspace (the whole view without one), so
+    the check does not depend on how much of the view the bin fills; the analytic Q must mark
+    at least :data:`TRANSFER_MIN_AREAS` times ``min_area_mm2`` (mm², at the working scale).
     Returns the note for the user (None when the learnt Q marks enough, or both mark little)
     and the analytic Q it compared with (None when it was not computed: the learnt Q marks at
-    least :data:`TRANSFER_CHECK_SHARE` of the view)."""
-    net = float((q >= threshold).mean())
-    if net >= TRANSFER_CHECK_SHARE:
+    least :data:`TRANSFER_RATIO` of the workspace, so it cannot mark less than that share of
+    what the analytic Q marks)."""
+    ws = inputs.workspace_mask
+    ws_px = float(q.size if ws is None else np.count_nonzero(ws))
+    net = float(np.count_nonzero(q >= threshold))
+    if net >= TRANSFER_RATIO * ws_px:
         return None, None
     qa = AnalyticQuality().predict(inputs)
-    if inputs.workspace_mask is not None:
-        qa = qa * inputs.workspace_mask
-    ana = float((qa >= threshold).mean())
-    if ana < TRANSFER_MIN_SHARE or net >= TRANSFER_RATIO * ana:
+    if ws is not None:
+        qa = qa * ws
+    ana = float(np.count_nonzero(qa >= threshold))
+    min_px = TRANSFER_MIN_AREAS * min_area_mm2 * inputs.geometry.px_per_mm ** 2
+    if ana < min_px or net >= TRANSFER_RATIO * ana:
         return None, qa
-    return (f"quality: the network marks {net:.1%} of the view graspable, the analytic Q "
-            f"{ana:.1%}: this camera or cell may be unlike the network's training data"), qa
+    where = "the view" if ws is None else "the workspace"
+    return (f"quality: the network marks {net / ws_px:.1%} of {where} graspable, the analytic Q "
+            f"{ana / ws_px:.1%}: this camera or cell may be unlike the network's training data"), qa
 
 
-def transfer_note(q: np.ndarray, inputs: QualityInputs, threshold: float) -> str | None:
+def transfer_note(q: np.ndarray, inputs: QualityInputs, threshold: float,
+                  min_area_mm2: float = 150.0) -> str | None:
     """The note of :func:`transfer_check` with the way out (None when the learnt Q marks
     enough, or both mark little)."""
-    note, _ = transfer_check(q, inputs, threshold)
+    note, _ = transfer_check(q, inputs, threshold, min_area_mm2)
     return None if note is None else note + TRANSFER_HINT
 
 

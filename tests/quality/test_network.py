@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import pickle
 import zipfile
 from pathlib import Path
@@ -423,6 +424,33 @@ class TestAdaptNorm:
             assert all(truth[g.pixel[1], g.pixel[0]] for g in det.grasps)
             counts[adapt] = len(det.grasps)
         assert counts[True] >= counts[False] and counts[True] > 0, counts
+
+
+@pytest.mark.slow
+def test_the_transfer_check_compares_areas_inside_the_workspace_not_shares_of_the_view():
+    """A small box in a wide view (0.2 % of it: a far camera, or a few objects in a big tote)
+    with a blind network is still pointed out and fused: the check compares what the two Q
+    mark inside the workspace, and asks the analytic Q for a few graspable areas' worth
+    (TRANSFER_MIN_AREAS x min_cluster_area_mm2 at the working scale). The same view without
+    the box says nothing (the workspace drops the empty floor)."""
+    from studio.pipeline import FUSED_SOURCE, DetectParams, prepare
+    from studio.quality.analytic import TRANSFER_MIN_AREAS
+    from tests.conftest import box_scene
+
+    sc = box_scene(480, 640, box=(230, 250, 310, 340), f=400.0)
+    box = sc.instances > 0
+    assert box.mean() < 0.005  # under the floor of a share of the view
+    pr = prepare(sc, DetectParams(quality="network"), _WeakNetwork())
+    assert [m for m in pr.messages if "of the workspace graspable" in m]
+    fused = prepare(sc, DetectParams(quality="auto"), _WeakNetwork())
+    assert fused.quality_source == FUSED_SOURCE
+    assert float(np.median(fused.quality[box])) > 0.5 and float(fused.quality[~box].max()) == 0
+    area_px = TRANSFER_MIN_AREAS * 150.0 * fused.geometry.px_per_mm ** 2
+    assert area_px < box.sum()  # the box is a few cup areas at this scale
+    empty = dataclasses.replace(sc, depth_m=sc.background_depth_m.copy(),
+                                instances=np.zeros_like(sc.instances))
+    pr = prepare(empty, DetectParams(quality="auto"), _WeakNetwork())
+    assert pr.quality_source == "network" and not [m for m in pr.messages if "analytic Q" in m]
 
 
 class _WeakNetwork:
