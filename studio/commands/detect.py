@@ -8,10 +8,11 @@ one process (:mod:`studio.batch`); ``--watch IN`` detects folders as they arrive
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 from ..errors import StudioError
 from ..params import DetectParams
@@ -162,6 +163,29 @@ def _out_dir(args: Any, what: str) -> Path:
     return out
 
 
+@contextlib.contextmanager
+def network_prefetched(args: Any) -> Iterator[None]:
+    """Within the block, the quality network that the run's detections will use loads on a
+    background thread from the start (:func:`~studio.quality.base.prefetch_quality_source`),
+    while the first scene is read, pre-processed and its geometry and workspace computed. Bad
+    flag values start nothing (the detection reports them); a load still running when the
+    block ends (an error before the network was needed) is waited for, so that the process
+    never exits with torch busy on another thread."""
+    from ..quality.base import prefetch_quality_source
+
+    try:
+        params = DetectParams().replace(**param_values(args, PARAM_FLAGS))
+    except (StudioError, TypeError, ValueError):
+        thread = None
+    else:
+        thread = prefetch_quality_source(params.quality, params.checkpoint, params.adapt_norm)
+    try:
+        yield
+    finally:
+        if thread is not None:
+            thread.join()
+
+
 def run_detect_command(args: Any, detect_one: Callable[[Any], Any]) -> int:
     """``studio detect``: one scene (as before), several / a folder / a glob, or --watch."""
     from ..batch import expand_scenes, run_scenes
@@ -177,22 +201,26 @@ def run_detect_command(args: Any, detect_one: Callable[[Any], Any]) -> int:
         from ..watch import Watcher
 
         set_long_running()
-        Watcher(Path(args.watch), _out_dir(args, "--watch"), _per_scene(args, detect_one),
-                args.settle_s, args.require_done, say=say).run()
+        out = _out_dir(args, "--watch")
+        with network_prefetched(args):
+            Watcher(Path(args.watch), out, _per_scene(args, detect_one), args.settle_s,
+                    args.require_done, say=say).run()
         return 0
     if not args.scene:
         raise StudioError("no scene given (a scene folder, several, a folder of scenes, a glob, "
                           "or --watch IN)", field="scene")
     if _is_single(args.scene):
         args.scene = args.scene[0]
-        detect_one(args)
+        with network_prefetched(args):
+            detect_one(args)
         return 0
     scenes = expand_scenes(args.scene)
     out = _out_dir(args, "several scenes")
     if len(scenes) > 1:
         set_long_running()
-    summary = run_scenes(scenes, out, _per_scene(args, detect_one),
-                         progress=not args.quiet)
+    with network_prefetched(args):
+        summary = run_scenes(scenes, out, _per_scene(args, detect_one),
+                             progress=not args.quiet)
     if not args.quiet:
         info = summary.to_json()
         say(f"{info['count']} scenes, {info['failed']} failed, {info['grasps']} grasps, "
