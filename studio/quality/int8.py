@@ -140,18 +140,49 @@ def load_calibration(path: str | Path, checkpoint_sha256: str | None = None) -> 
     return rec
 
 
-class _QConv(nn.Module):
-    """An int8 copy of a batch-norm-folded convolution (optionally with its ReLU): prepacked
-    weights, output scale and zero point; quint8 (B, C, H, W) in and out."""
+def _row_absmax(w: Tensor) -> Tensor:
+    """max |w| per output channel (dim 0) of a (O, I, kh, kw) weight, read in its storage
+    order without a copy: max(max w, -min w) over a flat view (10-30x faster than
+    ``vector_norm(w, inf, dim=(1, 2, 3))`` on channels-last weights; the same values)."""
+    for perm in ((0, 1, 2, 3), (0, 2, 3, 1)):  # contiguous, channels-last
+        view = w.permute(*perm)
+        if view.is_contiguous():
+            break
+    rows = view.reshape(w.shape[0], -1)
+    return torch.maximum(rows.amax(1), rows.amin(1).neg())
 
-    def __init__(self, conv: nn.Conv2d, relu: bool, q: Mapping[str, float]) -> None:
+
+def _folded(conv: nn.Conv2d, bn: nn.Module | None) -> tuple[Tensor, Tensor | None]:
+    """A convolution's float32 weight and bias with ``bn`` folded in (None or nn.Identity: as
+    they are): the same arithmetic as :func:`~studio.quality.unet.fuse_batch_norms` on the
+    float32 model, one layer at a time, so that a checkpoint's float16 weights need no float32
+    copy of the whole model."""
+    w = conv.weight.detach().float()  # in its stored layout (channels-last)
+    b = None if conv.bias is None else conv.bias.detach().float()
+    if bn is not None and not isinstance(bn, nn.Identity):
+        if type(bn) is not nn.BatchNorm2d:  # e.g. ImageBatchNorm2d: per-image statistics
+            raise StudioError("int8 needs batch norms that fold into the convolutions",
+                              field="model", actual=type(bn).__name__)
+        from torch.nn.utils.fusion import fuse_conv_bn_weights
+
+        f = {k: None if v is None else v.detach().float() for k, v in (
+            ("rm", bn.running_mean), ("rv", bn.running_var), ("w", bn.weight), ("b", bn.bias))}
+        w, b = (t.detach() for t in fuse_conv_bn_weights(w, b, f["rm"], f["rv"], bn.eps,
+                                                          f["w"], f["b"]))
+    return w, b
+
+
+class _QConv(nn.Module):
+    """An int8 copy of a convolution (its batch norm ``bn`` folded in, optionally with its
+    ReLU): prepacked weights, output scale and zero point; quint8 (B, C, H, W) in and out."""
+
+    def __init__(self, conv: nn.Conv2d, relu: bool, q: Mapping[str, float],
+                 bn: nn.Module | None = None) -> None:
         super().__init__()
-        w = conv.weight.detach().float()  # as stored (channels-last): no copy to touch
-        amax = torch.linalg.vector_norm(w, float("inf"), dim=(1, 2, 3))  # no |w| copy
-        scales = (amax.clamp_min(1e-12) / 127.0).double()
+        w, bias = _folded(conv, bn)
+        scales = (_row_absmax(w).clamp_min(1e-12) / 127.0).double()
         qw = torch.quantize_per_channel(w, scales, torch.zeros(len(scales), dtype=torch.int64),
                                         0, torch.qint8)
-        bias = None if conv.bias is None else conv.bias.detach().float()
         self.packed = torch.ops.quantized.conv2d_prepack(
             qw, bias, list(conv.stride), list(conv.padding), list(conv.dilation), conv.groups)
         self.op = torch.ops.quantized.conv2d_relu if relu else torch.ops.quantized.conv2d
@@ -163,13 +194,19 @@ class _QConv(nn.Module):
 
 
 class Int8UNet(nn.Module):
-    """:class:`QualityUNet` with int8 convolutions: I (B, 3, H, W) float -> Q (B, 1, H, W)."""
+    """:class:`QualityUNet` with int8 convolutions: I (B, 3, H, W) float -> Q (B, 1, H, W).
+
+    ``model``: batch norms folded (:func:`~studio.quality.unet.fuse_batch_norms`) or, in eval
+    mode, not yet folded, with weights of any float dtype (a checkpoint's float16 as loaded):
+    each layer is then folded in float32 as it is quantised, with the same int8 weights."""
 
     is_int8 = True
 
     def __init__(self, model: QualityUNet, points: Mapping[str, Mapping[str, float]]) -> None:
         super().__init__()
-        _fused(model)
+        if model.training:
+            raise StudioError("int8 needs a model in eval mode", field="model.training",
+                              expected=False, actual=True)
         missing = sorted(set(_point_names(model)) - set(points))
         if missing:
             raise StudioError("int8 calibration lacks points of this model", field="points",
@@ -177,22 +214,25 @@ class Int8UNet(nn.Module):
         self.config = model.config
         self.qp = {k: (float(v["scale"]), int(v["zero_point"])) for k, v in points.items()}
         enc = model.encoder
-        self.conv1 = _QConv(enc.conv1, True, points["conv1"])
-        self.blocks = nn.ModuleList()
-        self.block_names: list[str] = []
-        for li in range(1, 5):
-            for bi, blk in enumerate(getattr(enc, f"layer{li}")):
-                name = f"layer{li}.{bi}"
-                mods = nn.ModuleDict({"conv1": _QConv(blk.conv1, True, points[name + ".conv1"]),
-                                      "conv2": _QConv(blk.conv2, False, points[name + ".conv2"])})
-                if blk.downsample is not None:
-                    mods["down"] = _QConv(blk.downsample[0], False, points[name + ".down"])
-                self.blocks.append(mods)
-                self.block_names.append(name)
-        self.decoder = nn.ModuleList(
-            nn.ModuleList([_QConv(b.conv1[0], True, points[f"decoder.{i}.conv1"]),
-                           _QConv(b.conv2[0], True, points[f"decoder.{i}.conv2"])])
-            for i, b in enumerate(model.decoder))
+        with torch.no_grad():
+            self.conv1 = _QConv(enc.conv1, True, points["conv1"], enc.bn1)
+            self.blocks = nn.ModuleList()
+            self.block_names: list[str] = []
+            for li in range(1, 5):
+                for bi, blk in enumerate(getattr(enc, f"layer{li}")):
+                    name = f"layer{li}.{bi}"
+                    mods = nn.ModuleDict({
+                        "conv1": _QConv(blk.conv1, True, points[name + ".conv1"], blk.bn1),
+                        "conv2": _QConv(blk.conv2, False, points[name + ".conv2"], blk.bn2)})
+                    if blk.downsample is not None:
+                        mods["down"] = _QConv(blk.downsample[0], False, points[name + ".down"],
+                                              blk.downsample[1])
+                    self.blocks.append(mods)
+                    self.block_names.append(name)
+            self.decoder = nn.ModuleList(
+                nn.ModuleList([_QConv(b.conv1[0], True, points[f"decoder.{i}.conv1"], b.conv1[1]),
+                               _QConv(b.conv2[0], True, points[f"decoder.{i}.conv2"], b.conv2[1])])
+                for i, b in enumerate(model.decoder))
         self.head = model.head.float()
         self.stage_ends = [len(getattr(enc, f"layer{li}")) for li in range(1, 5)]
 
@@ -242,7 +282,8 @@ def _point_names(model: QualityUNet) -> list[str]:
 
 
 def quantize_model(model: QualityUNet, calibration: Mapping[str, Any]) -> Int8UNet:
-    """The int8 model of a (batch-norm-folded, fp32) :class:`QualityUNet` and its calibration."""
+    """The int8 model of a :class:`QualityUNet` (in eval mode; batch norms folded or not, any
+    float dtype: :class:`Int8UNet`) and its calibration."""
     if "x86" in torch.backends.quantized.supported_engines:
         torch.backends.quantized.engine = "x86"
     with warnings.catch_warnings():  # torch names quantized tensors deprecated (torch 2.13)

@@ -191,6 +191,13 @@ def model_from_checkpoint(path: str | Path) -> tuple[QualityUNet, dict[str, Any]
 def _model_and_digest(p: Path) -> tuple[QualityUNet, dict[str, Any], str]:
     """A float32 :class:`QualityUNet` in eval mode, the checkpoint's metadata and SHA-256."""
     state, meta, digest = _checked_checkpoint(p)
+    return _model(p, state, meta), meta, digest
+
+
+def _model(p: Path, state: Mapping[str, torch.Tensor], meta: Mapping[str, Any],
+           as_stored: bool = False) -> QualityUNet:
+    """The :class:`QualityUNet` (eval mode) of a checked checkpoint's weights: float32, or with
+    ``as_stored`` the floats as the file stores them (float16: no float32 copy of the model)."""
     try:
         config = UNetConfig.from_dict(meta.get("model", {}))
     except StudioError as exc:
@@ -211,9 +218,9 @@ def _model_and_digest(p: Path) -> tuple[QualityUNet, dict[str, Any], str]:
         if tuple(v.shape) != tuple(own[k].shape):
             raise StudioError("checkpoint weight has the wrong shape", file=p, field=f"state.{k}",
                               expected=tuple(own[k].shape), actual=tuple(v.shape))
-    model.load_state_dict({k: v.to(own[k].dtype) for k, v in state.items()}, assign=True)
-    model.eval()
-    return model, meta, digest
+    model.load_state_dict({k: v if as_stored and v.is_floating_point() else v.to(own[k].dtype)
+                           for k, v in state.items()}, assign=True)
+    return model.eval()
 
 
 #: Precisions of inference: the training ones and int8 (:mod:`studio.quality.int8`).
@@ -334,14 +341,18 @@ class NetworkQuality:
         (:func:`studio.quality.int8.quantize_model`; folded batch norms only)."""
         params.validate()
         p = Path(path)
-        model, meta, digest = _model_and_digest(p)
+        state, meta, digest = _checked_checkpoint(p)
         adapt = params.adapt_norm or meta.get("norm") == "image"
-        if adapt:
-            adapt_batch_norms(model)
-        else:
-            fuse_batch_norms(model)
         dev = _device(device)
         precision = inference_precision(params.precision, dev, None if adapt else p)
+        # int8 on the CPU folds and quantises layer by layer from the stored float16 weights
+        # (the same int8 weights as from the folded float32 model, a third of the load time)
+        direct = precision == "int8" and not adapt and dev.type == "cpu"
+        model = _model(p, state, meta, as_stored=direct)
+        if adapt:
+            adapt_batch_norms(model)
+        elif not direct:
+            fuse_batch_norms(model)
         if precision == "bf16":
             store_as(model, torch.bfloat16)
         elif precision == "int8":

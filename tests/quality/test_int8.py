@@ -15,7 +15,8 @@ from studio.quality.int8 import (Int8UNet, calibrate, default_calibration, load_
 from studio.quality.network import (PRECISION_ENV, InferenceParams, NetworkQuality,
                                     _checked_checkpoint, calibration_path, default_checkpoint,
                                     inference_precision, save_checkpoint)
-from studio.quality.unet import QualityUNet, fuse_batch_norms
+from studio.quality.int8 import _row_absmax
+from studio.quality.unet import QualityUNet, adapt_batch_norms, fuse_batch_norms
 
 REPO = Path(__file__).resolve().parents[2]
 pytestmark = pytest.mark.skipif("x86" not in torch.backends.quantized.supported_engines,
@@ -72,8 +73,10 @@ def test_calibration_record_is_checked(fused, tmp_path):
         load_calibration(tmp_path / "bad.json")
     with pytest.raises(StudioError, match="lacks points"):
         Int8UNet(fused, {k: v for k, v in rec["points"].items() if k != "layer3.2.out"})
-    with pytest.raises(StudioError, match="folded"):
-        Int8UNet(QualityUNet().eval(), rec["points"])
+    with pytest.raises(StudioError, match="fold into the convolutions"):
+        Int8UNet(adapt_batch_norms(QualityUNet().eval()), rec["points"])
+    with pytest.raises(StudioError, match="eval mode"):
+        Int8UNet(QualityUNet().train(), rec["points"])
     with pytest.raises(StudioError, match="no calibration images"):
         calibrate(fused, [], "0" * 64, "none")
 
@@ -150,3 +153,57 @@ def test_point_names_are_those_the_calibration_observes(fused):
 
     rec = calibrate(fused, _images(1), "0" * 64, "random")
     assert _point_names(fused) == list(rec["points"]) and len(rec["points"]) == 67
+
+
+def _int8_state(model: Int8UNet) -> dict[str, torch.Tensor]:
+    """Every int8 weight, its scales and the bias of each convolution, and the head."""
+    out = {}
+    for name, m in model.named_modules():
+        if hasattr(m, "packed"):
+            w, b = torch.ops.quantized.conv2d_unpack(m.packed)
+            out[name + ".w"], out[name + ".s"], out[name + ".b"] = (
+                w.int_repr(), w.q_per_channel_scales(), b)
+    out["head.w"], out["head.b"] = model.head.weight.detach(), model.head.bias.detach()
+    return out
+
+
+def _stats_model(seed: int = 1) -> QualityUNet:
+    """A random U-Net in eval mode whose batch norms have non-trivial statistics."""
+    torch.manual_seed(seed)
+    m = QualityUNet().eval()
+    for mod in m.modules():
+        if isinstance(mod, torch.nn.BatchNorm2d):
+            mod.running_var.uniform_(0.5, 2.0)
+            mod.running_mean.uniform_(-0.1, 0.1)
+            mod.weight.data.uniform_(0.5, 1.5)
+            mod.bias.data.uniform_(-0.1, 0.1)
+    return m
+
+
+def test_folding_layer_by_layer_gives_the_int8_weights_of_the_folded_model(tmp_path):
+    """The int8 load folds each batch norm as it quantises, from the checkpoint's float16
+    weights: the same int8 weights, scales, biases and Q, bit for bit, as quantising the
+    float32 model folded by fuse_batch_norms (as before); the fp32 load is unchanged."""
+    ckpt = save_checkpoint(tmp_path / "net.pt", _stats_model(), {"train_px_per_mm": 0.5})
+    digest = _checked_checkpoint(ckpt)[2]
+    fp32 = NetworkQuality.load(ckpt, InferenceParams(precision="fp32"), device="cpu").model
+    rec = calibrate(fp32, _images(1), digest, "random")
+    save_calibration(rec, calibration_path(ckpt))
+    folded = _int8_state(quantize_model(fp32, rec))
+    net = NetworkQuality.load(ckpt, InferenceParams(precision="int8"), device="cpu")
+    direct = _int8_state(net.model)
+    assert folded.keys() == direct.keys()
+    for k in folded:
+        assert folded[k].dtype == direct[k].dtype and torch.equal(folded[k], direct[k]), k
+    x = _images(1)[0]
+    with torch.no_grad():
+        assert torch.equal(quantize_model(fp32, rec)(x), net.model(x))
+
+
+def test_row_absmax_is_the_inf_norm_of_each_output_channel():
+    torch.manual_seed(0)
+    for w in (torch.randn(8, 5, 3, 3), torch.randn(8, 5, 3, 3).contiguous(
+            memory_format=torch.channels_last), torch.randn(4, 6, 1, 1),
+              torch.randn(8, 5, 3, 3).transpose(2, 3)):
+        assert torch.equal(_row_absmax(w), torch.linalg.vector_norm(w, float("inf"),
+                                                                    dim=(1, 2, 3)))
