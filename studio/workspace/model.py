@@ -19,6 +19,7 @@ import numpy as np
 
 from ..errors import StudioError
 from ..params.stages import WorkspaceParams
+from .empty import above_empty
 
 __all__ = ["Plane", "Box", "Workspace", "WorkspaceParams", "support_height", "support_surface",
            "smooth_normals", "pixels_per_mm", "image_scale", "outline_points", "drop_narrow",
@@ -367,43 +368,6 @@ def support_surface(plane: Plane, points_m: np.ndarray, normals: np.ndarray, val
     a, b = flat @ e1, flat @ e2  # the fitted quadratic at every pixel, without a design matrix
     corr = coef[0] + a * (coef[1] + coef[3] * a + coef[4] * b) + b * (coef[2] + coef[5] * b)
     return h - np.clip(corr, -band_m, band_m).reshape(h.shape), sigma
-
-
-#: Side (px) of the window over which the difference to the empty bin is averaged.
-EMPTY_DIFF_WINDOW_PX = 7
-
-
-def above_empty(depth_m: np.ndarray, background_m: np.ndarray, valid: np.ndarray,
-                params: WorkspaceParams) -> np.ndarray:
-    """Pixels (H, W bool) nearer than the empty bin's depth (both m) by more than
-    ``params.background_margin_m`` or ``support_noise_factor`` times the robust noise of the
-    difference over the unchanged pixels, the difference averaged over
-    :data:`EMPTY_DIFF_WINDOW_PX` pixels, and the pixels connected to those that are nearer by
-    :data:`EMPTY_GROW_FACTOR` of that margin (hysteresis): the empty-bin image is the support's
-    own surface, so objects a few millimetres high stay in the workspace."""
-    both = (valid & (background_m > 0)).astype(np.float32)
-    diff = (background_m.astype(np.float32) - depth_m.astype(np.float32)) * both
-    k = (EMPTY_DIFF_WINDOW_PX, EMPTY_DIFF_WINDOW_PX)  # a mean over the window: sigma / 7
-    diff = cv2.blur(diff, k) / np.maximum(cv2.blur(both, k), 1e-6)
-    near0 = (both > 0) & (np.abs(diff) < 0.02)
-    noise = 1.4826 * float(np.median(np.abs(diff[near0]))) if near0.sum() >= 500 else 0.0
-    margin = max(params.background_margin_m, params.support_noise_factor * noise)
-    return grow_from_seeds(diff > margin, diff > EMPTY_GROW_FACTOR * margin)
-
-
-#: Hysteresis of :func:`above_empty`: pixels connected to one clearly nearer than the empty bin
-#: stay objects down to this share of the margin (a thin object's low parts, under noise).
-EMPTY_GROW_FACTOR = 0.8
-
-
-def grow_from_seeds(seeds: np.ndarray, grow: np.ndarray) -> np.ndarray:
-    """Pixels (H, W bool) of the 8-connected parts of ``grow`` that hold a ``seeds`` pixel
-    (hysteresis thresholding: ``seeds`` is the strict test, ``grow`` the loose one)."""
-    n, labels = cv2.connectedComponents((grow | seeds).astype(np.uint8), connectivity=8)
-    seeded = np.zeros(n, bool)
-    seeded[np.unique(labels[seeds])] = True
-    seeded[0] = False
-    return seeded[labels]
 
 
 @dataclass(frozen=True)

@@ -6,8 +6,8 @@ import cv2
 import numpy as np
 
 from studio.workspace import Plane, Workspace, WorkspaceParams
-from studio.workspace.model import (drop_narrow, drop_rims, grow_from_seeds, image_scale,
-                                    pixels_per_mm,
+from studio.workspace.empty import above_empty, empty_drift, grow_from_seeds
+from studio.workspace.model import (drop_narrow, drop_rims, image_scale, pixels_per_mm,
                                     smooth_normals)
 
 FX, W, H = 500.0, 320, 240
@@ -230,3 +230,31 @@ def test_with_an_empty_bin_image_long_thin_objects_are_no_rims_and_low_parts_sta
     grow = thin.copy()
     grow[10:20, 10:20] = True  # a loose part without a seed
     assert (grow_from_seeds(seeds, grow) == thin).all()
+
+
+def test_an_empty_bin_difference_with_drift_and_heavy_tails_keeps_the_object_not_the_floor():
+    """Scene and empty-bin image with independent correlated noise (2 mm), a slow drift of a
+    few millimetres across the view (the camera's scale, a shifted bin) and a few deep dips in
+    the empty image (multipath, ripples): the drift is fitted away and only clearly nearer
+    pixels seed objects, so the floor stays out while a 12 mm flat object stays whole."""
+    rng = np.random.default_rng(0)
+
+    def blobs() -> np.ndarray:
+        b = cv2.GaussianBlur(rng.normal(0, 1, (H, W)), (0, 0), 4)
+        return 0.002 * b / b.std()
+
+    vv, uu = np.mgrid[0:H, 0:W]
+    box = np.zeros((H, W), bool)
+    box[90:150, 130:200] = True
+    scene = 1.0 + blobs()
+    scene[box] -= 0.012
+    empty = 1.0 + blobs() + 0.004 * (uu / W - 0.5) + 0.003 * (vv / H - 0.5) ** 2
+    for y, x in [(40, 40), (200, 60), (50, 270), (190, 280), (120, 40)]:
+        empty += 0.009 * np.exp(-((vv - y) ** 2 + (uu - x) ** 2) / (2 * 5.0 ** 2))
+    drift = empty_drift(cv2.blur((empty - scene).astype(np.float32), (7, 7)), ~box)
+    assert abs(float(drift[0, 0] - drift[0, -1]) + 0.004) < 0.0015  # the tilt, found
+    kept = above_empty(scene.astype(np.float32), empty.astype(np.float32),
+                       np.ones((H, W), bool), WorkspaceParams())
+    floor = ~cv2.dilate(box.astype(np.uint8), np.ones((9, 9), np.uint8)).astype(bool)
+    assert kept[box].mean() > 0.95
+    assert kept[floor].mean() < 0.01  # 3.2 % with seeds at 2.5 sigma and no drift removal
