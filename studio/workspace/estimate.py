@@ -74,14 +74,6 @@ def _region(points_m: np.ndarray, normals: np.ndarray, trusted: np.ndarray, plan
     return keep[labels]
 
 
-def _largest_part(region: np.ndarray) -> np.ndarray:
-    """The largest 8-connected part of a pixel region (bool H x W)."""
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(region.astype(np.uint8), connectivity=8)
-    if n <= 1:
-        return region
-    return labels == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-
-
 def _merge_parallel(planes: list[Plane], tol_m: float) -> list[Plane]:
     """Drop planes within 8 degrees and 3 inlier distances of a larger one (a warped floor)."""
     out: list[Plane] = []
@@ -371,9 +363,11 @@ def estimate_workspace(points_m: np.ndarray, normals: np.ndarray, trusted: np.nd
         return Workspace(source="auto", notes=("no plane faces the camera: the whole view is "
                                                "the workspace",))
     support, notes = _choose_support(cands, pts, towards, tol, params, points_m, trusted)
-    if empty:  # nothing rests on an empty bin's floor: its visible surface is the region
+    if empty:  # nothing rests on an empty bin's floor: its visible surface is the region, all
+        # of it (a tote on the floor splits the plane's pixels into the tote's floor and the
+        # ground around it; one part alone left objects outside the region)
         on = np.flatnonzero((np.abs(support.plane.height(pts)) < tol)
-                            & _largest_part(support.region).ravel()[sample])
+                            & support.region.ravel()[sample])
         support = _Candidate(support.plane, support.region, on)
     n_s = np.asarray(support.plane.normal)
     cos_wall = math.cos(math.radians(params.wall_angle_deg))

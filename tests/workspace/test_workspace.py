@@ -356,3 +356,23 @@ def test_a_wall_that_bounds_few_of_the_objects_is_not_a_bin_wall():
     assert "not bin walls" in " ".join(ws.notes), ws.notes  # objects beyond it: no wall
     for b in objs:  # (the panel hides part of the tops next to it)
         assert mask[_tops(h, [b], trusted)].mean() > 0.6, (b, ws.notes)
+
+
+@pytest.mark.slow
+def test_an_empty_tote_on_the_floor_is_one_region_with_its_ground():
+    """A synthetic tote whose floor lies within the plane tolerance of the ground around it
+    (seed 104 of the random-camera totes, a Kinect v1): the empty-bin image's support plane
+    holds both, in separate pixel parts. The region is all of its visible surface; with the
+    largest part alone (the ground beside the tote) the region ended beside the objects and
+    kept 27 % of their pixels."""
+    from studio.pipeline import DetectParams, prepare
+    from studio.synth.generate import generate_scene
+    from studio.synth.viewpoint import PoseSpec
+
+    sc = generate_scene("typical", 104, (320, 240), camera="random", scene_type="tote",
+                        pose=PoseSpec("random"))
+    pr = prepare(sc, DetectParams(quality="analytic"))
+    assert pr.workspace.source == "auto (empty-bin image)"
+    obj = (sc.instances > 0) & pr.prep.measured
+    assert pr.workspace_mask[obj].mean() > 0.95, pr.workspace.notes
+    assert pr.workspace_mask[(sc.instances == 0) & pr.prep.measured].mean() < 0.05
