@@ -273,13 +273,15 @@ def _seen_beyond(c: _Candidate, points_m: np.ndarray, trusted: np.ndarray, tol_m
 
 def _choose_support(cands: list[_Candidate], pts: np.ndarray, towards_camera: np.ndarray,
                     tol: float, params: EstimateParams, points_m: np.ndarray,
-                    trusted: np.ndarray) -> tuple[_Candidate, list[str]]:
+                    trusted: np.ndarray, empty: bool = False) -> tuple[_Candidate, list[str]]:
     """The support: the plane with the largest inlier share x facing^2 (cos to the camera).
 
     A plane on which nothing rests and through which the scene is seen (points below it
     inside its outline: the gaps between boxes of a packed layer, or between the objects of a
     heap) is the tops of objects; the support then lies below the lowest points inside that
     outline, parallel to it. An empty floor is seen through nowhere and stays the support.
+    In an ``empty`` cloud (an empty-bin image) what stands on the farther plane is the bin or
+    table itself, so a nearer parallel plane wins on its share of the inliers alone.
     """
     def inliers(c: _Candidate) -> float:
         return float((np.abs(c.plane.height(pts)) < tol).mean())
@@ -307,7 +309,8 @@ def _choose_support(cands: list[_Candidate], pts: np.ndarray, towards_camera: np
               and ((_holds(c, len(pts), params)
                     and len(c.supported) >= params.min_nearer_share * len(best.supported)
                     and inliers(c) >= MIN_NEARER_INLIERS * inliers(best))
-                   or (not best_holds and inliers(c) >= EMPTY_NEARER_INLIERS * inliers(best)))
+                   or ((empty or not best_holds)
+                       and inliers(c) >= EMPTY_NEARER_INLIERS * inliers(best)))
               and seen_through(c, best) <= params.max_seen_through
               and not _seen_beyond(c, points_m, trusted, tol, params)]
     if nearer:
@@ -362,7 +365,7 @@ def estimate_workspace(points_m: np.ndarray, normals: np.ndarray, trusted: np.nd
     if not cands:
         return Workspace(source="auto", notes=("no plane faces the camera: the whole view is "
                                                "the workspace",))
-    support, notes = _choose_support(cands, pts, towards, tol, params, points_m, trusted)
+    support, notes = _choose_support(cands, pts, towards, tol, params, points_m, trusted, empty)
     if empty:  # nothing rests on an empty bin's floor: its visible surface is the region, all
         # of it (a tote on the floor splits the plane's pixels into the tote's floor and the
         # ground around it; one part alone left objects outside the region)

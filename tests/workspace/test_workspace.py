@@ -376,3 +376,19 @@ def test_an_empty_tote_on_the_floor_is_one_region_with_its_ground():
     obj = (sc.instances > 0) & pr.prep.measured
     assert pr.workspace_mask[obj].mean() > 0.95, pr.workspace.notes
     assert pr.workspace_mask[(sc.instances == 0) & pr.prep.measured].mean() < 0.05
+
+
+def test_an_empty_bin_image_of_a_table_with_furniture_on_the_floor_has_the_table_as_support():
+    """An empty-bin image of a table whose room floor holds boxes beside it: the floor
+    holds something, the table nothing. In a scene the floor would stay the support (the
+    table an object on it); in an empty-bin image what stands on the floor is the table and
+    the cell's furniture, so the table is the support (before, the whole room floor was the
+    region and its noise could seed objects anywhere on it)."""
+    stuff = [(x, y, 0.08, 0.08, -0.6) for x in (-0.5, 0.5) for y in (-0.3, 0.0, 0.3)]
+    depth, n_true, o = tabletop_cloud(boxes=stuff, table_half=(0.25, 0.18))  # boxes on the floor
+    pts, nrm = _cloud(depth)
+    trusted = depth > 0
+    scene_ws = estimate_workspace(pts, nrm, trusted, K)
+    empty_ws = estimate_workspace(pts, nrm, trusted, K, empty=True)
+    assert abs(scene_ws.plane.height(o[None])[0]) > 0.5, scene_ws.notes  # the floor
+    assert abs(empty_ws.plane.height(o[None])[0]) < 0.005, empty_ws.notes  # the table
