@@ -66,7 +66,9 @@ def foreground_from_background(
     if prepared is None:
         return np.zeros(depth_m.shape, bool)
     bg, comparable = prepared
-    return ((bg - depth_m) > threshold_m) & comparable
+    fg = np.greater(np.subtract(bg, depth_m), threshold_m)
+    fg &= comparable
+    return fg
 
 
 _last_background: list = []  # [(margin, background copy, result)]: the last one prepared
@@ -84,7 +86,7 @@ def _prepared_background(background_m: np.ndarray, margin_px: int
     bg_in = np.asarray(background_m)
     last = _last_background[0] if _last_background else None
     if last is not None and last[0] == margin_px and last[1].shape == bg_in.shape \
-            and np.array_equal(last[1], bg_in, equal_nan=True):
+            and _same_values(last[1], bg_in):
         return last[2]
     bg_valid = valid_depth_mask(bg_in)
     result = None
@@ -99,6 +101,19 @@ def _prepared_background(background_m: np.ndarray, margin_px: int
             a.flags.writeable = False  # shared by every later call
     _last_background[:] = [(margin_px, bg_in.copy(), result)]
     return result
+
+
+def _same_values(a: np.ndarray, b: np.ndarray) -> bool | np.bool_:
+    """Whether the cached empty-bin copy ``a`` still describes ``b``: byte for byte when both
+    are contiguous arrays of one dtype (a tenth of ``array_equal(equal_nan=True)``'s time); a
+    difference there is only a miss (then prepared anew, to the same result: the preparation
+    reads only valid depths, whose bytes are their values). Otherwise the values, NaN = NaN."""
+    if a.dtype == b.dtype and a.flags.c_contiguous and b.flags.c_contiguous:
+        for t in (np.uint64, np.uint32, np.uint16, np.uint8):
+            if a.nbytes % np.dtype(t).itemsize == 0:
+                return np.array_equal(a.reshape(-1).view(np.uint8).view(t),
+                                      b.reshape(-1).view(np.uint8).view(t))
+    return np.array_equal(a, b, equal_nan=True)
 
 
 def _fit_planes(points: np.ndarray, params: ForegroundParams, rng_seed: int = 0):
@@ -173,10 +188,13 @@ def _clean_mask(mask: np.ndarray, erode_px: int, min_blob_px: int) -> np.ndarray
     if erode_px > 0:
         k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * erode_px + 1, 2 * erode_px + 1))
         m = cv2.erode(m, k)
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=4)
-    keep = stats[:, cv2.CC_STAT_AREA] >= min_blob_px
+    # the labels alone and their areas by counting: a fifth of connectedComponentsWithStats
+    n, labels = cv2.connectedComponents(m, connectivity=4)
+    keep = np.bincount(labels.reshape(-1), minlength=n) >= min_blob_px
     keep[0] = False
-    return keep[labels]
+    if keep[1:].all():  # no blob too small: every marked pixel stays
+        return m != 0
+    return np.take(keep, labels)
 
 
 def foreground_mask(inputs: QualityInputs, params: ForegroundParams = ForegroundParams()) -> tuple[np.ndarray, str]:
@@ -215,8 +233,15 @@ class AnalyticQuality:
     def predict(self, inputs: QualityInputs) -> np.ndarray:
         """Q (H, W) float32 in [0, 1]."""
         fg, _ = foreground_mask(inputs, self.params)
-        q = (1.0 - inputs.geometry.s_std) * fg * ~inputs.prep.large_holes
-        return q.astype(np.float32)
+        s_std = inputs.geometry.s_std
+        if s_std.dtype != np.float32:
+            q = (1.0 - s_std) * fg * ~inputs.prep.large_holes
+            return q.astype(np.float32)
+        # in place, the same float32 values: q * fg * ~holes = q * (fg & ~holes), as 0 * 0 = 0
+        fg &= ~inputs.prep.large_holes
+        q = np.subtract(np.float32(1.0), s_std)
+        np.multiply(q, fg, out=q)
+        return q
 
 
 #: A note when the learnt Q marks less than this fraction of the area the analytic Q marks ...
@@ -246,7 +271,7 @@ def transfer_check(q: np.ndarray, inputs: QualityInputs, threshold: float,
         return None, None
     qa = AnalyticQuality().predict(inputs)
     if ws is not None:
-        qa = qa * ws
+        np.multiply(qa, ws, out=qa)  # qa is this call's own
     ana = float(np.count_nonzero(qa >= threshold))
     min_px = TRANSFER_MIN_AREAS * min_area_mm2 * inputs.geometry.px_per_mm ** 2
     if ana < min_px or net >= TRANSFER_RATIO * ana:

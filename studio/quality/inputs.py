@@ -40,7 +40,8 @@ if TYPE_CHECKING:  # annotations only: this module stays numpy-only at run time
     from ..workspace.model import Plane
 
 __all__ = ["DEPTH_SCALE_M", "DEPTH_CLIP", "INPUT_VERSION", "INPUT_VERSIONS",
-           "reference_plane_depth", "plane_depth", "support_reference_depth", "network_input"]
+           "reference_plane_depth", "plane_depth", "support_reference_depth", "network_input",
+           "pad32_channels_last"]
 
 #: Depth channel: metres per unit.
 DEPTH_SCALE_M = 0.1
@@ -126,10 +127,13 @@ def plane_depth(normal: tuple[float, float, float], d: float, fx: float, fy: flo
     nx, ny, nz = (float(c) for c in normal)
     u = (np.arange(w, dtype=np.float32) - cx) / fx
     v = (np.arange(h, dtype=np.float32) - cy) / fy
-    denom = nx * u[None, :] + ny * v[:, None] + np.float32(nz)  # n . r for r = (u, v, 1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        z = np.where(denom < -1e-4, -float(d) / denom, np.inf)
-    return z.astype(np.float32)
+    # n . r for r = (u, v, 1), in float32 as (nx u + ny v) + nz, written into the output
+    denom = np.add((nx * u)[None, :], (ny * v)[:, None])
+    denom += np.float32(nz)
+    ahead = denom < -1e-4
+    z = np.full((h, w), np.inf, np.float32)
+    np.divide(np.float32(-float(d)), denom, out=z, where=ahead)
+    return z
 
 
 def support_reference_depth(plane: "Plane | None", intrinsics: "Intrinsics",
@@ -160,9 +164,41 @@ def network_input(gray: np.ndarray | None, depth_m: np.ndarray, measured: np.nda
     if reference_depth_m is not None and reference_depth_m.shape != depth_m.shape:
         raise StudioError("reference plane depth and depth differ in size", field="reference",
                           expected=depth_m.shape, actual=reference_depth_m.shape)
-    z = depth_m.astype(np.float32)
+    z = np.asarray(depth_m, np.float32)
     z_ref = reference_plane_depth(z, measured) if reference_depth_m is None else reference_depth_m
-    d = np.clip((z_ref - z) / DEPTH_SCALE_M, -DEPTH_CLIP, DEPTH_CLIP)
-    g = np.zeros_like(z) if gray is None else 2.0 * gray.astype(np.float32) - 1.0
-    s = 2.0 * s_std.astype(np.float32) - 1.0
-    return np.stack([g, d, s]).astype(np.float32)
+    out = np.empty((3,) + z.shape, np.float32)
+    g, d, s = out  # written in place: the same float32 operations, no temporaries
+    if z_ref.dtype == np.float32:
+        np.subtract(z_ref, z, out=d)
+        np.divide(d, DEPTH_SCALE_M, out=d)
+        np.clip(d, -DEPTH_CLIP, DEPTH_CLIP, out=d)
+    else:  # a float64 reference: computed in float64 and rounded, as always
+        d[...] = np.clip((z_ref - z) / DEPTH_SCALE_M, -DEPTH_CLIP, DEPTH_CLIP)
+    if gray is None:
+        g.fill(0.0)
+    else:
+        _twice_minus_one(gray, g)
+    _twice_minus_one(s_std, s)
+    return out
+
+
+def _twice_minus_one(a: np.ndarray, out: np.ndarray) -> None:
+    """``out = 2 * float32(a) - 1`` (float32, two in-place passes)."""
+    np.multiply(np.asarray(a, np.float32), 2.0, out=out)
+    np.subtract(out, 1.0, out=out)
+
+
+def pad32_channels_last(image: np.ndarray) -> tuple[np.ndarray, tuple[int, int]]:
+    """An image (C, H, W) as one (H', W', C) float32 array (channels last, the layout the
+    network reads), padded on the bottom and right by replicating the last row and column to
+    multiples of 32 (as torch's ``F.pad(mode="replicate")``), and (H, W)."""
+    c, h, w = image.shape
+    hwc = image.transpose(1, 2, 0)
+    ph, pw = (-h) % 32, (-w) % 32
+    if not (ph or pw):
+        return np.ascontiguousarray(hwc, np.float32), (h, w)
+    out = np.empty((h + ph, w + pw, c), np.float32)
+    out[:h, :w] = hwc
+    out[:h, w:] = out[:h, w - 1:w]
+    out[h:] = out[h - 1:h]
+    return out, (h, w)

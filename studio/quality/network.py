@@ -42,7 +42,8 @@ from ..machine import machine_info
 from ..params.spec import Params, nested, param
 from .analytic import ForegroundParams, foreground_from_background
 from .interface import QualityInputs
-from .inputs import INPUT_VERSION, INPUT_VERSIONS, network_input, support_reference_depth
+from .inputs import (INPUT_VERSION, INPUT_VERSIONS, network_input, pad32_channels_last,
+                     support_reference_depth)
 from .precision import PRECISIONS, autocast, resolve_precision
 from .unet import QualityUNet, UNetConfig, adapt_batch_norms, fuse_batch_norms, store_as
 
@@ -378,45 +379,54 @@ class NetworkQuality:
 
     @torch.no_grad()
     def predict_image(self, image: np.ndarray) -> np.ndarray:
-        """Q (H, W) float32 for an input image I (3, H, W) at its own size."""
+        """Q (H, W) float32 for an input image I (3, H, W) at its own size (best a view of a
+        channels-last array, as :meth:`working_image` returns: no copy to another layout)."""
         if image.ndim != 3 or image.shape[0] != self.model.config.in_channels:
             raise StudioError("network input must be (C, H, W)", field="image",
                               expected=f"({self.model.config.in_channels}, H, W)", actual=image.shape)
-        x = torch.from_numpy(np.ascontiguousarray(image, np.float32))[None].to(self.device)
-        x, (h, w) = _pad32(x)
+        hwc, (h, w) = pad32_channels_last(image)
+        x = torch.from_numpy(hwc).permute(2, 0, 1)[None].to(self.device)  # NCHW, channels-last
         if self.precision == "int8":
-            return self.model(x.contiguous(memory_format=torch.channels_last))[0, 0, :h, :w] \
-                .numpy()
+            return self.model(x)[0, 0, :h, :w].numpy()
         stored_low = self.model.encoder.conv1.weight.dtype != torch.float32
         with contextlib.nullcontext() if stored_low else autocast(self.precision, self.device):
             q = self.model(x.contiguous(memory_format=torch.channels_last))[0, 0, :h, :w]
         return q.float().cpu().numpy()
 
     def working_image(self, inputs: QualityInputs) -> np.ndarray:
-        """The network's input I (3, h, w) for a scene's inputs, at the working scale."""
+        """The network's input I (3, h, w) float32 for a scene's inputs, at the working scale;
+        where resampled, a view of a channels-last (h, w, 3) array (the layout the network
+        reads)."""
         scene, prep, geo = inputs.scene, inputs.prep, inputs.geometry
         h, w = scene.shape
         ref = None if self.input_version < 3 else support_reference_depth(
             inputs.support_plane, scene.intrinsics, (h, w), scene.background_depth_m)
         image = network_input(inputs.gray, prep.depth_m, prep.measured, geo.s_std, ref)
         f = self.working_scale((h, w), geo.px_per_mm)
-        if abs(f - 1.0) > 1e-3:
-            size = (max(32, round(w * f)), max(32, round(h * f)))
-            interp = cv2.INTER_AREA if f < 1 else cv2.INTER_LINEAR
-            image = np.stack([cv2.resize(c, size, interpolation=interp) for c in image])
-        return image
+        if abs(f - 1.0) <= 1e-3:
+            return image
+        size = (max(32, round(w * f)), max(32, round(h * f)))
+        interp = cv2.INTER_AREA if f < 1 else cv2.INTER_LINEAR
+        if image.shape[0] > 4:  # beyond what one OpenCV resize takes: one per channel
+            return np.stack([cv2.resize(c, size, interpolation=interp) for c in image])
+        # all channels in one resize: the same values as one resize per channel, in half the
+        # time, and already in the network's channels-last layout
+        hwc = cv2.resize(cv2.merge(list(image)), size, interpolation=interp)
+        return hwc.reshape(size[1], size[0], -1).transpose(2, 0, 1)
 
     def predict(self, inputs: QualityInputs) -> np.ndarray:
         """Q (H, W) float32 in [0, 1] for a scene's inputs."""
         scene, prep = inputs.scene, inputs.prep
         h, w = scene.shape
         q = self.predict_image(self.working_image(inputs))
-        if q.shape != (h, w):
-            q = cv2.resize(q, (w, h), interpolation=cv2.INTER_LINEAR)
-        q = np.where(prep.large_holes, 0.0, np.clip(q, 0.0, 1.0))
+        # resampled, or else a copy (the network's output is a view); then in place, the same
+        # as where(large_holes, 0, clip(q, 0, 1)) * gate
+        q = cv2.resize(q, (w, h), interpolation=cv2.INTER_LINEAR) if q.shape != (h, w) else q.copy()
+        np.clip(q, 0.0, 1.0, out=q)
+        np.copyto(q, 0.0, where=prep.large_holes)
         if self.params.background_gate and scene.background_depth_m is not None:
-            q = q * self.foreground_gate(inputs)
-        return q.astype(np.float32)
+            np.multiply(q, self.foreground_gate(inputs), out=q)
+        return q.astype(np.float32, copy=False)
 
     def foreground_gate(self, inputs: QualityInputs) -> np.ndarray:
         """Object pixels (H, W) bool from depth background subtraction against the empty bin."""
