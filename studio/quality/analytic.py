@@ -15,7 +15,7 @@ import numpy as np
 
 from ..geometry import sequential_planes
 from ..params.spec import Params, param
-from ..preprocessing import fill_holes, large_hole_mask, valid_depth_mask
+from ..preprocessing import fill_holes, large_hole_mask, same_depth_image, valid_depth_mask
 from .interface import QualityInputs
 
 __all__ = [
@@ -86,7 +86,7 @@ def _prepared_background(background_m: np.ndarray, margin_px: int
     bg_in = np.asarray(background_m)
     last = _last_background[0] if _last_background else None
     if last is not None and last[0] == margin_px and last[1].shape == bg_in.shape \
-            and _same_values(last[1], bg_in):
+            and same_depth_image(last[1], bg_in):
         return last[2]
     bg_valid = valid_depth_mask(bg_in)
     result = None
@@ -101,19 +101,6 @@ def _prepared_background(background_m: np.ndarray, margin_px: int
             a.flags.writeable = False  # shared by every later call
     _last_background[:] = [(margin_px, bg_in.copy(), result)]
     return result
-
-
-def _same_values(a: np.ndarray, b: np.ndarray) -> bool | np.bool_:
-    """Whether the cached empty-bin copy ``a`` still describes ``b``: byte for byte when both
-    are contiguous arrays of one dtype (a tenth of ``array_equal(equal_nan=True)``'s time); a
-    difference there is only a miss (then prepared anew, to the same result: the preparation
-    reads only valid depths, whose bytes are their values). Otherwise the values, NaN = NaN."""
-    if a.dtype == b.dtype and a.flags.c_contiguous and b.flags.c_contiguous:
-        for t in (np.uint64, np.uint32, np.uint16, np.uint8):
-            if a.nbytes % np.dtype(t).itemsize == 0:
-                return np.array_equal(a.reshape(-1).view(np.uint8).view(t),
-                                      b.reshape(-1).view(np.uint8).view(t))
-    return np.array_equal(a, b, equal_nan=True)
 
 
 def _fit_planes(points: np.ndarray, params: ForegroundParams, rng_seed: int = 0):

@@ -35,7 +35,6 @@ from typing import Any, Iterator, Mapping
 import cv2
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 from ..errors import StudioError
 from ..machine import machine_info
@@ -300,15 +299,6 @@ def inference_precision(name: str, device: torch.device, checkpoint: Path | None
 def _device(device: str | torch.device | None) -> torch.device:
     """The device asked for, else CUDA where available, else the CPU."""
     return torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
-
-
-def _pad32(x: torch.Tensor) -> tuple[torch.Tensor, tuple[int, int]]:
-    """Pad (B, C, H, W) on the bottom/right by replication to multiples of 32; return (x, (H, W))."""
-    h, w = x.shape[-2:]
-    ph, pw = (-h) % 32, (-w) % 32
-    if ph or pw:
-        x = F.pad(x, (0, pw, 0, ph), mode="replicate")
-    return x, (h, w)
 
 
 class NetworkQuality:

@@ -10,7 +10,7 @@ import numpy as np
 from ..errors import StudioError
 from ..geometry import compute_geometry
 from ..params.detect import WORKSPACE_MODES
-from ..preprocessing import preprocess_depth
+from ..preprocessing import preprocess_depth, same_depth_image
 from ..scene_io import Intrinsics, Scene
 from .estimate import estimate_workspace
 from .io import find_workspace_file, read_workspace
@@ -53,7 +53,7 @@ def empty_bin_workspace(background_m: np.ndarray, intrinsics: Intrinsics) -> Wor
     whole view (no restriction) when the image holds no usable depth."""
     last = _last_empty[0] if _last_empty else None
     if last is not None and last[1] == intrinsics and last[0].shape == background_m.shape \
-            and np.array_equal(last[0], background_m, equal_nan=True):
+            and same_depth_image(last[0], background_m):
         return last[2]
     try:
         prep = preprocess_depth(background_m)

@@ -10,6 +10,7 @@ import torch
 
 from studio.params import DetectParams
 from studio.pipeline import prepare
+from studio.preprocessing import same_depth_image
 from studio.quality import QualityInputs, get_quality_source
 from studio.quality import analytic
 from studio.quality.analytic import (AnalyticQuality, foreground_from_background,
@@ -189,8 +190,8 @@ def test_the_empty_bin_cache_follows_the_values():
     as64 = changed.astype(np.float64)  # equal values of another dtype: compared by value
     np.testing.assert_array_equal(foreground_from_background(depth, as64, 0.015, 5),
                                   ref.foreground_from_background(depth, changed, 0.015, 5))
-    assert analytic._same_values(np.array([0.0, np.nan], np.float32),
-                                 np.array([0.0, np.nan], np.float32))
-    assert not analytic._same_values(np.array([0.0, 1.0]), np.array([0.0, 2.0]))
-    assert not analytic._same_values(np.zeros(3, np.float32), np.array([0.0, -0.0, 0.0],
-                                                                       np.float32))
+    assert same_depth_image(np.array([0.0, np.nan], np.float32),
+                            np.array([0.0, np.nan], np.float32))
+    assert not same_depth_image(np.array([0.0, 1.0]), np.array([0.0, 2.0]))
+    assert not same_depth_image(np.zeros(3, np.float32),
+                                np.array([0.0, -0.0, 0.0], np.float32))
